@@ -1,0 +1,154 @@
+"""B independent pymunk worlds stepped together.
+
+All B worlds live in one ``pymunk.Space``, each shifted by its own offset far enough that no two worlds
+can touch. One ``space.step`` then advances every world (about 5x faster than B separate spaces at
+B = 256, measured with this repo's benchmark); the worlds stay independent because their bodies never
+share a contact, and the static walls/target hang off the infinitely heavy static body. Positions are
+reported relative to each world's own origin.
+
+A step: every world gets the sum of its agents' impulses as one velocity change (identical to applying
+the impulses one by one, because they act at the same instant on a rigid body), then the space advances
+``step_seconds`` in ``substeps`` equal substeps. Wall and target contacts are recorded by pymunk's
+collision callbacks during the substeps (a touch that bounces away mid-step is still seen).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pymunk
+from pymunk._chipmunk import lib as _cp  # see _read_state: pymunk has no batched body accessors
+
+from .schema import EnvConfig
+
+BOX, WALL, TARGET = 1, 2, 3
+WALL_RADIUS = 1.0  # segment thickness; the walls' inner faces are at 1 px from the border lines
+
+
+class PhysicsWorlds:
+    """The pymunk side of the env: B worlds, their box states and their contacts."""
+
+    def __init__(self, cfg: EnvConfig, batch: int):
+        if batch < 1:
+            raise ValueError(f"the number of worlds must be >= 1, got {batch}")
+        self.cfg = cfg
+        self.batch = batch
+        self.dt = cfg.step_seconds / cfg.substeps
+        self.space = pymunk.Space()  # zero gravity, damping 1.0 (none): velocity carries over between steps
+        spacing = 2.0 * cfg.arena_size  # an empty arena's width between neighbours: no cross-world contact
+        self.offsets = np.stack(
+            [np.arange(batch, dtype=np.float64) * spacing, np.zeros(batch)], axis=1
+        )
+        self.bodies: list[pymunk.Body] = []
+        w, l = cfg.box_size
+        moment = pymunk.moment_for_box(cfg.box_mass, (w, l))
+        s = cfg.arena_size
+        static = self.space.static_body
+        tx, ty = cfg.target_position
+        target_local = pymunk.Poly.create_box(None, tuple(cfg.target_size)).get_vertices()
+        ta = math.radians(cfg.target_angle_deg)
+        for i in range(batch):
+            ox = float(self.offsets[i, 0])
+            shapes = []
+            for a, b in (((0, 0), (s, 0)), ((s, 0), (s, s)), ((s, s), (0, s)), ((0, s), (0, 0))):
+                seg = pymunk.Segment(static, (a[0] + ox, a[1]), (b[0] + ox, b[1]), WALL_RADIUS)
+                seg.collision_type = WALL
+                shapes.append(seg)
+            verts = [(ox + tx + v.x * math.cos(ta) - v.y * math.sin(ta), ty + v.x * math.sin(ta) + v.y * math.cos(ta)) for v in target_local]
+            target = pymunk.Poly(static, verts)
+            target.collision_type = TARGET
+            shapes.append(target)
+            body = pymunk.Body(cfg.box_mass, moment)
+            box = pymunk.Poly.create_box(body, (w, l))
+            box.collision_type = BOX
+            box.world_index = i
+            body.position = (ox + cfg.start_position[0], cfg.start_position[1])
+            self.space.add(*shapes, body, box)
+            self.bodies.append(body)
+        self._ptrs = [b._body for b in self.bodies]  # chipmunk handles for the fast accessors
+        self.wall_contact = np.zeros(batch, dtype=bool)
+        self.target_contact = np.zeros(batch, dtype=bool)
+        # A touch ends the episode unless on_wall == "continue": then the first substep of a new contact
+        # ("begin") is all we need to see. Resting contacts that carry over into the next step must count
+        # again in "continue" mode, which needs the per-substep pre_solve callback (slower: Python per call).
+        self.space.on_collision(BOX, TARGET, begin=self._touch, data=self.target_contact)
+        if cfg.on_wall == "continue":
+            self.space.on_collision(BOX, WALL, pre_solve=self._touch, data=self.wall_contact)
+        else:
+            self.space.on_collision(BOX, WALL, begin=self._touch, data=self.wall_contact)
+        self.position = np.zeros((batch, 2))
+        self.angle = np.zeros(batch)
+        self.velocity = np.zeros((batch, 2))
+        self.angular_velocity = np.zeros(batch)
+        self._read_state()
+
+    @staticmethod
+    def _touch(arbiter: pymunk.Arbiter, space: pymunk.Space, flags: np.ndarray) -> None:
+        a, b = arbiter.shapes
+        flags[a.world_index if a.collision_type == BOX else b.world_index] = True
+
+    def _read_state(self, index: np.ndarray | None = None) -> None:
+        # pymunk has no batched accessors, so this is one pass over the worlds (not over agents) per step.
+        # Its Body properties build a Vec2d per read (about 1 µs); chipmunk's own getters, which pymunk
+        # wraps, cost a fifth of that, and this pass is most of the physics' Python overhead.
+        rows = range(self.batch) if index is None else index.tolist()
+        get_p, get_v, get_a, get_w = _cp.cpBodyGetPosition, _cp.cpBodyGetVelocity, _cp.cpBodyGetAngle, _cp.cpBodyGetAngularVelocity
+        flat = []
+        for i in rows:
+            ptr = self._ptrs[i]
+            p, v = get_p(ptr), get_v(ptr)
+            flat += (p.x, p.y, get_a(ptr), v.x, v.y, get_w(ptr))
+        state = np.array(flat, dtype=np.float64).reshape(-1, 6)
+        self.position[rows] = state[:, :2] - self.offsets[rows]
+        self.angle[rows] = state[:, 2]
+        self.velocity[rows] = state[:, 3:5]
+        self.angular_velocity[rows] = state[:, 5]
+
+    def set_pose(self, index: np.ndarray, position: np.ndarray, angle: np.ndarray,
+                 velocity: np.ndarray | None = None, angular_velocity: np.ndarray | None = None) -> None:
+        """Place the boxes of worlds ``index`` (at rest unless velocities are given)."""
+        xy = (position + self.offsets[index]).tolist()
+        ang = np.asarray(angle, dtype=np.float64).tolist()
+        vel = np.zeros((len(index), 2)).tolist() if velocity is None else np.asarray(velocity).tolist()
+        w = [0.0] * len(index) if angular_velocity is None else np.asarray(angular_velocity).tolist()
+        for k, i in enumerate(index.tolist()):
+            b = self.bodies[i]
+            b.position, b.angle, b.velocity, b.angular_velocity = xy[k], ang[k], vel[k], w[k]
+            self.space.reindex_shapes_for_body(b)
+        self._read_state(index)
+
+    def step(self, dv_local: np.ndarray, dw: np.ndarray) -> None:
+        """Apply per-world velocity changes (box frame ``[B, 2]``, rad/s ``[B]``), then advance one step."""
+        c, s = np.cos(self.angle), np.sin(self.angle)
+        vx = (self.velocity[:, 0] + c * dv_local[:, 0] - s * dv_local[:, 1]).tolist()
+        vy = (self.velocity[:, 1] + s * dv_local[:, 0] + c * dv_local[:, 1]).tolist()
+        w = (self.angular_velocity + dw).tolist()
+        set_v, set_w = _cp.cpBodySetVelocity, _cp.cpBodySetAngularVelocity
+        for ptr, x, y, wi in zip(self._ptrs, vx, vy, w):
+            set_v(ptr, (x, y))
+            set_w(ptr, wi)
+        self.wall_contact[:] = False
+        self.target_contact[:] = False
+        for _ in range(self.cfg.substeps):
+            self.space.step(self.dt)
+        self._read_state()
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Exact box states, with positions in the shared space's own coordinates (no offset round trip)."""
+        return {
+            "position": np.array([tuple(b.position) for b in self.bodies]),
+            "angle": np.array([b.angle for b in self.bodies]),
+            "velocity": np.array([tuple(b.velocity) for b in self.bodies]),
+            "angular_velocity": np.array([b.angular_velocity for b in self.bodies]),
+        }
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        """Restore every box exactly (pymunk's free-body integration then continues bit for bit)."""
+        for i, b in enumerate(self.bodies):
+            b.position = tuple(map(float, state["position"][i]))
+            b.angle = float(state["angle"][i])
+            b.velocity = tuple(map(float, state["velocity"][i]))
+            b.angular_velocity = float(state["angular_velocity"][i])
+            self.space.reindex_shapes_for_body(b)
+        self._read_state()

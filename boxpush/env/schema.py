@@ -1,0 +1,119 @@
+"""Typed, validated settings of the world (``conf/env/``) and of the reward (``conf/reward/``).
+
+Hydra merges each YAML onto these dataclasses, so an unknown key or a wrong type fails at composition;
+``__post_init__`` checks ranges, so a bad value fails at start-up with one line naming the key.
+The defaults are paper-facts §9 (what the paper leaves open), each documented in ``conf/env/default.yaml``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+class ConfigError(ValueError):
+    """A setting is out of range or inconsistent; the message names the key."""
+
+
+def require(ok: bool, message: str) -> None:
+    if not ok:
+        raise ConfigError(message)
+
+
+def _pair(name: str, value, positive: bool = False) -> None:
+    require(len(value) == 2, f"{name} must have 2 entries, got {list(value)}")
+    if positive:
+        require(all(float(v) > 0 for v in value), f"{name} must be positive, got {list(value)}")
+
+
+@dataclass
+class EnvConfig:
+    n_agents: int = 8
+    arena_size: float = 800.0
+    box_size: list = field(default_factory=lambda: [60.0, 150.0])
+    box_mass: float = 1.0
+    target_size: list = field(default_factory=lambda: [60.0, 210.0])
+    target_position: list = field(default_factory=lambda: [600.0, 400.0])
+    target_angle_deg: float = 0.0
+    start_position: list = field(default_factory=lambda: [200.0, 200.0])
+    start_angle_deg: float = 0.0
+    start_jitter_px: float = 0.0
+    start_jitter_deg: float = 0.0
+    impulse: float = 1.0
+    step_seconds: float = 1.0
+    substeps: int = 10
+    sensor_range: float = 200.0
+    n_sectors: int = 24
+    include_beta: bool = True
+    on_wall: str = "end"
+    max_steps: int = 150
+    angular_velocity_scale_deg: float = 10.0
+    velocity_scale: float = 100.0
+
+    def __post_init__(self) -> None:
+        require(self.n_agents >= 1, f"env.n_agents must be >= 1, got {self.n_agents}")
+        require(self.arena_size > 0, f"env.arena_size must be positive, got {self.arena_size}")
+        _pair("env.box_size", self.box_size, positive=True)
+        _pair("env.target_size", self.target_size, positive=True)
+        _pair("env.target_position", self.target_position)
+        _pair("env.start_position", self.start_position)
+        require(self.box_mass > 0, f"env.box_mass must be positive, got {self.box_mass}")
+        require(self.impulse > 0, f"env.impulse must be positive, got {self.impulse}")
+        require(self.step_seconds > 0, f"env.step_seconds must be positive, got {self.step_seconds}")
+        require(self.substeps >= 1, f"env.substeps must be >= 1, got {self.substeps}")
+        require(self.sensor_range > 0, f"env.sensor_range must be positive, got {self.sensor_range}")
+        require(self.n_sectors >= 3, f"env.n_sectors must be >= 3, got {self.n_sectors}")
+        require(self.start_jitter_px >= 0, f"env.start_jitter_px must be >= 0, got {self.start_jitter_px}")
+        require(self.start_jitter_deg >= 0, f"env.start_jitter_deg must be >= 0, got {self.start_jitter_deg}")
+        require(self.on_wall in ("end", "continue"), f"env.on_wall must be 'end' or 'continue', got {self.on_wall!r}")
+        require(self.max_steps >= 1, f"env.max_steps must be >= 1, got {self.max_steps}")
+        require(self.angular_velocity_scale_deg > 0, "env.angular_velocity_scale_deg must be positive")
+        require(self.velocity_scale > 0, "env.velocity_scale must be positive")
+        self.box_size = [float(v) for v in self.box_size]
+        self.target_size = [float(v) for v in self.target_size]
+        self.target_position = [float(v) for v in self.target_position]
+        self.start_position = [float(v) for v in self.start_position]
+        half = max(self.box_size) / 2
+        for name, (x, y) in (("env.start_position", self.start_position), ("env.target_position", self.target_position)):
+            require(
+                0 < x < self.arena_size and 0 < y < self.arena_size, f"{name} {[x, y]} lies outside the arena"
+            )
+        require(
+            all(half + self.start_jitter_px < c < self.arena_size - half - self.start_jitter_px for c in self.start_position),
+            f"env.start_position {self.start_position} (with jitter {self.start_jitter_px} px) lets the box touch a wall at reset",
+        )
+
+    @property
+    def obs_size(self) -> int:
+        """3 one-hot classes per sector, then α, (β), ω, v."""
+        return 3 * self.n_sectors + (4 if self.include_beta else 3)
+
+
+@dataclass
+class RewardConfig:
+    distance: float = 0.02
+    rotation: float = 0.1
+    rotation_offset: float = 0.98
+    collision: float = -10.0
+    goal: float = 100.0
+
+    def __post_init__(self) -> None:
+        require(self.distance >= 0, f"reward.distance must be >= 0, got {self.distance}")
+        require(self.rotation >= 0, f"reward.rotation must be >= 0, got {self.rotation}")
+        require(-1 <= self.rotation_offset <= 1, f"reward.rotation_offset must be in [-1, 1], got {self.rotation_offset}")
+        require(self.collision <= 0, f"reward.collision is a penalty and must be <= 0, got {self.collision}")
+        require(self.goal >= 0, f"reward.goal must be >= 0, got {self.goal}")
+
+
+# Named reward presets for the Python API (the YAML files in conf/reward/ are the same values).
+REWARD_PRESETS = {
+    "full": RewardConfig(),
+    "no_rotation": RewardConfig(rotation=0.0),
+    "rotation_0.05": RewardConfig(rotation=0.05),
+    "rotation_0.2": RewardConfig(rotation=0.2),
+}
+
+
+def reward_preset(name: str) -> RewardConfig:
+    require(name in REWARD_PRESETS, f"unknown reward preset {name!r}; known: {', '.join(REWARD_PRESETS)}")
+    p = REWARD_PRESETS[name]
+    return RewardConfig(**vars(p))

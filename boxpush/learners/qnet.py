@@ -1,0 +1,75 @@
+"""The dueling Q-network of every agent of every seed replica, as one module with stacked parameters.
+
+Each agent owns a dueling DQN (paper Table 2: (75, 64, 128, 6)): obs → 64 → 128 (ReLU), then a value head
+V(1) and an advantage head A(6), Q = V + A − mean(A) (Wang et al. 2016). The parameters of all agents of
+all replicas are stacked along a *group* shape, e.g. ``[S, n]``: parameter ``w1`` has shape
+``[S, n, obs, 64]``, so agent k of replica r is ``w1[r, k]`` and nothing else.
+
+Why not ``MultiAgentNetBase`` + ``torch.vmap``: the forward here is three batched matmuls
+(``torch.baddbmm`` over the flattened group), which is what vmap lowers ``nn.Linear`` to anyway, without
+vmap's per-call tracing overhead and without the meta-device copies of ``MultiAgentNetBase``; the benchmark
+``benchmarks/train_throughput.py`` measures it. Eight parameter tensors serve any number of agents and
+replicas, which also keeps Adam's per-tensor overhead constant.
+
+Input ``[..., *group, obs]`` → output ``[..., *group, 6]``: every leading dim is a batch dim shared by all
+groups (a minibatch, or several test worlds per replica).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+PARAM_NAMES = ("w1", "b1", "w2", "b2", "wv", "bv", "wa", "ba")
+
+
+class StackedDuelingQNet(nn.Module):
+    def __init__(self, group_shape: tuple[int, ...], obs_size: int, hidden: tuple[int, int] = (64, 128),
+                 n_actions: int = 6, generator: torch.Generator | None = None):
+        super().__init__()
+        self.group_shape = tuple(int(g) for g in group_shape)
+        self.obs_size, self.hidden, self.n_actions = int(obs_size), tuple(int(h) for h in hidden), int(n_actions)
+        sizes = {"1": (obs_size, hidden[0]), "2": (hidden[0], hidden[1]), "v": (hidden[1], 1), "a": (hidden[1], n_actions)}
+        for tag, (fan_in, fan_out) in sizes.items():
+            # nn.Linear's default init, U(±1/sqrt(fan_in)) for weights and biases, drawn independently per agent
+            bound = 1.0 / math.sqrt(fan_in)
+            w = (torch.rand(*self.group_shape, fan_in, fan_out, generator=generator) * 2 - 1) * bound
+            b = (torch.rand(*self.group_shape, 1, fan_out, generator=generator) * 2 - 1) * bound
+            setattr(self, f"w{tag}", nn.Parameter(w))
+            setattr(self, f"b{tag}", nn.Parameter(b))
+
+    @property
+    def n_groups(self) -> int:
+        return math.prod(self.group_shape)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        g = len(self.group_shape)
+        if tuple(obs.shape[-1 - g : -1]) != self.group_shape or obs.shape[-1] != self.obs_size:
+            raise ValueError(
+                f"expected observations [..., {', '.join(map(str, self.group_shape))}, {self.obs_size}], got {tuple(obs.shape)}"
+            )
+        lead = obs.shape[: -1 - g]
+        G = self.n_groups
+        x = obs.reshape(-1, G, self.obs_size).transpose(0, 1)  # [G, N, obs]
+        flat = lambda p: p.reshape(G, *p.shape[g:])
+        # in-place ReLU on the fresh matmul outputs: autograd keeps only the result, one pass less over memory
+        h = torch.relu_(torch.baddbmm(flat(self.b1), x, flat(self.w1)))
+        h = torch.relu_(torch.baddbmm(flat(self.b2), h, flat(self.w2)))
+        v = torch.baddbmm(flat(self.bv), h, flat(self.wv))
+        a = torch.baddbmm(flat(self.ba), h, flat(self.wa))
+        q = v + a - a.mean(-1, keepdim=True)
+        return q.transpose(0, 1).reshape(*lead, *self.group_shape, self.n_actions)
+
+    def select(self, index: tuple[torch.Tensor, ...], group_shape: tuple[int, ...]) -> "StackedDuelingQNet":
+        """A new network whose group ``[*group_shape]`` copies the agents at ``index`` (advanced indexing into
+        this network's group dims): how trained agents are moved to teams of another size or mix."""
+        net = StackedDuelingQNet(group_shape, self.obs_size, self.hidden, self.n_actions)
+        with torch.no_grad():
+            for name in PARAM_NAMES:
+                getattr(net, name).copy_(getattr(self, name)[index].reshape(*group_shape, *getattr(self, name).shape[len(self.group_shape):]))
+        return net
+
+    def architecture(self) -> dict:
+        return {"obs_size": self.obs_size, "hidden": list(self.hidden), "n_actions": self.n_actions}

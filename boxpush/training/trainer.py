@@ -1,0 +1,304 @@
+"""The training loop: S independent replicas × n independent learners, in lockstep.
+
+Each env step: ε-greedy actions of every agent → one step of all S worlds (finished worlds reset) → the
+step into the replay memory → one update of every agent (once ``learning_starts`` steps are stored) →
+bookkeeping of finished episodes → periodic logs, greedy evaluations and checkpoints.
+
+Replicas are the S worlds of one batched env, each with its own networks, memory and exploration noise;
+they share nothing but the clock, so each is statistically one separate run of the paper's protocol. A
+replica that has finished its ``train.episodes`` episodes first keeps stepping with the others (the batch
+stays whole) but is *frozen*: its networks are taken as they were at its last counted episode, and its
+later episodes are neither recorded nor logged. The run ends when every replica has finished.
+
+Resume: a checkpoint holds everything that determines the future (networks, targets, Adam, replay memory,
+ε and target counters, RNG states, the exact box states of the worlds, episode accumulators), so a run that
+is killed and resumed from its folder continues bit for bit as if it had not been interrupted.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import torch
+from tqdm import tqdm
+
+from ..env import BoxPushEnv, EnvConfig, RewardConfig
+from ..env.episodes import run_episodes
+from ..env.schema import require
+from ..learners.iql import AlgoConfig, IQLearners, NumericalError, greedy_actions
+from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet
+from . import checkpoint as ckpt
+from .logging import COLUMNS, EpisodeRecords, Scalars, flatten_config, mean_and_se
+
+TERMS = ("distance", "rotation", "collision", "goal", "total", "score", "success", "wall")
+EPISODE_KEYS = ("return", "distance", "rotation", "collision", "goal", "return_minus_rotation", "score", "success", "length")
+
+
+@dataclass
+class TrainConfig:
+    n_seeds: int = 1
+    episodes: int = 16_000
+    eval_every_steps: int = 10_000
+    eval_episodes: int = 10
+    final_eval_episodes: int = 20
+    log_every_steps: int = 1_000
+    checkpoint_every_steps: int = 10_000
+    threads: int = 1
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        require(self.n_seeds >= 1, f"train.n_seeds must be >= 1, got {self.n_seeds}")
+        require(self.episodes >= 1, f"train.episodes must be >= 1, got {self.episodes}")
+        require(self.eval_every_steps >= 0, f"train.eval_every_steps must be >= 0 (0: off), got {self.eval_every_steps}")
+        require(self.eval_episodes >= 1, f"train.eval_episodes must be >= 1, got {self.eval_episodes}")
+        require(self.final_eval_episodes >= 1, f"train.final_eval_episodes must be >= 1, got {self.final_eval_episodes}")
+        require(self.log_every_steps >= 1, f"train.log_every_steps must be >= 1, got {self.log_every_steps}")
+        require(self.checkpoint_every_steps >= 0, f"train.checkpoint_every_steps must be >= 0 (0: off), got {self.checkpoint_every_steps}")
+        require(self.threads >= 0, f"train.threads must be >= 0 (0: torch's default), got {self.threads}")
+
+
+@dataclass
+class RunConfig:
+    """The whole run: what ``conf/config.yaml`` composes."""
+    env: EnvConfig
+    reward: RewardConfig
+    algo: AlgoConfig
+    train: TrainConfig
+    seed: int = 0
+    name: str = "run"
+
+    def __post_init__(self) -> None:
+        require(self.seed >= 0, f"seed must be >= 0, got {self.seed}")
+
+
+EVAL_SEED_OFFSET = 1_000_003  # test worlds draw their start jitter apart from the training worlds
+
+
+def evaluate_greedy(qnet: StackedDuelingQNet, env_cfg: EnvConfig, reward: RewardConfig, episodes: int,
+                    seed: int, noise: float = 0.0) -> dict[str, torch.Tensor]:
+    """``episodes`` greedy test episodes of each replica of ``qnet`` (group ``[R, n]``), all at once.
+
+    The test worlds are seeded by ``seed`` alone, so every replica meets the same start poses. Returns
+    per-replica ``score``, ``success`` and ``length`` means ``[R]``.
+    """
+    R = qnet.group_shape[0]
+    env = BoxPushEnv(env_cfg, reward, batch_size=R * episodes, seed=seed)
+    gen = torch.Generator().manual_seed(seed)
+    res = run_episodes(env, lambda td: greedy_actions(qnet, td["agents", "observation"]), 1, noise, gen)
+    replica = res["world"] % R
+    out = {}
+    for key in ("score", "success", "length", "return"):
+        total = torch.zeros(R, dtype=torch.float64).index_add_(0, replica, res[key].double())
+        out[key] = total / episodes
+    return out
+
+
+class Trainer:
+    def __init__(self, cfg: RunConfig, run_dir: Path, log=print):
+        self.cfg, self.run_dir, self.log = cfg, Path(run_dir), log
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        if cfg.train.threads:
+            torch.set_num_threads(cfg.train.threads)
+        S, n = cfg.train.n_seeds, cfg.env.n_agents
+        self.S, self.n = S, n
+        torch.manual_seed(cfg.seed)  # networks' init, exploration coins and replay sampling
+        self.env = BoxPushEnv(cfg.env, cfg.reward, batch_size=S, seed=cfg.seed)
+        self.learners = IQLearners(cfg.algo, (S, n), cfg.env.obs_size)
+        self.step = 0
+        self.updates = 0
+        self.episodes = torch.zeros(S, dtype=torch.int64)
+        self.acc = torch.zeros(S, len(TERMS), dtype=torch.float64)
+        self.final = {k: torch.zeros_like(getattr(self.learners.qnet, k)) for k in PARAM_NAMES}
+        self.final_step = torch.zeros(S, dtype=torch.int64)
+        self.best_eval = []
+        self.records = EpisodeRecords(self.run_dir / "episodes.csv")
+        from torch.utils.tensorboard import SummaryWriter
+
+        resumed = ckpt.load_checkpoint(self.run_dir, warn=self.log)
+        if resumed is not None:
+            self._restore(resumed)
+        self.writer = SummaryWriter(str(self.run_dir / "tb"), purge_step=self.step if resumed else None)
+        self.scalars = Scalars(self.writer, S, EPISODE_KEYS)
+        self.resumed = resumed is not None
+
+    # ------------------------------------------------------------------ state
+    @property
+    def frozen(self) -> torch.Tensor:
+        return self.episodes >= self.cfg.train.episodes
+
+    def _state(self) -> dict:
+        return {
+            "config": asdict(self.cfg),
+            "step": self.step, "updates": self.updates,
+            "episodes": self.episodes.clone(), "acc": self.acc.clone(),
+            "final": {k: v.clone() for k, v in self.final.items()}, "final_step": self.final_step.clone(),
+            "learners": self.learners.state_dict(),
+            "env": self.env.world_state(),
+            "torch_rng": torch.get_rng_state(),
+            "records_size": self.records.sync(),
+        }
+
+    def _restore(self, state: dict) -> None:
+        saved = state["config"]
+        current = asdict(self.cfg)
+        ignore = {("train", "threads"), ("train", "progress"), ("train", "checkpoint_every_steps"), ("train", "log_every_steps")}
+        diffs = [f"{g}.{k}: {saved[g][k]!r} -> {current[g][k]!r}" for g in current if isinstance(current[g], dict)
+                 for k in current[g] if (g, k) not in ignore and saved.get(g, {}).get(k) != current[g][k]]
+        diffs += [f"{k}: {saved.get(k)!r} -> {current[k]!r}" for k in ("seed",) if saved.get(k) != current[k]]
+        if diffs:
+            raise ckpt.CheckpointError(
+                f"{self.run_dir} holds a run with another configuration ({'; '.join(diffs)}); "
+                "resume with the original settings or choose a new run folder"
+            )
+        self.step, self.updates = state["step"], state["updates"]
+        self.episodes.copy_(state["episodes"])
+        self.acc.copy_(state["acc"])
+        for k in PARAM_NAMES:
+            self.final[k].copy_(state["final"][k])
+        self.final_step.copy_(state["final_step"])
+        self.learners.load_state_dict(state["learners"])
+        self.env.load_world_state(state["env"])
+        torch.set_rng_state(state["torch_rng"])
+        self.records.truncate(state["records_size"])
+        self.log(f"resumed from {self.run_dir / ckpt.CHECKPOINT} at env step {self.step:,} "
+                 f"({int(self.episodes.clamp(max=self.cfg.train.episodes).sum()):,} episodes done)")
+
+    def save(self) -> None:
+        ckpt.save_checkpoint(self._state(), self.run_dir)
+
+    # ------------------------------------------------------------------ loop
+    def _finish_episodes(self, done: torch.Tensor, lengths: torch.Tensor) -> int:
+        """Record the episodes that just ended in replicas that still count; returns how many."""
+        counted = done & ~self.frozen
+        self.episodes += done.long()
+        ended = counted.nonzero().squeeze(-1)
+        if ended.numel():
+            acc = self.acc[ended]
+            length = lengths[ended].double()
+            col = {k: acc[:, j] for j, k in enumerate(TERMS)}
+            values = torch.stack([col["total"], col["distance"], col["rotation"], col["collision"], col["goal"],
+                                  col["total"] - col["rotation"], col["score"], col["success"], length], -1)
+            self.scalars.add(ended, values)
+            rows = torch.cat([ended[:, None].double(), self.episodes[ended, None].double(),
+                              torch.full((len(ended), 1), float(self.step)), length[:, None],
+                              acc[:, :5], (col["total"] - col["rotation"])[:, None], acc[:, 5:8]], 1)
+            self.records.write([[int(r[0]), int(r[1]), int(r[2]), int(r[3]), *(f"{x:.6g}" for x in r[4:11].tolist()),
+                                 int(r[11]), int(r[12])] for r in rows])
+            self._recent.extend(col["total"].tolist())
+            self._recent_score.extend(col["score"].tolist())
+            newly = ended[self.episodes[ended] == self.cfg.train.episodes]
+            for k in PARAM_NAMES:  # snapshot replicas that just completed their budget
+                self.final[k][newly] = getattr(self.learners.qnet, k).detach()[newly]
+            self.final_step[newly] = self.step
+        self.acc[done] = 0
+        return int(ended.numel())
+
+    def run(self) -> dict:
+        cfg, tc = self.cfg, self.cfg.train
+        S, n = self.S, self.n
+        self.log(f"run folder: {self.run_dir}")
+        self.log(f"team size n={n}, replicas S={S}, seed={cfg.seed}, reward: "
+                 f"C_d={cfg.reward.distance} C_r={cfg.reward.rotation}, episodes per replica: {tc.episodes:,}")
+        td = self.env.observe() if self.resumed else self.env.reset()
+        self._recent, self._recent_score = [], []
+        total = S * tc.episodes
+        bar = tqdm(total=total, initial=int(self.episodes.clamp(max=tc.episodes).sum()), unit="ep",
+                   disable=None if tc.progress else True, dynamic_ncols=True, file=sys.stderr)
+        t0, steps0, updates0, last_loss = time.perf_counter(), self.step, self.updates, float("nan")
+        t_log, s_log, u_log = t0, self.step, self.updates
+        while not bool(self.frozen.all()):
+            self.learners.act(td)
+            lengths = self.env.steps + 1  # the env resets its counter of worlds that finish in this step
+            out, td = self.env.step_and_maybe_reset(td)
+            self.step += 1
+            self.learners.observe(out)
+            if self.learners.ready():
+                per_agent = self.learners.update()
+                self.updates += 1
+                if not bool(torch.isfinite(per_agent).all()):
+                    bad = (~torch.isfinite(per_agent)).nonzero()[0].tolist()
+                    raise NumericalError(f"non-finite loss at env step {self.step} in replica {bad[0]}, agent {bad[1]}; "
+                                         f"the last good checkpoint is in {self.run_dir}")
+                last_loss = per_agent[~self.frozen].mean().item() if bool((~self.frozen).any()) else last_loss
+            info = out["next", "info"]
+            self.acc += torch.cat([info[k].double() for k in TERMS], -1)
+            done = out["next", "done"].squeeze(-1)
+            bar.update(self._finish_episodes(done, lengths) if bool(done.any()) else 0)
+
+            if self.step % tc.log_every_steps == 0:
+                now = time.perf_counter()
+                stats = self.scalars.flush(self.step)
+                w = self.writer
+                w.add_scalar("train/epsilon", self.learners.epsilon, self.step)
+                w.add_scalar("train/loss", last_loss, self.step)
+                w.add_scalar("time/env_steps_per_s", S * (self.step - s_log) / (now - t_log), self.step)
+                w.add_scalar("time/agent_updates_per_s", S * n * (self.updates - u_log) / (now - t_log), self.step)
+                t_log, s_log, u_log = now, self.step, self.updates
+                recent = self._recent[-100 * S:]
+                bar.set_postfix_str(f"return {sum(recent) / max(len(recent), 1):6.1f} "
+                                    f"score {sum(self._recent_score[-100 * S:]) / max(len(recent), 1):5.1f} "
+                                    f"eps {self.learners.epsilon:.2f} steps/s {S * (self.step - steps0) / (now - t0):,.0f}")
+                self._recent, self._recent_score = recent, self._recent_score[-100 * S:]
+            if tc.eval_every_steps and self.step % tc.eval_every_steps == 0:
+                ev = evaluate_greedy(self.learners.qnet, cfg.env, cfg.reward, tc.eval_episodes, cfg.seed + EVAL_SEED_OFFSET)
+                for key in ("score", "success", "length"):
+                    m, se = mean_and_se(ev[key][~self.frozen] if bool((~self.frozen).any()) else ev[key])
+                    self.writer.add_scalar(f"eval/{key}", m, self.step)
+                    self.writer.add_scalar(f"eval/{key}_se", se, self.step)
+            if tc.checkpoint_every_steps and self.step % tc.checkpoint_every_steps == 0:
+                self.save()
+        bar.close()
+        return self._finish(time.perf_counter() - t0, steps0)
+
+    # ------------------------------------------------------------------ results
+    def final_qnet(self) -> StackedDuelingQNet:
+        net = StackedDuelingQNet((self.S, self.n), self.cfg.env.obs_size, tuple(self.cfg.algo.hidden))
+        with torch.no_grad():
+            for k in PARAM_NAMES:
+                getattr(net, k).copy_(self.final[k])
+        return net
+
+    def _finish(self, seconds: float, steps0: int) -> dict:
+        cfg, tc = self.cfg, self.cfg.train
+        net = self.final_qnet()
+        ev = evaluate_greedy(net, cfg.env, cfg.reward, tc.final_eval_episodes, cfg.seed + EVAL_SEED_OFFSET)
+        final = {
+            "format": ckpt.FINAL_FORMAT,
+            "params": {k: v.clone() for k, v in self.final.items()},  # [S, n, ...]
+            "architecture": net.architecture(),
+            "n_agents": self.n, "n_seeds": self.S, "seed": cfg.seed,
+            "obs_layout": {"obs_size": cfg.env.obs_size, "n_sectors": cfg.env.n_sectors, "include_beta": cfg.env.include_beta,
+                           "sensor_range": cfg.env.sensor_range, "angular_velocity_scale_deg": cfg.env.angular_velocity_scale_deg,
+                           "velocity_scale": cfg.env.velocity_scale},
+            "env": asdict(cfg.env), "reward": asdict(cfg.reward), "name": cfg.name,
+            "final_score": ev["score"], "final_success": ev["success"], "final_length": ev["length"],
+            "final_eval_episodes": tc.final_eval_episodes,
+            "env_steps": self.final_step.clone(), "episodes": tc.episodes,
+        }
+        ckpt.atomic_save(final, self.run_dir / ckpt.FINAL)
+        score_m, score_se = mean_and_se(ev["score"])
+        result = {
+            "name": cfg.name, "n_agents": self.n, "n_seeds": self.S, "seed": cfg.seed,
+            "reward_rotation": cfg.reward.rotation, "episodes": tc.episodes,
+            "final_score_mean": score_m, "final_score_se": score_se,
+            "final_scores": [round(x, 4) for x in ev["score"].tolist()],
+            "final_success_mean": ev["success"].mean().item(),
+            "env_steps": self.step, "wall_seconds_this_session": round(seconds, 1),
+            "networks": str((self.run_dir / ckpt.FINAL).resolve()),
+        }
+        (self.run_dir / "result.json").write_text(json.dumps(result, indent=2))
+        self.writer.add_scalar("final/score", score_m, self.step)
+        self.writer.add_hparams(flatten_config(asdict(cfg)), {"final/score_mean": score_m, "final/score_se": score_se,
+                                                               "final/success": result["final_success_mean"]}, run_name="hparams")
+        self.writer.close()
+        self.save()
+        self.records.close()
+        self.log(f"final greedy score over {tc.final_eval_episodes} episodes per replica: "
+                 f"{score_m:.1f} ± {score_se:.1f} (replicas: {', '.join(f'{x:.0f}' for x in ev['score'].tolist())})")
+        self.log(f"final networks: {self.run_dir / ckpt.FINAL}; TensorBoard: tensorboard --logdir {self.run_dir / 'tb'}")
+        return result

@@ -1,0 +1,20 @@
+# boxpush: one training run. Every key of every group is documented in its YAML file;
+# `python train.py --cfg job` prints the composed configuration without running it.
+defaults:
+  - run_schema        # typed schema (boxpush/config.py): an unknown key or a wrong type fails at start-up
+  - env: default      # the world (conf/env/default.yaml)
+  - reward: full      # reward weights: full | no_rotation | rotation_0.05 | rotation_0.2
+  - algo: iql         # the learner: independent dueling DQN, paper Table 2
+  - train: default    # run length, replicas, logging, checkpoints
+  - experiment: quick # a named protocol that overrides the above: quick | paper | paper_small
+  - _self_
+
+seed: 0     # seeds the whole run: start jitter, network init, exploration coins, replay sampling
+name: ${hydra:runtime.choices.experiment}  # recorded in results; defaults to the experiment's name
+
+hydra:
+  job:
+    chdir: false
+  run:
+    # one folder per run; the suffix keeps two runs started in the same second apart
+    dir: outputs/runs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${name}_n${env.n_agents}_${hydra:runtime.choices.reward}_s${seed}

@@ -1,0 +1,10 @@
+# Run length, replicas and bookkeeping.
+n_seeds: 1                   # S independent replicas trained side by side in one process (own worlds, networks, memories)
+episodes: 16000              # [paper] training episodes per replica; a replica that finishes first is frozen
+eval_every_steps: 10000      # greedy evaluation every this many env steps (0: never)
+eval_episodes: 10            # greedy test episodes per replica in each periodic evaluation
+final_eval_episodes: 20      # greedy test episodes per replica for the final score
+log_every_steps: 1000        # TensorBoard scalars and progress-bar statistics every this many env steps
+checkpoint_every_steps: 10000  # atomic checkpoint every this many env steps (0: only at the end)
+threads: 1                   # torch intra-op threads (0: torch's default); 1 is fastest for these small nets
+progress: true               # tqdm progress bar (silent anyway when stderr is not a terminal)

@@ -1,0 +1,275 @@
+"""The world: TorchRL contract, physics numbers of the paper, the T score, contacts, sensor, rewards."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import check_env_specs
+
+from boxpush.env import BoxPushEnv, ConfigError, EnvConfig, RewardConfig, reward_preset
+from boxpush.env import geometry
+from boxpush.env.rewards import reward_terms
+from boxpush.env.episodes import run_episodes
+from boxpush.env.scripted import ScriptedTeam
+from boxpush.env.sensing import NOTHING, OBSTACLE, TARGET
+
+
+def place(env, x, y, angle_deg, index=0):
+    env.physics.set_pose(np.array([index]), np.array([[x, y]], dtype=float), np.array([math.radians(angle_deg)]))
+    env._observe()
+
+
+def step(env, actions):
+    td = TensorDict({("agents", "action"): torch.as_tensor(actions).reshape(env.batch_size[0], env.n_agents)},
+                    batch_size=env.batch_size)
+    return env.step(td)["next"]
+
+
+@pytest.mark.parametrize("B", [1, 8])
+@pytest.mark.parametrize("n", [1, 8])
+def test_check_env_specs(B, n):
+    check_env_specs(BoxPushEnv(batch_size=B, n_agents=n), seed=0)
+
+
+def test_shapes_follow_the_contract():
+    env = BoxPushEnv(batch_size=3, n_agents=5)
+    td = env.rand_step(env.reset())
+    assert td["agents", "observation"].shape == (3, 5, 76)
+    assert td["next", "agents", "reward"].shape == (3, 5, 1)
+    assert td["next", "done"].shape == (3, 1) and td["next", "agents", "done"].shape == (3, 5, 1)
+    assert td["next", "info", "score"].shape == (3, 1)
+    # every agent sees the same state and gets the same reward
+    assert (td["agents", "observation"] == td["agents", "observation"][:, :1]).all()
+    assert BoxPushEnv(include_beta=False).observation_spec["agents", "observation"].shape[-1] == 75
+
+
+def rollout(seed, steps=60):
+    env = BoxPushEnv(batch_size=4, n_agents=3, start_jitter_px=20, start_jitter_deg=10, seed=seed)
+    gen = torch.Generator().manual_seed(123)  # the same actions for both seeds: only the env differs
+    td = env.reset()
+    obs = [td["agents", "observation"].clone()]
+    for _ in range(steps):
+        td.set(("agents", "action"), torch.randint(0, 6, (4, 3), generator=gen))
+        out, td = env.step_and_maybe_reset(td)
+        obs.append(out["next", "agents", "observation"].clone())
+    return torch.stack(obs)
+
+
+def test_same_seed_same_rollout_other_seed_differs():
+    a, b, c = rollout(1), rollout(1), rollout(2)
+    assert torch.equal(a, b)
+    assert not torch.equal(a, c)
+
+
+def test_short_side_push_translates_along_long_axis_without_turning():
+    env = BoxPushEnv(n_agents=1)
+    env.reset()
+    place(env, 400, 400, 0)
+    step(env, [0])  # region 1: the +y short side, pushing towards −y
+    v, w = env.physics.velocity[0], env.physics.angular_velocity[0]
+    assert np.allclose(v, [0.0, -1.0], atol=1e-12) and abs(w) < 1e-12
+    assert np.allclose(env.physics.position[0], [400, 399], atol=1e-9)  # 1 px/s for 1 s
+
+
+def test_long_side_push_turns_by_about_one_degree_per_second():
+    env = BoxPushEnv(n_agents=1)
+    env.reset()
+    place(env, 400, 400, 0)
+    step(env, [1])  # region 2: +x side, 37.5 px above the centre
+    v, w = env.physics.velocity[0], env.physics.angular_velocity[0]
+    assert np.allclose(v, [-1.0, 0.0], atol=1e-12)
+    assert math.degrees(w) == pytest.approx(37.5 / 2175 * 180 / math.pi, rel=1e-9)
+    assert math.degrees(w) == pytest.approx(0.99, abs=0.005)
+
+
+def test_pushes_of_a_team_add_up_and_opposite_pushes_cancel():
+    env = BoxPushEnv(n_agents=4)
+    env.reset()
+    place(env, 400, 400, 30)
+    step(env, [1, 1, 1, 3])  # three turn-and-push on the +x side, one straight push on the −y side
+    c, s = math.cos(math.radians(30)), math.sin(math.radians(30))
+    local = np.array([-3.0, 1.0])
+    assert np.allclose(env.physics.velocity[0], [c * local[0] - s * local[1], s * local[0] + c * local[1]], atol=1e-12)
+    assert env.physics.angular_velocity[0] == pytest.approx(3 * 37.5 / 2175)
+    env2 = BoxPushEnv(n_agents=2)
+    env2.reset()
+    place(env2, 400, 400, 0)
+    step(env2, [1, 4])  # +x side upper (turns +) and −x side lower (turns +): spin adds, pushes cancel
+    assert np.allclose(env2.physics.velocity[0], [0, 0], atol=1e-12)
+    assert env2.physics.angular_velocity[0] == pytest.approx(2 * 37.5 / 2175)
+
+
+def test_perfect_t_scores_100_and_a_30_degree_turn_scores_the_formula():
+    env = BoxPushEnv(n_agents=1)
+    env.reset()
+    (x, y), ang = geometry.t_pose((600, 400), 0.0, 60, 150)
+    assert (x, y) == (495, 400) and ang == pytest.approx(math.pi / 2)
+    place(env, x - 0.5, y, 90)
+    out = step(env, [0])  # at 90°, region 1 pushes towards +x: into the target
+    assert out["info", "success"].item() and out["terminated"].item()
+    assert out["info", "score"].item() == pytest.approx(100.0, abs=0.5)
+    assert out["info", "goal"].item() == pytest.approx(out["info", "score"].item(), abs=1e-4)
+
+    env.reset()
+    half_diag_x = 0.5 * (60 * abs(math.cos(math.radians(120))) + 150 * abs(math.sin(math.radians(120))))
+    place(env, 570 - half_diag_x - 0.5, 400, 120)
+    out = step(env, [0])
+    assert out["info", "success"].item()
+    pos, a = torch.from_numpy(env.physics.position[0]), torch.tensor(env.physics.angle[0])
+    expected = 100 * geometry.goal_quality(geometry.alpha(pos, a, torch.tensor([600.0, 400.0], dtype=torch.float64)),
+                                           geometry.beta(pos, torch.tensor([600.0, 400.0], dtype=torch.float64), 0.0))
+    assert out["info", "score"].item() == pytest.approx(expected.item(), abs=1e-3)
+    assert out["info", "score"].item() == pytest.approx(100 * math.sin(math.radians(120)), abs=3.0)
+
+
+@pytest.mark.parametrize("x, y, team", [
+    (40, 400, [1, 2] * 4),   # left wall: regions 2 + 3 push the +x side straight towards −x
+    (760, 400, [4, 5] * 4),  # right wall: regions 5 + 6 push towards +x
+    (400, 85, [0] * 8),      # bottom wall: region 1 pushes towards −y
+    (400, 715, [3] * 8),     # top wall: region 4 pushes towards +y
+])
+def test_each_wall_contact_is_detected_and_penalised(x, y, team):
+    env = BoxPushEnv(n_agents=8)
+    env.reset()
+    place(env, x, y, 0)
+    for _ in range(20):
+        out = step(env, team)
+        if out["done"].item():
+            break
+    assert out["info", "wall"].item() and out["terminated"].item() and not out["info", "success"].item()
+    assert out["info", "collision"].item() == -10.0
+    assert out["info", "score"].item() == 0.0
+
+
+def test_wall_contact_can_continue_with_the_penalty():
+    env = BoxPushEnv(n_agents=8, on_wall="continue")
+    env.reset()
+    place(env, 400, 85, 0)
+    hits = 0
+    for _ in range(6):
+        out = step(env, [0] * 8)
+        hits += int(out["info", "wall"].item())
+        assert not out["done"].item()
+    assert hits >= 3  # the box rests against the wall and is penalised every step it touches
+
+
+def test_step_cap_truncates_without_goal_reward():
+    env = BoxPushEnv(n_agents=2, max_steps=5)
+    env.reset()
+    for k in range(5):
+        out = step(env, [0, 3])  # opposite pushes: the box stays put
+    assert out["truncated"].item() and not out["terminated"].item() and out["info", "score"].item() == 0
+
+
+def test_sensor_sees_walls_and_target_in_the_expected_sectors():
+    env = BoxPushEnv()
+    sectors = lambda x, y, a: env.sensor.read(np.array([[x, y]], float), np.array([math.radians(a)]))[0].tolist()
+    # left wall face at x = 1, 149 px away: seen within ±acos(149/200) = ±41.8° of 180°, sectors 9..14
+    s = sectors(150, 400, 0)
+    assert [k for k, v in enumerate(s) if v == OBSTACLE] == [9, 10, 11, 12, 13, 14]
+    assert TARGET not in s
+    # target face at x = 570, 170 px ahead, ±105 px tall: seen within ±31.7° of 0°
+    s = sectors(400, 400, 0)
+    assert [k for k, v in enumerate(s) if v == TARGET] == [0, 1, 2, 21, 22, 23] and OBSTACLE not in s
+    # in the box frame: turning the box by +90° moves what it sees by −6 sectors
+    s = sectors(400, 400, 90)
+    assert [k for k, v in enumerate(s) if v == TARGET] == [15, 16, 17, 18, 19, 20]
+    # the start pose sees only the two walls at exactly 199 px, around 180° and 270°
+    s = sectors(200, 200, 0)
+    assert sorted(k for k, v in enumerate(s) if v == OBSTACLE) == [11, 12, 17, 18]
+    # target wins over an obstacle in the same sector
+    s = sectors(650, 400, 0)  # right wall face 149 px to the right, target in front of it (to the left)
+    assert s[0] == OBSTACLE and s[12] == TARGET
+
+
+def test_reward_terms_sign_and_size():
+    cfg = RewardConfig()
+    z = torch.zeros(1, dtype=torch.float64)
+    f = torch.zeros(1, dtype=torch.bool)
+    t = reward_terms(cfg, z + 300, z + 290, z, z, z, f, f)
+    assert t["distance"].item() == pytest.approx(0.2)
+    assert t["rotation"].item() == pytest.approx((1 - 0.98) * 0.1)
+    t = reward_terms(cfg, z, z, z, z + math.radians(20), z, f, f)
+    assert t["rotation"].item() == pytest.approx((math.cos(math.radians(20)) - 0.98) * 0.1) and t["rotation"].item() < 0
+    t = reward_terms(cfg, z, z, z, z + math.radians(11), z, f, f)
+    assert t["rotation"].item() > 0  # below acos(0.98) = 11.5° the regulation reward is positive
+    t = reward_terms(cfg, z, z, z, z, z, ~f, f)
+    assert t["collision"].item() == -10 and t["total"].item() == pytest.approx(-10 + 0.002)
+    t = reward_terms(reward_preset("no_rotation"), z, z, z, z + 1.0, z, f, f)
+    assert t["rotation"].item() == 0
+
+
+def test_env_reward_is_the_sum_of_its_terms_and_closer_is_positive():
+    env = BoxPushEnv(n_agents=8)
+    env.reset()
+    out = step(env, [4] * 8)  # region 5 pushes the −x side: towards +x, towards the target
+    info = out["info"]
+    assert info["distance"].item() > 0
+    total = sum(info[k].item() for k in ("distance", "rotation", "collision", "goal"))
+    assert out["agents", "reward"][0, 0, 0].item() == pytest.approx(total, abs=1e-5)
+
+
+def test_partial_reset_only_resets_finished_worlds():
+    env = BoxPushEnv(batch_size=3, n_agents=1, max_steps=3)
+    td = env.reset()
+    place(env, 400, 400, 0, index=1)
+    env.steps[1] = 1  # world 1 is one step behind: it truncates first, alone
+    before = env.physics.position.copy()
+    for _ in range(2):
+        td.set(("agents", "action"), torch.tensor([[0], [0], [0]]))
+        out, td = env.step_and_maybe_reset(td)
+    assert out["next", "truncated"].squeeze(-1).tolist() == [False, True, False]
+    assert np.allclose(env.physics.position[1], [200, 200])  # reset to the start pose
+    assert np.allclose(env.physics.position[[0, 2]], before[[0, 2]] + [0, -3])  # 1 px/s, for 2 + 1 s
+    assert env.steps.tolist() == [2, 0, 2]
+
+
+def test_scripted_team_solves_the_task_and_random_teams_rarely_score():
+    env = BoxPushEnv(batch_size=40, n_agents=4, start_jitter_px=20, start_jitter_deg=10, seed=3)
+    scripted = run_episodes(env, ScriptedTeam(env))
+    rnd = run_episodes(env, lambda td: torch.randint(0, 6, (40, 4)), episodes_per_world=3)
+    good = (scripted["score"] >= 80).float().mean().item()
+    lucky = (rnd["score"] > 50).float().mean().item()
+    print(f"scripted: score>=80 in {good:.0%}, mean {scripted['score'].mean():.1f}; random: score>50 in {lucky:.0%}")
+    assert good >= 0.8
+    assert lucky <= 0.15 and rnd["score"].mean() < 15
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"n_agents": 0}, "n_agents"),
+    ({"box_size": [60, -1]}, "box_size"),
+    ({"target_size": [0, 210]}, "target_size"),
+    ({"substeps": 0}, "substeps"),
+    ({"on_wall": "bounce"}, "on_wall"),
+    ({"max_steps": 0}, "max_steps"),
+    ({"start_position": [10, 10]}, "start_position"),
+])
+def test_bad_settings_fail_at_construction(kwargs, match):
+    with pytest.raises(ConfigError, match=match):
+        BoxPushEnv(**kwargs)
+
+
+def test_unknown_reward_preset_and_bad_actions_are_refused():
+    with pytest.raises(ConfigError, match="unknown reward preset"):
+        BoxPushEnv(reward="nope")
+    env = BoxPushEnv(batch_size=2, n_agents=2)
+    env.reset()
+    for bad in ([[0, 6], [0, 0]], [[-1, 0], [0, 0]]):
+        with pytest.raises(ValueError, match="0..5"):
+            step(env, bad)
+    with pytest.raises(ValueError, match="batch_size"):
+        BoxPushEnv(batch_size=0)
+
+
+def test_render_shows_box_target_and_agents():
+    env = BoxPushEnv(n_agents=3)
+    env.reset()
+    img = env.render(0, actions=torch.tensor([0, 1, 1]))
+    assert img.shape == (400, 400, 3) and img.dtype == np.uint8
+    colours = {tuple(c) for c in img.reshape(-1, 3)}
+    from boxpush.env import render
+    assert {render.BOX, render.TARGET, render.AGENT, render.WALL} <= colours
+    place(env, 300, 300, 45)
+    assert not np.array_equal(img, env.render(0))

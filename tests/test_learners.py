@@ -1,0 +1,179 @@
+"""The learners: independence of agents and replicas, the update against a plain-torch reference,
+the target and ε schedules, and a network moved between team sizes."""
+
+import pytest
+import torch
+from torch import nn
+
+from boxpush.env import BoxPushEnv
+from boxpush.learners.iql import AlgoConfig, IQLearners, greedy_actions
+from boxpush.learners.qnet import PARAM_NAMES, StackedDuelingQNet
+
+S, N, OBS = 3, 4, 76
+
+
+def filled_learners(cfg=None, steps=60, seed=0):
+    torch.manual_seed(seed)
+    env = BoxPushEnv(batch_size=S, n_agents=N, seed=seed)
+    learners = IQLearners(cfg or AlgoConfig(), (S, N), OBS)
+    td = env.reset()
+    for _ in range(steps):
+        learners.act(td)
+        out, td = env.step_and_maybe_reset(td)
+        learners.observe(out)
+    return learners
+
+
+def test_gradient_of_one_agent_touches_only_its_own_parameters():
+    learners = filled_learners()
+    sample = learners.memory.sample()
+    per_agent = learners.loss(sample)["loss"].mean(0)  # [S, n]
+    r, k = 1, 2
+    per_agent[r, k].backward()
+    for name in PARAM_NAMES:
+        g = getattr(learners.qnet, name).grad
+        assert g[r, k].abs().sum() > 0, name
+        mask = torch.ones(S, N, dtype=torch.bool)
+        mask[r, k] = False
+        assert g[mask].abs().sum() == 0, name
+
+
+class PlainDueling(nn.Module):
+    """The obvious single-agent dueling DQN, to check the stacked one against."""
+
+    def __init__(self, params: dict):
+        super().__init__()
+        self.l1, self.l2 = nn.Linear(OBS, 64), nn.Linear(64, 128)
+        self.v, self.a = nn.Linear(128, 1), nn.Linear(128, 6)
+        with torch.no_grad():
+            for layer, tag in ((self.l1, "1"), (self.l2, "2"), (self.v, "v"), (self.a, "a")):
+                layer.weight.copy_(params[f"w{tag}"].T)
+                layer.bias.copy_(params[f"b{tag}"][0])
+
+    def forward(self, x):
+        h = torch.relu(self.l2(torch.relu(self.l1(x))))
+        a = self.a(h)
+        return self.v(h) + a - a.mean(-1, keepdim=True)
+
+
+@pytest.mark.parametrize("double_dqn", [False, True])
+def test_vectorized_update_equals_per_agent_reference(double_dqn):
+    learners = filled_learners(AlgoConfig(double_dqn=double_dqn, target_update_steps=1000))
+    learners.update()  # make online and target networks differ
+    net, gamma = learners.qnet, learners.cfg.gamma
+    target = {k.split(".")[-1]: v for k, v in learners.loss.target_value_network_params.flatten_keys().items()}
+    before = {k: getattr(net, k).detach().clone() for k in PARAM_NAMES}
+    adam_before = {k: v for k, v in learners.optimizer.state_dict()["state"].items()}
+    torch.manual_seed(7)
+    sample = learners.memory.sample()
+    torch.manual_seed(7)
+    losses = learners.update()
+    for r in range(S):
+        for k in range(N):
+            online = PlainDueling({p: before[p][r, k] for p in PARAM_NAMES})
+            tgt = PlainDueling({p: target[p][r, k] for p in PARAM_NAMES})
+            cell = sample[:, r, k]
+            q = online(cell["observation"]).gather(-1, cell["action"][:, None]).squeeze(-1)
+            with torch.no_grad():
+                nq = tgt(cell["next", "observation"])
+                if double_dqn:
+                    nv = nq.gather(-1, online(cell["next", "observation"]).argmax(-1, keepdim=True)).squeeze(-1)
+                else:
+                    nv = nq.max(-1).values
+                y = cell["next", "reward"].squeeze(-1) + gamma * (1 - cell["next", "terminated"].squeeze(-1).float()) * nv
+            loss = ((q - y) ** 2).mean()
+            assert losses[r, k].item() == pytest.approx(loss.item(), rel=1e-5, abs=1e-6)
+            loss.backward()
+            assert torch.allclose(online.l1.weight.grad.T, net.w1.grad[r, k], rtol=1e-4, atol=1e-6)
+            assert torch.allclose(online.a.bias.grad, net.ba.grad[r, k, 0], rtol=1e-4, atol=1e-6)
+    assert adam_before  # Adam had state, i.e. this was a genuine second step
+
+
+def test_target_network_is_copied_exactly_every_200_env_steps():
+    learners = filled_learners(steps=0)
+    env = BoxPushEnv(batch_size=S, n_agents=N, seed=1)
+    td = env.reset()
+    copies, previous = [], None
+    for t in range(1, 651):
+        learners.act(td)
+        out, td = env.step_and_maybe_reset(td)
+        online = learners.qnet.w1.detach().clone()
+        learners.observe(out)  # the copy happens here, before this step's update
+        if learners.ready():
+            learners.update()
+        w = learners.loss.target_value_network_params.flatten_keys()["module.0.module.w1"].clone()
+        if previous is not None and not torch.equal(w, previous):
+            copies.append(t)
+        previous = w
+        if t in (200, 400, 600):  # a copy of the online network as it was when the step was stored
+            assert torch.equal(w, online)
+    assert copies == [200, 400, 600]
+
+
+def test_epsilon_reaches_its_floor_at_step_250000_and_stays():
+    learners = IQLearners(AlgoConfig(), (1, 1), OBS)
+    env = BoxPushEnv(n_agents=1)
+    td = env.reset()
+    learners.act(td)
+    step, _ = env.step_and_maybe_reset(td)
+    seen = {}
+    for t in range(1, 251_001):
+        if t in (1, 125_000, 249_999, 250_000, 251_000):
+            learners.observe(step)
+            seen[t] = learners.epsilon
+        else:  # ε depends on the step count only; skip the storage work of the steps in between
+            learners.env_steps += 1
+    assert seen[1] == pytest.approx(1.0 - 0.99 / 250_000, abs=1e-7)
+    assert seen[125_000] == pytest.approx(1.0 - 0.99 / 2, abs=1e-6)
+    assert seen[249_999] > 0.01
+    assert seen[250_000] == pytest.approx(0.01, abs=1e-7) and seen[251_000] == pytest.approx(0.01, abs=1e-7)
+    assert learners.explore.eps.item() == pytest.approx(0.01)  # the module that acts sees it
+
+
+def test_exploration_coin_is_per_agent():
+    learners = IQLearners(AlgoConfig(eps_init=0.5, eps_end=0.5), (S, N), OBS)
+    env = BoxPushEnv(batch_size=S, n_agents=N)
+    td = env.reset()
+    greedy = learners.greedy(td.clone())["agents", "action"]
+    torch.manual_seed(0)
+    changed = torch.stack([(learners.act(td.clone())["agents", "action"] != greedy) for _ in range(400)]).float().mean(0)
+    # random with probability 0.5, and a random action equals the greedy one 1/6 of the time: 5/12 per agent
+    assert torch.allclose(changed, torch.full((S, N), 5 / 12), atol=0.09)
+
+
+def test_network_moved_to_another_team_gives_the_same_q_values():
+    torch.manual_seed(0)
+    net = StackedDuelingQNet((2, 5), OBS)  # 2 replicas of a 5-agent team
+    obs = torch.randn(7, OBS)
+    # a 3-agent team of replica 1: agents 4, 0, 4 (repeats allowed, as when j > i)
+    idx = (torch.tensor([1, 1, 1]), torch.tensor([4, 0, 4]))
+    team = net.select(idx, (1, 3))
+    q_team = team(obs[:, None, None].expand(7, 1, 3, OBS))
+    q_all = net(obs[:, None, None].expand(7, 2, 5, OBS))
+    assert torch.equal(q_team[:, 0], q_all[:, 1][:, [4, 0, 4]])
+
+
+def test_greedy_actions_serve_each_world_with_its_replica():
+    torch.manual_seed(0)
+    net = StackedDuelingQNet((2, 3), OBS)
+    obs = torch.randn(4, 3, OBS)  # worlds 0, 2 → replica 0; worlds 1, 3 → replica 1
+    act = greedy_actions(net, obs)
+    for b in range(4):
+        q = net(obs[b][None, None].expand(1, 2, 3, OBS))[0, b % 2]
+        assert torch.equal(act[b], q.argmax(-1))
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"batch_size": 2000}, "batch_size"),
+    ({"eps_init": 1.5}, "eps_init"),
+    ({"eps_end": -0.1}, "eps_end"),
+    ({"gamma": 1.2}, "gamma"),
+    ({"lr": 0}, "lr"),
+    ({"learning_starts": 8}, "learning_starts"),
+    ({"hidden": [64]}, "hidden"),
+])
+def test_bad_algo_settings_fail_with_the_key_named(kwargs, match):
+    from boxpush.env import ConfigError
+
+    with pytest.raises(ConfigError, match=match):
+        AlgoConfig(**kwargs)
