@@ -8,10 +8,13 @@ The schemas live beside what they configure; this module only gathers them.
 
 from __future__ import annotations
 
+import secrets
+
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
 from .env.schema import ConfigError, EnvConfig, RewardConfig
+from .evaluation.transfer import TransferConfig
 from .learners.iql import AlgoConfig
 from .training.trainer import RunConfig, TrainConfig
 
@@ -21,6 +24,10 @@ __all__ = ["AlgoConfig", "ConfigError", "EnvConfig", "RewardConfig", "RunConfig"
 def register() -> None:
     cs = ConfigStore.instance()
     cs.store(name="run_schema", node=RunConfig)
+    cs.store(name="transfer_schema", node=TransferConfig)
+    # A short random token for folder names, drawn once per launch: cached resolvers are copied from the
+    # launching config into every job's config by Hydra, so all jobs of a sweep agree on it.
+    OmegaConf.register_new_resolver("boxpush_token", lambda: secrets.token_hex(2), use_cache=True, replace=True)
 
 
 def to_run_config(cfg: DictConfig) -> RunConfig:

@@ -16,5 +16,13 @@ hydra:
   job:
     chdir: false
   run:
-    # one folder per run; the suffix keeps two runs started in the same second apart
-    dir: outputs/runs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${name}_n${env.n_agents}_${hydra:runtime.choices.reward}_s${seed}
+    # one folder per run, named by what it is; the token keeps runs started in the same second apart
+    dir: outputs/runs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${boxpush_token:}_${name}_n${env.n_agents}_${hydra:runtime.choices.reward}_s${seed}
+  sweep:
+    # one folder per multirun (the token is drawn once per launch: two sweeps in one second do not collide)
+    dir: outputs/sweeps/${now:%Y-%m-%d}/${now:%H-%M-%S}_${boxpush_token:}
+    # readable job folders; the job number keeps jobs apart that differ in other overrides
+    subdir: n${env.n_agents}_s${seed}_${hydra:runtime.choices.reward}_j${hydra.job.num}
+  callbacks:
+    summary:  # summary.csv / summary.json of all jobs when a multirun ends
+      _target_: boxpush.training.sweep.SweepSummary

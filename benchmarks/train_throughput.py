@@ -1,0 +1,169 @@
+"""Training throughput of the vectorized learners beside the obvious per-agent loop, in the same run.
+
+For each (n agents, S replicas):
+
+* boxpush:  the real training step (``IQLearners`` + ``BoxPushEnv``): act, env step, store, one update
+            of all S × n agents (stacked networks, one batched forward/backward, fused Adam).
+* naive:    the obvious implementation: one ``nn.Module`` dueling DQN, one Adam and one target network
+            per agent, a Python loop over the S × n agents for acting and for the update; the same env.
+
+It prints agent-updates/s and env-steps/s (both counted over all replicas), the speed-up, and the share of
+this machine's float32 matmul peak (a 2048² matmul, measured here with the same thread count) that the
+training loop reaches, counting 2.7 MFLOP per agent-update (forward + backward of (76, 64, 128, 6) at
+batch 32; the target network's forward is not counted).
+
+Usage: ``python benchmarks/train_throughput.py [--configs 8x1 8x32] [--seconds 3] [--threads 1]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import time
+
+import torch
+from torch import nn
+
+from boxpush.env import BoxPushEnv
+from boxpush.learners.iql import AlgoConfig, IQLearners
+
+OBS, ACTIONS = 76, 6
+
+
+def agent_update_flop(batch: int = 32, hidden=(64, 128)) -> float:
+    macs = OBS * hidden[0] + hidden[0] * hidden[1] + hidden[1] * (1 + ACTIONS)
+    return 3 * 2 * macs * batch  # forward, then backward ≈ twice the forward
+
+
+def matmul_peak(seconds: float) -> float:
+    a, b = torch.randn(2048, 2048), torch.randn(2048, 2048)
+    a @ b
+    count, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        a @ b
+        count += 1
+    return count * 2 * 2048**3 / (time.perf_counter() - t0)
+
+
+class Dueling(nn.Module):
+    def __init__(self):
+        super().__init__()
+        self.trunk = nn.Sequential(nn.Linear(OBS, 64), nn.ReLU(), nn.Linear(64, 128), nn.ReLU())
+        self.v, self.a = nn.Linear(128, 1), nn.Linear(128, ACTIONS)
+
+    def forward(self, x):
+        h = self.trunk(x)
+        a = self.a(h)
+        return self.v(h) + a - a.mean(-1, keepdim=True)
+
+
+class NaiveLearners:
+    """One module, optimizer, target and replay memory per agent; loops over agents."""
+
+    def __init__(self, S: int, n: int, cfg: AlgoConfig):
+        self.S, self.n, self.cfg = S, n, cfg
+        self.nets = [Dueling() for _ in range(S * n)]
+        self.targets = [copy.deepcopy(m) for m in self.nets]
+        self.opts = [torch.optim.Adam(m.parameters(), lr=cfg.lr) for m in self.nets]
+        N = cfg.buffer_size
+        self.obs = torch.zeros(S * n, N, OBS)
+        self.next_obs = torch.zeros(S * n, N, OBS)
+        self.act = torch.zeros(S * n, N, dtype=torch.long)
+        self.rew = torch.zeros(S * n, N)
+        self.term = torch.zeros(S * n, N)
+        self.size = self.cursor = self.steps = 0
+
+    def actions(self, obs):  # obs [S, n, OBS]
+        out = torch.empty(self.S, self.n, dtype=torch.long)
+        with torch.no_grad():
+            for g, net in enumerate(self.nets):
+                r, k = divmod(g, self.n)
+                out[r, k] = net(obs[r, k]).argmax() if torch.rand(()) > 0.1 else torch.randint(0, ACTIONS, ())
+        return out
+
+    def store(self, out):
+        c = self.cursor
+        a = out["agents"]
+        self.obs[:, c] = a["observation"].reshape(-1, OBS)
+        self.act[:, c] = a["action"].reshape(-1)
+        nxt = out["next", "agents"]
+        self.next_obs[:, c] = nxt["observation"].reshape(-1, OBS)
+        self.rew[:, c] = nxt["reward"].reshape(-1)
+        self.term[:, c] = nxt["terminated"].reshape(-1).float()
+        self.cursor = (c + 1) % self.cfg.buffer_size
+        self.size = min(self.size + 1, self.cfg.buffer_size)
+        self.steps += 1
+
+    def update(self):
+        for g, (net, tgt, opt) in enumerate(zip(self.nets, self.targets, self.opts)):
+            i = torch.randint(self.size, (self.cfg.batch_size,))
+            q = net(self.obs[g, i]).gather(-1, self.act[g, i, None]).squeeze(-1)
+            with torch.no_grad():
+                y = self.rew[g, i] + self.cfg.gamma * (1 - self.term[g, i]) * tgt(self.next_obs[g, i]).max(-1).values
+            loss = ((q - y) ** 2).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            if self.steps % self.cfg.target_update_steps == 0:
+                tgt.load_state_dict(net.state_dict())
+
+
+def measure(S: int, n: int, seconds: float, naive: bool) -> float:
+    """Env steps per second of the full training step (act, env, store, update)."""
+    cfg = AlgoConfig()
+    env = BoxPushEnv(batch_size=S, n_agents=n, seed=0)
+    td = env.reset()
+    if naive:
+        learners = NaiveLearners(S, n, cfg)
+
+        def one_step():
+            nonlocal td
+            td.set(("agents", "action"), learners.actions(td["agents", "observation"]))
+            out, td = env.step_and_maybe_reset(td)
+            learners.store(out)
+            if learners.size >= cfg.learning_starts:
+                learners.update()
+    else:
+        learners = IQLearners(cfg, (S, n), OBS)
+
+        def one_step():
+            nonlocal td
+            learners.act(td)
+            out, td = env.step_and_maybe_reset(td)
+            learners.observe(out)
+            if learners.ready():
+                learners.update()
+
+    for _ in range(cfg.learning_starts + 3):
+        one_step()
+    count, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds or count < 3:
+        one_step()
+        count += 1
+    return count / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--configs", nargs="+", default=["8x1", "8x32"], help="n_agents x n_seeds")
+    ap.add_argument("--seconds", type=float, default=3.0)
+    ap.add_argument("--threads", type=int, default=1)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(0)
+    peak = matmul_peak(2.0)
+    flop = agent_update_flop()
+    print(f"torch threads={args.threads}; float32 matmul peak {peak / 1e9:.1f} GFLOP/s; {flop / 1e6:.2f} MFLOP per agent-update")
+    print("| n | S | boxpush agent-updates/s | boxpush env-steps/s | naive agent-updates/s | naive env-steps/s | speed-up | share of matmul peak |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for spec in args.configs:
+        n, S = (int(x) for x in spec.split("x"))
+        fast = measure(S, n, args.seconds, naive=False)
+        slow = measure(S, n, max(args.seconds, 1.0), naive=True)
+        share = fast * S * n * flop / peak
+        print(f"| {n} | {S} | {fast * S * n:,.0f} | {fast * S:,.0f} | {slow * S * n:,.0f} | {slow * S:,.0f} | "
+              f"{fast / slow:.1f}x | {share:.0%} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()

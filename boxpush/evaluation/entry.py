@@ -1,0 +1,88 @@
+"""What ``evaluate.py`` does once Hydra has composed the config: run the protocol, write the outputs.
+
+Outputs go to a hidden ``.partial`` folder first and are moved into the output folder only when all of them
+are written, so an interrupted or failed evaluation never leaves files that look like a result.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+from ..env.schema import ConfigError
+from .transfer import EvaluationError, TransferConfig, evaluate_transfer
+
+
+def fail(message: str, code: int = 2):
+    print(f"boxpush: error: {message}", file=sys.stderr)
+    sys.exit(code)
+
+
+def write_outputs(result: dict, out: Path) -> list[Path]:
+    from ..analysis.transfer_plots import fig5, heatmap
+
+    p = result["protocol"]
+    mean, se, success = (result[k].numpy() for k in ("mean", "se", "success"))
+    partial = out / ".partial"
+    if partial.exists():
+        shutil.rmtree(partial)
+    partial.mkdir(parents=True)
+    with open(partial / "transfer.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["noise", "train_size", "test_size", "mean_score", "se_score", "success_rate", "episodes"])
+        for a, noise in enumerate(p["noise"]):
+            for r, i in enumerate(p["train_sizes"]):
+                for c, j in enumerate(p["test_sizes"]):
+                    w.writerow([noise, i, j, f"{mean[a, r, c]:.4f}", f"{se[a, r, c]:.4f}", f"{success[a, r, c]:.4f}", p["episodes"]])
+    payload = {**{k: v for k, v in result.items() if k not in ("mean", "se", "success")},
+               "mean": mean.tolist(), "se": se.tolist(), "success": success.tolist(),
+               "axes": "mean[noise][train_size][test_size]"}
+    (partial / "transfer.json").write_text(json.dumps(payload, indent=2))
+    counts = (f"{p['episodes']} episodes per cell, top {min(p['top_k'].values())}–{max(p['top_k'].values())} "
+              f"of {min(p['replicas_available'].values())}–{max(p['replicas_available'].values())} replicas per i")
+    for a, noise in enumerate(p["noise"]):
+        heatmap(mean[a], se[a], p["train_sizes"], p["test_sizes"], noise, counts, partial / f"heatmap_noise{noise:.2f}.png")
+    fig5(mean, se, p["train_sizes"], p["test_sizes"], p["noise"], counts, partial / "fig5.png")
+    written = []
+    for f in sorted(partial.iterdir()):
+        target = out / f.name
+        f.replace(target)
+        written.append(target)
+    partial.rmdir()
+    return written
+
+
+def evaluate_from_hydra(cfg: DictConfig) -> dict:
+    from hydra.core.hydra_config import HydraConfig
+
+    try:
+        tcfg = OmegaConf.to_object(cfg)
+    except ConfigError as exc:
+        fail(f"bad configuration: {exc}")
+    except Exception as exc:
+        fail(f"bad configuration: {str(exc).splitlines()[0]}")
+    out = Path(tcfg.output_dir) if tcfg.output_dir else Path(HydraConfig.get().runtime.output_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        fail(f"cannot write to output folder {out}: {exc.strerror or exc}")
+    t0 = time.perf_counter()
+    try:
+        result = evaluate_transfer(tcfg)
+    except (EvaluationError, ConfigError) as exc:
+        fail(str(exc))
+    written = write_outputs(result, out)
+    print(f"boxpush: transfer matrix ({len(result['protocol']['train_sizes'])} x {len(result['protocol']['test_sizes'])}, "
+          f"noise {result['protocol']['noise']}) in {time.perf_counter() - t0:.0f} s; wrote:")
+    for w in written:
+        print(f"  {w}")
+    return {"output_dir": str(out)}

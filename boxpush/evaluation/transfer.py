@@ -1,0 +1,227 @@
+"""The transfer matrix N_i^j (paper "Issues and Experiment Setup", Fig. 5), with random-action noise.
+
+Protocol (the paper's, made precise):
+
+1. Sources: trained runs (their ``final_networks.pt``), grouped by training team size i. All must share one
+   observation layout (sector count, β, scales), since a network only understands its own inputs.
+2. For each i, every replica of every run of that size is ranked by its final greedy score (recorded by
+   training over ``train.final_eval_episodes`` episodes); the top K are kept (the paper: top 50 of 100;
+   default K = half of those present, at least 1).
+3. Cell (i, j) runs M test episodes (the paper: 100). Each episode draws one replica uniformly from the top
+   K; if j <= i it deploys j of the replica's i networks drawn without replacement, if j > i all i networks
+   plus j − i more drawn with replacement from the same replica.
+4. Noise p: at every step each agent's action is replaced by a uniformly random one with probability p
+   (p = 0.1 is the paper's "10 % random agent actions").
+5. The score of an episode is its goal reward (Eq. 9): 100·|sin α|·|cos β| on reaching the target, 0
+   otherwise. A cell reports the mean score over its M episodes and the standard error of that mean.
+
+Every random choice (replicas, networks, noise, start jitter) comes from ``seed``; the same call gives
+the same matrix. All test episodes of one test size j — every i, every noise level, all M episodes —
+run as one batched env, and all their networks as one stacked forward: no loop over episodes or agents.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from ..env import BoxPushEnv, EnvConfig, RewardConfig
+from ..env.episodes import run_episodes
+from ..env.schema import ConfigError, require
+from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet
+from ..training.checkpoint import FINAL, CheckpointError, load_final
+
+LAYOUT_KEYS = ("obs_size", "n_sectors", "include_beta", "sensor_range", "angular_velocity_scale_deg", "velocity_scale")
+
+
+class EvaluationError(RuntimeError):
+    """Bad inputs to the transfer evaluation; the message says what and where."""
+
+
+@dataclass
+class TransferConfig:
+    sources: list = field(default_factory=list)
+    train_sizes: list | None = None
+    test_sizes: list = field(default_factory=lambda: list(range(1, 11)))
+    top_k: int | None = None
+    episodes: int = 100
+    noise: list = field(default_factory=lambda: [0.0, 0.1])
+    seed: int = 0
+    output_dir: str | None = None
+
+    def __post_init__(self) -> None:
+        require(len(self.sources) > 0, "sources is empty: give run folders, sweep folders or summary.json files")
+        require(len(self.test_sizes) > 0 and all(int(j) >= 1 for j in self.test_sizes), f"test_sizes must be team sizes >= 1, got {list(self.test_sizes)}")
+        if self.train_sizes is not None:
+            require(len(self.train_sizes) > 0 and all(int(i) >= 1 for i in self.train_sizes), f"train_sizes must be team sizes >= 1, got {list(self.train_sizes)}")
+        require(self.top_k is None or self.top_k >= 1, f"top_k must be >= 1 (or null for half), got {self.top_k}")
+        require(self.episodes >= 2, f"episodes must be >= 2 (a standard error needs two), got {self.episodes}")
+        require(len(self.noise) > 0 and all(0 <= float(p) <= 1 for p in self.noise), f"noise levels must lie in [0, 1], got {list(self.noise)}")
+        require(self.seed >= 0, f"seed must be >= 0, got {self.seed}")
+
+
+def find_network_files(source: Path) -> list[Path]:
+    """The ``final_networks.pt`` files a source names: a run folder, a sweep folder, or a summary.json."""
+    source = Path(source)
+    if source.is_file() and source.suffix == ".json":
+        data = json.loads(source.read_text())
+        jobs = data.get("jobs") if isinstance(data, dict) else None
+        if jobs is None:
+            raise EvaluationError(f"{source} is not a sweep summary (no 'jobs' list)")
+        return [Path(j["networks"]) for j in jobs if j.get("status") == "finished" and j.get("networks")]
+    if source.is_file() and source.name == FINAL:
+        return [source]
+    if source.is_dir():
+        if (source / FINAL).exists():
+            return [source / FINAL]
+        return sorted(source.glob(f"**/{FINAL}"))
+    raise EvaluationError(f"source {source} does not exist")
+
+
+@dataclass
+class Pool:
+    """Every replica of every run of one training team size i."""
+    n_agents: int
+    params: dict  # name -> [R, i, ...]
+    scores: torch.Tensor  # [R] final greedy scores from training
+    origins: list  # [R] (file, replica index)
+    architecture: dict
+    layout: dict
+    env: dict
+
+
+def load_pools(sources: list, warn=print) -> tuple[dict[int, Pool], list[str]]:
+    files = []
+    for s in sources:
+        found = find_network_files(Path(s))
+        if not found:
+            raise EvaluationError(f"no trained runs (no {FINAL}) under {s}")
+        files += found
+    files = sorted(set(Path(f).resolve() for f in files))
+    by_size: dict[int, list] = {}
+    layout_ref = None
+    for f in files:
+        try:
+            data = load_final(f)
+        except (FileNotFoundError, CheckpointError) as exc:
+            raise EvaluationError(str(exc)) from exc
+        layout = {k: data["obs_layout"][k] for k in LAYOUT_KEYS}
+        if layout_ref is None:
+            layout_ref = (f, layout, data["architecture"])
+        elif layout != layout_ref[1] or data["architecture"] != layout_ref[2]:
+            diff = {k: (layout_ref[1][k], layout[k]) for k in LAYOUT_KEYS if layout_ref[1][k] != layout[k]}
+            raise EvaluationError(f"{f} has another observation layout or network than {layout_ref[0]}: "
+                                  f"{diff or 'architecture ' + str((layout_ref[2], data['architecture']))}")
+        by_size.setdefault(int(data["n_agents"]), []).append((f, data))
+    pools = {}
+    for i, items in sorted(by_size.items()):
+        params = {k: torch.cat([d["params"][k] for _, d in items]) for k in PARAM_NAMES}
+        scores = torch.cat([d["final_score"].double() for _, d in items])
+        origins = [(str(f), r) for f, d in items for r in range(d["n_seeds"])]
+        pools[i] = Pool(i, params, scores, origins, items[0][1]["architecture"], layout_ref[1], items[0][1]["env"])
+    return pools, [str(f) for f in files]
+
+
+def top_k(pool: Pool, k: int | None) -> torch.Tensor:
+    """Indices of the k best replicas by final score (default: half of them, at least one)."""
+    R = len(pool.scores)
+    k = max(1, R // 2) if k is None else k
+    if k > R:
+        raise EvaluationError(f"top_k={k} but training team size {pool.n_agents} has only {R} replicas")
+    # stable ordering: ties keep their load order, so the selection is deterministic
+    order = sorted(range(R), key=lambda r: (-float(pool.scores[r]), r))
+    return torch.tensor(order[:k])
+
+
+def sample_teams(kept: torch.Tensor, i: int, j: int, episodes: int, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """For each episode a replica from ``kept`` and j agent indices into its i networks.
+
+    j <= i: j distinct networks; j > i: all i networks (in random order) then j − i drawn with replacement.
+    Returns ``replica [M]`` and ``agents [M, j]``.
+    """
+    replica = kept[torch.randint(len(kept), (episodes,), generator=gen)]
+    perm = torch.argsort(torch.rand(episodes, i, generator=gen), dim=1)  # a random permutation per episode
+    if j <= i:
+        agents = perm[:, :j]
+    else:
+        extra = torch.randint(i, (episodes, j - i), generator=gen)
+        agents = torch.cat([perm, extra], dim=1)
+    return replica, agents
+
+
+def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
+    pools, files = load_pools(cfg.sources, warn=log)
+    train_sizes = sorted(int(i) for i in cfg.train_sizes) if cfg.train_sizes is not None else sorted(pools)
+    missing = [i for i in train_sizes if i not in pools]
+    if missing:
+        raise EvaluationError(f"no trained runs for team size(s) {missing}; found sizes {sorted(pools)}")
+    test_sizes = sorted(int(j) for j in cfg.test_sizes)
+    noise = [float(p) for p in cfg.noise]
+    kept = {i: top_k(pools[i], cfg.top_k) for i in train_sizes}
+    ref = pools[train_sizes[0]]
+    env_cfg = EnvConfig(**ref.env)
+    M, I, P = cfg.episodes, len(train_sizes), len(noise)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    mean = torch.zeros(P, I, len(test_sizes), dtype=torch.float64)
+    se = torch.zeros_like(mean)
+    success = torch.zeros_like(mean)
+    for jj, j in enumerate(test_sizes):
+        # one env for every (noise, i, episode) of this test size; world w = (p * I + ii) * M + m
+        params = {k: [] for k in PARAM_NAMES}
+        for ii, i in enumerate(train_sizes):
+            replica, agents = sample_teams(kept[i], i, j, M, gen)
+            for k in PARAM_NAMES:
+                params[k].append(pools[i].params[k][replica[:, None], agents])  # [M, j, ...]
+        team_params = {k: torch.cat(v).repeat(P, *([1] * (v[0].dim() - 1))) for k, v in params.items()}
+        B = P * I * M
+        net = StackedDuelingQNet((B, j), ref.architecture["obs_size"], tuple(ref.architecture["hidden"]), ref.architecture["n_actions"])
+        with torch.no_grad():
+            for k in PARAM_NAMES:
+                getattr(net, k).copy_(team_params[k])
+        env = BoxPushEnv(EnvConfig(**{**ref.env, "n_agents": j}), RewardConfig(), batch_size=B, seed=int(torch.randint(2**31, (1,), generator=gen)))
+        world_noise = torch.tensor(noise, dtype=torch.float64).repeat_interleave(I * M)
+
+        def policy(td, net=net):
+            with torch.no_grad():
+                return net(td["agents", "observation"][None])[0].argmax(-1)
+
+        res = _run_noisy(env, policy, world_noise, gen)
+        score = res["score"].double().view(P, I, M)
+        mean[:, :, jj] = score.mean(-1)
+        se[:, :, jj] = score.std(-1, unbiased=True) / math.sqrt(M)
+        success[:, :, jj] = res["success"].double().view(P, I, M).mean(-1)
+        log(f"test team size j={j}: {B} episodes done")
+    return {
+        "protocol": {"train_sizes": train_sizes, "test_sizes": test_sizes, "noise": noise, "episodes": M,
+                     "top_k": {str(i): len(kept[i]) for i in train_sizes},
+                     "replicas_available": {str(i): len(pools[i].scores) for i in train_sizes},
+                     "seed": cfg.seed, "score": "goal reward (Eq. 9), 0 when the target is not reached"},
+        "sources": files,
+        "kept_replicas": {str(i): [pools[i].origins[r] for r in kept[i].tolist()] for i in train_sizes},
+        "mean": mean, "se": se, "success": success,
+    }
+
+
+def _run_noisy(env: BoxPushEnv, policy, world_noise: torch.Tensor, gen: torch.Generator) -> dict:
+    """One episode per world, with each world's own noise level; results in world order."""
+    B = env.batch_size[0]
+    res = run_episodes(env, _NoisyPolicy(policy, world_noise, env.n_agents, gen), episodes_per_world=1)
+    order = torch.argsort(res["world"])
+    return {k: v[order] for k, v in res.items() if v.shape[:1] == (B,)}
+
+
+class _NoisyPolicy:
+    """Replace each agent's action by a uniform random one with its world's probability."""
+
+    def __init__(self, policy, world_noise, n_agents, gen):
+        self.policy, self.p, self.n, self.gen = policy, world_noise.float()[:, None], n_agents, gen
+
+    def __call__(self, td):
+        a = self.policy(td)
+        B = a.shape[0]
+        flip = torch.rand(B, self.n, generator=self.gen) < self.p
+        return torch.where(flip, torch.randint(0, 6, (B, self.n), generator=self.gen), a)

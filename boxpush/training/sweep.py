@@ -1,0 +1,104 @@
+"""Sweep summary: one table of every job of a Hydra multirun folder.
+
+Written automatically when a multirun ends (the ``SweepSummary`` callback in ``conf/config.yaml``) and
+rebuilt on demand from any sweep folder, also one whose jobs partly failed or are still running:
+
+    python -m boxpush.training.sweep outputs/sweeps/2026-12-13/10-00-00_ab12
+
+It writes ``summary.csv`` and ``summary.json`` into the sweep folder: per job its folder, status
+(``finished``, ``unfinished``: a checkpoint but no result yet, or ``failed``: neither), team size, reward
+preset and rotation weight, seed, replica count, final greedy score mean ± SE and per replica, and the path
+of its final networks. Unfinished and failed jobs are listed too, and named on the console.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from pathlib import Path
+
+from omegaconf import OmegaConf
+
+FIELDS = ("job", "status", "n_agents", "reward", "reward_rotation", "seed", "n_seeds", "episodes",
+          "final_score_mean", "final_score_se", "final_scores", "final_success_mean", "env_steps", "networks")
+
+
+def job_dirs(sweep_dir: Path) -> list[Path]:
+    """Every folder below ``sweep_dir`` that Hydra made for a job (it holds ``.hydra/config.yaml``)."""
+    return sorted(p.parent.parent for p in Path(sweep_dir).glob("**/.hydra/config.yaml"))
+
+
+def job_row(job: Path, sweep_dir: Path) -> dict:
+    cfg = OmegaConf.load(job / ".hydra" / "config.yaml")
+    hydra_file = job / ".hydra" / "hydra.yaml"
+    reward = "?"
+    if hydra_file.exists():
+        reward = OmegaConf.select(OmegaConf.load(hydra_file), "hydra.runtime.choices.reward", default="?")
+    row = {
+        "job": str(job.relative_to(sweep_dir)), "n_agents": cfg.env.n_agents, "reward": reward,
+        "reward_rotation": cfg.reward.rotation, "seed": cfg.seed, "n_seeds": cfg.train.n_seeds,
+        "episodes": cfg.train.episodes,
+    }
+    result = job / "result.json"
+    if result.exists():
+        r = json.loads(result.read_text())
+        row.update(status="finished", **{k: r[k] for k in ("final_score_mean", "final_score_se", "final_scores",
+                                                            "final_success_mean", "env_steps", "networks")})
+    else:
+        row["status"] = "unfinished" if (job / "checkpoint.pt").exists() else "failed"
+    return row
+
+
+def summarize(sweep_dir: Path, quiet: bool = False) -> list[dict]:
+    sweep_dir = Path(sweep_dir)
+    if not sweep_dir.is_dir():
+        raise FileNotFoundError(f"no sweep folder at {sweep_dir}")
+    rows = [job_row(j, sweep_dir) for j in job_dirs(sweep_dir)]
+    if not rows:
+        raise FileNotFoundError(f"{sweep_dir} holds no Hydra job folders (no */.hydra/config.yaml)")
+    with open(sweep_dir / "summary.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=FIELDS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (json.dumps(r[k]) if isinstance(r.get(k), list) else r.get(k, "")) for k in FIELDS})
+    (sweep_dir / "summary.json").write_text(json.dumps({"sweep": str(sweep_dir.resolve()), "jobs": rows}, indent=2))
+    if not quiet:
+        done = [r for r in rows if r["status"] == "finished"]
+        print(f"boxpush: {len(done)} of {len(rows)} jobs finished; summary in {sweep_dir / 'summary.csv'} and summary.json")
+        for r in rows:
+            if r["status"] != "finished":
+                print(f"  {r['status']}: {r['job']}")
+    return rows
+
+
+try:
+    from hydra.experimental.callback import Callback
+
+    class SweepSummary(Callback):
+        """Hydra callback: write the summary when a multirun ends (in the launching process)."""
+
+        def on_multirun_end(self, config, **kwargs) -> None:
+            try:
+                summarize(Path(config.hydra.sweep.dir))
+            except FileNotFoundError as exc:
+                print(f"boxpush: no sweep summary: {exc}", file=sys.stderr)
+except ImportError:  # pragma: no cover - hydra is a dependency
+    pass
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) != 1 or argv[0] in ("-h", "--help"):
+        print(__doc__)
+        return 0 if argv and argv[0] in ("-h", "--help") else 2
+    try:
+        summarize(Path(argv[0]))
+    except FileNotFoundError as exc:
+        print(f"boxpush: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,11 @@
+# evaluate.py: the transfer matrix. Keys are documented in conf/evaluate/default.yaml.
+defaults:
+  - transfer_schema   # typed schema (boxpush/evaluation/transfer.py): unknown keys and bad values fail at start-up
+  - evaluate: default
+  - _self_
+
+hydra:
+  job:
+    chdir: false
+  run:
+    dir: outputs/transfer/${now:%Y-%m-%d}/${now:%H-%M-%S}_${boxpush_token:}

@@ -1,0 +1,102 @@
+"""train.py end to end: bad input fails at start-up, a killed run resumes exactly, a tiny run learns."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ["env.n_agents=2", "train.n_seeds=2", "train.episodes=40", "algo.eps_steps=600",
+        "train.eval_every_steps=0", "train.final_eval_episodes=2", "train.log_every_steps=100", "train.progress=false"]
+
+
+def train(*overrides, timeout=300, check=True):
+    env = {**os.environ, "HYDRA_FULL_ERROR": "0"}
+    proc = subprocess.run([sys.executable, "train.py", *overrides], cwd=ROOT, capture_output=True, text=True,
+                          timeout=timeout, env=env)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"train.py failed ({proc.returncode}):\n{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}")
+    return proc
+
+
+@pytest.mark.parametrize("override, message", [
+    ("env.n_agnts=3", "n_agnts"),                 # misspelt key
+    ("train.n_seeds=0", "train.n_seeds must be >= 1"),
+    ("algo.eps_init=1.5", "algo.eps_init must be in [0, 1]"),
+    ("algo.batch_size=5000", "algo.batch_size (5000) must not exceed algo.buffer_size"),
+    ("env.substeps=abc", "substeps"),              # wrong type
+    ("reward=nonexistent", "nonexistent"),         # unknown preset
+])
+def test_bad_input_fails_at_start_up_with_a_clear_message(override, message, tmp_path):
+    proc = train(override, f"hydra.run.dir={tmp_path / 'run'}", check=False, timeout=120)
+    assert proc.returncode != 0
+    err = proc.stderr
+    assert message in err, err[-2000:]
+    assert "Traceback" not in err, err[-2000:]
+    assert not (tmp_path / "run" / "checkpoint.pt").exists()
+
+
+def final_state(run_dir: Path):
+    final = torch.load(run_dir / "final_networks.pt", weights_only=False)
+    return final["params"], (run_dir / "episodes.csv").read_text()
+
+
+def test_killed_run_resumes_to_identical_parameters_and_records(tmp_path):
+    whole, broken = tmp_path / "whole", tmp_path / "broken"
+    args = [*TINY, "train.checkpoint_every_steps=300"]
+    train(*args, f"hydra.run.dir={whole}")
+    total_steps = json.loads((whole / "result.json").read_text())["env_steps"]
+    assert total_steps > 900
+
+    cmd = [sys.executable, "train.py", *args, f"hydra.run.dir={broken}"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 240
+    while not (broken / "checkpoint.pt").exists():
+        assert proc.poll() is None and time.time() < deadline, "the run ended before its first checkpoint"
+        time.sleep(0.05)
+    time.sleep(1.0)  # die between checkpoints, with episodes recorded after the last one
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (broken / "final_networks.pt").exists()
+
+    out = train(*args, f"hydra.run.dir={broken}")
+    assert "resumed from" in out.stdout
+    p_whole, rec_whole = final_state(whole)
+    p_broken, rec_broken = final_state(broken)
+    for name in p_whole:
+        assert torch.equal(p_whole[name], p_broken[name]), name
+    assert rec_whole == rec_broken  # no episode lost or recorded twice
+
+
+def test_resume_refuses_a_changed_configuration(tmp_path):
+    run = tmp_path / "run"
+    train(*TINY, "train.episodes=5", f"hydra.run.dir={run}")
+    proc = train(*TINY, "train.episodes=5", "algo.lr=0.01", f"hydra.run.dir={run}", check=False)
+    assert proc.returncode != 0 and "another configuration" in proc.stderr and "algo.lr" in proc.stderr
+
+
+@pytest.mark.slow
+def test_tiny_training_run_beats_a_random_team(tmp_path):
+    """Two replicas of a 4-agent team, about a minute on 2 cores."""
+    from boxpush.env import BoxPushEnv, EnvConfig
+    from boxpush.env.episodes import run_episodes
+
+    run = tmp_path / "run"
+    t0 = time.time()
+    train("env.n_agents=4", "train.n_seeds=2", "train.episodes=300", "algo.eps_steps=4000",
+          "train.eval_every_steps=0", "train.final_eval_episodes=20", "train.progress=false", "seed=1",
+          f"hydra.run.dir={run}", timeout=400)
+    seconds = time.time() - t0
+    result = json.loads((run / "result.json").read_text())
+    env = BoxPushEnv(EnvConfig(n_agents=4, start_jitter_px=20, start_jitter_deg=10), batch_size=40, seed=5)
+    random = run_episodes(env, lambda td: torch.randint(0, 6, (40, 4)), episodes_per_world=2)["score"].mean().item()
+    print(f"trained greedy score {result['final_score_mean']:.1f} (replicas {result['final_scores']}) "
+          f"vs random team {random:.1f}, {seconds:.0f} s")
+    assert seconds < 180
+    assert result["final_score_mean"] > max(3 * random, 25)
