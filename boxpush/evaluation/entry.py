@@ -44,8 +44,8 @@ def write_outputs(result: dict, out: Path) -> list[Path]:
                "mean": mean.tolist(), "se": se.tolist(), "success": success.tolist(),
                "axes": "mean[noise][train_size][test_size]"}
     (partial / "transfer.json").write_text(json.dumps(payload, indent=2))
-    counts = (f"{p['episodes']} episodes per cell, top {min(p['top_k'].values())}–{max(p['top_k'].values())} "
-              f"of {min(p['replicas_available'].values())}–{max(p['replicas_available'].values())} replicas per i")
+    span = lambda d: (f"{min(d.values())}" if min(d.values()) == max(d.values()) else f"{min(d.values())}–{max(d.values())}")
+    counts = f"{p['episodes']} episodes per cell, top {span(p['top_k'])} of {span(p['replicas_available'])} replicas per i"
     for a, noise in enumerate(p["noise"]):
         heatmap(mean[a], se[a], p["train_sizes"], p["test_sizes"], noise, counts, partial / f"heatmap_noise{noise:.2f}.png")
     fig5(mean, se, p["train_sizes"], p["test_sizes"], p["noise"], counts, partial / "fig5.png")

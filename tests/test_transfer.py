@@ -1,0 +1,141 @@
+"""The transfer matrix: sampling rules, top-K, bad inputs, noise, and a tiny end-to-end run."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from boxpush.env import BoxPushEnv, EnvConfig
+from boxpush.env.episodes import run_episodes
+from boxpush.evaluation.transfer import (EvaluationError, Pool, TransferConfig, evaluate_transfer, sample_teams,
+                                         top_k)
+from boxpush.learners.qnet import PARAM_NAMES, StackedDuelingQNet
+from boxpush.training import checkpoint as ckpt
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def fake_run(path: Path, n_agents: int, scores, seed=0, **env_overrides) -> Path:
+    """A final_networks.pt of untrained networks with the given per-replica scores."""
+    torch.manual_seed(seed)
+    env = EnvConfig(n_agents=n_agents, **env_overrides)
+    net = StackedDuelingQNet((len(scores), n_agents), env.obs_size)
+    from dataclasses import asdict
+
+    path.mkdir(parents=True, exist_ok=True)
+    ckpt.atomic_save({
+        "format": ckpt.FINAL_FORMAT, "params": {k: getattr(net, k).detach().clone() for k in PARAM_NAMES},
+        "architecture": net.architecture(), "n_agents": n_agents, "n_seeds": len(scores), "seed": seed,
+        "obs_layout": {"obs_size": env.obs_size, "n_sectors": env.n_sectors, "include_beta": env.include_beta,
+                       "sensor_range": env.sensor_range, "angular_velocity_scale_deg": env.angular_velocity_scale_deg,
+                       "velocity_scale": env.velocity_scale},
+        "env": asdict(env), "reward": {}, "name": "fake", "final_score": torch.tensor(scores, dtype=torch.float64),
+        "final_success": torch.zeros(len(scores)), "final_length": torch.zeros(len(scores)),
+        "final_eval_episodes": 1, "env_steps": torch.zeros(len(scores)), "episodes": 1,
+    }, path / ckpt.FINAL)
+    return path
+
+
+def test_j_up_to_i_draws_distinct_networks_and_j_above_i_includes_all():
+    gen = torch.Generator().manual_seed(0)
+    kept = torch.tensor([3, 7])
+    replica, agents = sample_teams(kept, 5, 3, 500, gen)
+    assert set(replica.tolist()) == {3, 7}
+    assert all(len(set(row)) == 3 for row in agents.tolist()) and agents.max() < 5
+    replica, agents = sample_teams(kept, 3, 7, 500, gen)
+    assert all(set(row) == {0, 1, 2} for row in agents.tolist()) and agents.shape == (500, 7)
+    # every network is equally likely to be left out when j < i
+    _, agents = sample_teams(kept, 4, 3, 4000, gen)
+    counts = torch.bincount(agents.flatten(), minlength=4).float() / 4000
+    assert torch.allclose(counts, torch.full((4,), 0.75), atol=0.03)
+
+
+def test_top_k_keeps_the_best_and_defaults_to_half():
+    pool = Pool(2, {}, torch.tensor([10.0, 90.0, 50.0, 70.0, 20.0, 95.0]), [], {}, {}, {})
+    assert top_k(pool, None).tolist() == [5, 1, 3]
+    assert top_k(pool, 2).tolist() == [5, 1]
+    with pytest.raises(EvaluationError, match="only 6 replicas"):
+        top_k(pool, 7)
+
+
+def test_bad_sources_fail_clearly(tmp_path):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(EvaluationError, match="no trained runs"):
+        evaluate_transfer(TransferConfig(sources=[str(empty)], test_sizes=[1]))
+    fake_run(tmp_path / "a", 2, [50.0, 60.0])
+    fake_run(tmp_path / "b", 3, [50.0, 60.0], include_beta=False)
+    with pytest.raises(EvaluationError, match="another observation layout"):
+        evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a"), str(tmp_path / "b")], test_sizes=[1]))
+    with pytest.raises(EvaluationError, match=r"team size\(s\) \[4\]"):
+        evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a")], train_sizes=[2, 4], test_sizes=[1]))
+    with pytest.raises(EvaluationError, match="top_k=5"):
+        evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a")], top_k=5, test_sizes=[1]))
+
+
+def test_full_noise_scores_like_a_random_team(tmp_path):
+    fake_run(tmp_path / "a", 3, [50.0, 60.0])
+    res = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a")], test_sizes=[3], noise=[1.0], episodes=400, seed=1),
+                            log=lambda *_: None)
+    ours = res["mean"][0, 0, 0].item()
+    env = BoxPushEnv(EnvConfig(n_agents=3), batch_size=400, seed=9)
+    rnd = run_episodes(env, lambda td: torch.randint(0, 6, (400, 3)))["score"]
+    se = (res["se"][0, 0, 0] ** 2 + (rnd.std() / 20) ** 2).sqrt().item()
+    assert abs(ours - rnd.mean().item()) < 3.5 * se + 1e-6, (ours, rnd.mean().item(), se)
+
+
+def test_same_seed_same_matrix(tmp_path):
+    fake_run(tmp_path / "a", 2, [50.0, 60.0, 70.0])
+    cfg = dict(sources=[str(tmp_path / "a")], test_sizes=[1, 3], noise=[0.0, 0.2], episodes=20)
+    a = evaluate_transfer(TransferConfig(**cfg, seed=3), log=lambda *_: None)
+    b = evaluate_transfer(TransferConfig(**cfg, seed=3), log=lambda *_: None)
+    c = evaluate_transfer(TransferConfig(**cfg, seed=4), log=lambda *_: None)
+    assert torch.equal(a["mean"], b["mean"]) and not torch.equal(a["mean"], c["mean"])
+
+
+def evaluate_cli(*args, timeout=300):
+    return subprocess.run([sys.executable, "evaluate.py", *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+
+
+def test_cli_refuses_bad_input_without_leaving_results(tmp_path):
+    out = tmp_path / "out"
+    proc = evaluate_cli(f"sources=[{tmp_path / 'nothing'}]", f"output_dir={out}")
+    assert proc.returncode != 0 and "does not exist" in proc.stderr and "Traceback" not in proc.stderr
+    assert not list(out.glob("*.csv"))
+    proc = evaluate_cli("sources=[x]", "episodes=1", f"output_dir={out}")
+    assert proc.returncode != 0 and "episodes must be >= 2" in proc.stderr
+    proc = evaluate_cli("sources=[x]", "nosie=[0.1]", f"output_dir={out}")
+    assert proc.returncode != 0 and "nosie" in proc.stderr
+
+
+@pytest.mark.slow
+def test_tiny_end_to_end_trains_two_sizes_and_writes_every_output(tmp_path):
+    sweep = tmp_path / "sweep"
+    proc = subprocess.run([sys.executable, "train.py", "-m", "hydra/launcher=local", "env.n_agents=2,3", "train.n_seeds=2",
+                           "train.episodes=250", "algo.eps_steps=3000", "train.eval_every_steps=0", "seed=2",
+                           "train.final_eval_episodes=10", "train.progress=false", f"hydra.sweep.dir={sweep}"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = tmp_path / "transfer"
+    proc = evaluate_cli(f"sources=[{sweep / 'summary.json'}]", "test_sizes=[1,2,3]", "episodes=40", "top_k=2",
+                        f"output_dir={out}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    files = sorted(p.name for p in out.iterdir() if p.is_file())
+    assert files == ["fig5.png", "heatmap_noise0.00.png", "heatmap_noise0.10.png", "transfer.csv", "transfer.json"]
+    data = json.loads((out / "transfer.json").read_text())
+    mean = torch.tensor(data["mean"])
+    assert mean.shape == (2, 2, 3) and torch.tensor(data["se"]).shape == (2, 2, 3)
+    assert data["protocol"]["train_sizes"] == [2, 3] and len(data["sources"]) == 2
+    assert len((out / "transfer.csv").read_text().strip().splitlines()) == 1 + 2 * 2 * 3
+    # trained networks beat random ones on the diagonal (i = j = 2 and 3, no noise); an untrained
+    # network is a fixed policy that can be lucky, so the random side pools 8 of them per size
+    random = evaluate_transfer(TransferConfig(sources=[str(fake_run(tmp_path / "r2", 2, [0.0] * 8)),
+                                                       str(fake_run(tmp_path / "r3", 3, [0.0] * 8, seed=1))],
+                                              test_sizes=[2, 3], noise=[0.0], episodes=80, top_k=8), log=lambda *_: None)
+    trained_diag = [mean[0, 0, 1].item(), mean[0, 1, 2].item()]
+    random_diag = [random["mean"][0, 0, 0].item(), random["mean"][0, 1, 1].item()]
+    print("diagonal scores trained", trained_diag, "random networks", random_diag)
+    assert sum(trained_diag) > sum(random_diag) + 20
