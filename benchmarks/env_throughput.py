@@ -26,14 +26,19 @@ from boxpush.env.geometry import push_effect_tables, push_regions
 from boxpush.env.physics import PhysicsWorlds
 
 
-def timed(fn, seconds: float) -> float:
-    """Calls of ``fn`` per second over about ``seconds`` (after one warm-up call)."""
-    fn()
-    count, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
+def interleaved(fns, seconds: float, rounds: int = 8) -> list[float]:
+    """Calls per second of each function, timed in alternating slices so that machine noise hits all alike."""
+    for fn in fns:
         fn()
-        count += 1
-    return count / (time.perf_counter() - start)
+    counts, spent = [0] * len(fns), [0.0] * len(fns)
+    for _ in range(rounds):
+        for k, fn in enumerate(fns):
+            start = time.perf_counter()
+            while time.perf_counter() - start < seconds / rounds:
+                fn()
+                counts[k] += 1
+            spent[k] += time.perf_counter() - start
+    return [c / t for c, t in zip(counts, spent)]
 
 
 def main() -> None:
@@ -96,7 +101,7 @@ def main() -> None:
                 body.position = tuple(cfg.start_position)  # keep it in the arena
                 body.velocity = (0.0, 0.0)
 
-        e, r, nv = (B * timed(f, args.seconds) for f in (env_step, raw_step, naive_step))
+        e, r, nv = (B * x for x in interleaved((env_step, raw_step, naive_step), args.seconds))
         print(f"| {B} | {e:,.0f} | {r:,.0f} | {e / r:.0%} | {nv:,.0f} |", flush=True)
 
 

@@ -142,3 +142,13 @@ def test_bad_multirun_overrides_fail_with_a_clear_message(args, message, tmp_pat
     proc = run_train("-m", "seed=0,1", *args, f"hydra.sweep.dir={tmp_path / 's'}", timeout=120)
     assert proc.returncode != 0
     assert message in proc.stderr, proc.stderr[-2000:]
+
+
+def test_slurm_preset_composes_with_its_documented_keys():
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    proc = run_train("hydra/launcher=slurm", "hydra.launcher.partition=debug", "--cfg", "hydra", timeout=60)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    launcher = OmegaConf.create(proc.stdout)["hydra"]["launcher"]
+    assert launcher["_target_"].endswith("SlurmLauncher") and launcher["partition"] == "debug"
+    for key in ("timeout_min", "cpus_per_task", "mem_gb", "array_parallelism", "max_num_timeout", "account", "qos"):
+        assert key in launcher, key

@@ -100,3 +100,25 @@ def test_tiny_training_run_beats_a_random_team(tmp_path):
           f"vs random team {random:.1f}, {seconds:.0f} s")
     assert seconds < 180
     assert result["final_score_mean"] > max(3 * random, 25)
+
+
+def test_non_finite_loss_stops_the_run_naming_step_and_replica(tmp_path):
+    from boxpush.env import EnvConfig, RewardConfig
+    from boxpush.learners.iql import AlgoConfig, NumericalError
+    from boxpush.training.trainer import RunConfig, TrainConfig, Trainer
+
+    cfg = RunConfig(EnvConfig(n_agents=2), RewardConfig(), AlgoConfig(eps_steps=100),
+                    TrainConfig(n_seeds=3, episodes=50, eval_every_steps=0, checkpoint_every_steps=40, progress=False))
+    trainer = Trainer(cfg, tmp_path / "run", log=lambda *_: None)
+    real_update = trainer.learners.update
+
+    def update():
+        loss = real_update()
+        if trainer.step >= 45:
+            loss[1, 0] = float("nan")
+        return loss
+
+    trainer.learners.update = update
+    with pytest.raises(NumericalError, match=r"env step 45 in replica 1, agent 0"):
+        trainer.run()
+    assert (tmp_path / "run" / "checkpoint.pt").exists()  # the checkpoint of step 40 is kept
