@@ -8,12 +8,12 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
-from boxpush.env import BoxPushEnv, ConfigError, EnvConfig, RewardConfig, reward_preset
+from boxpush.env import BoxPushEnv, ConfigError, RewardConfig, reward_preset
 from boxpush.env import geometry
 from boxpush.env.rewards import reward_terms
 from boxpush.env.episodes import run_episodes
 from boxpush.env.scripted import ScriptedTeam
-from boxpush.env.sensing import NOTHING, OBSTACLE, TARGET
+from boxpush.env.sensing import OBSTACLE, TARGET
 
 
 def place(env, x, y, angle_deg, index=0):

@@ -122,3 +122,27 @@ def test_non_finite_loss_stops_the_run_naming_step_and_replica(tmp_path):
     with pytest.raises(NumericalError, match=r"env step 45 in replica 1, agent 0"):
         trainer.run()
     assert (tmp_path / "run" / "checkpoint.pt").exists()  # the checkpoint of step 40 is kept
+
+
+def test_a_finished_run_is_detected_and_not_redone(tmp_path):
+    run = tmp_path / "run"
+    train(*TINY, "train.episodes=5", f"hydra.run.dir={run}")
+    before = (run / "final_networks.pt").stat().st_mtime_ns
+    out = train(*TINY, "train.episodes=5", f"hydra.run.dir={run}")
+    assert "already finished" in out.stdout
+    assert (run / "final_networks.pt").stat().st_mtime_ns == before
+
+
+def test_corrupted_checkpoint_is_named_and_the_previous_one_used(tmp_path):
+    from boxpush.training import checkpoint as ckpt
+
+    ckpt.save_checkpoint({"step": 1}, tmp_path)
+    ckpt.save_checkpoint({"step": 2}, tmp_path)
+    data = (tmp_path / ckpt.CHECKPOINT).read_bytes()
+    (tmp_path / ckpt.CHECKPOINT).write_bytes(data[: len(data) // 2])  # truncated, as by a full disk
+    warnings = []
+    assert ckpt.load_checkpoint(tmp_path, warn=warnings.append) == {"step": 1}
+    assert str(tmp_path / ckpt.CHECKPOINT) in warnings[0] and "unreadable" in warnings[0]
+    (tmp_path / ckpt.PREVIOUS).write_bytes(b"garbage")
+    with pytest.raises(ckpt.CheckpointError, match="no usable checkpoint"):
+        ckpt.load_checkpoint(tmp_path, warn=warnings.append)

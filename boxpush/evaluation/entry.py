@@ -16,7 +16,7 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from ..env.schema import ConfigError
-from .transfer import EvaluationError, TransferConfig, evaluate_transfer
+from .transfer import EvaluationError, evaluate_transfer
 
 
 def fail(message: str, code: int = 2):

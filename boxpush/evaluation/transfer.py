@@ -31,7 +31,7 @@ import torch
 
 from ..env import BoxPushEnv, EnvConfig, RewardConfig
 from ..env.episodes import run_episodes
-from ..env.schema import ConfigError, require
+from ..env.schema import require
 from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet
 from ..training.checkpoint import FINAL, CheckpointError, load_final
 
@@ -94,7 +94,7 @@ class Pool:
     env: dict
 
 
-def load_pools(sources: list, warn=print) -> tuple[dict[int, Pool], list[str]]:
+def load_pools(sources: list) -> tuple[dict[int, Pool], list[str]]:
     files = []
     for s in sources:
         found = find_network_files(Path(s))
@@ -154,7 +154,7 @@ def sample_teams(kept: torch.Tensor, i: int, j: int, episodes: int, gen: torch.G
 
 
 def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
-    pools, files = load_pools(cfg.sources, warn=log)
+    pools, files = load_pools(cfg.sources)
     train_sizes = sorted(int(i) for i in cfg.train_sizes) if cfg.train_sizes is not None else sorted(pools)
     missing = [i for i in train_sizes if i not in pools]
     if missing:
@@ -163,7 +163,6 @@ def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
     noise = [float(p) for p in cfg.noise]
     kept = {i: top_k(pools[i], cfg.top_k) for i in train_sizes}
     ref = pools[train_sizes[0]]
-    env_cfg = EnvConfig(**ref.env)
     M, I, P = cfg.episodes, len(train_sizes), len(noise)
     gen = torch.Generator().manual_seed(cfg.seed)
     mean = torch.zeros(P, I, len(test_sizes), dtype=torch.float64)

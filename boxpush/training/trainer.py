@@ -18,7 +18,6 @@ is killed and resumed from its folder continues bit for bit as if it had not bee
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -33,7 +32,7 @@ from ..env.schema import require
 from ..learners.iql import AlgoConfig, IQLearners, NumericalError, greedy_actions
 from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet
 from . import checkpoint as ckpt
-from .logging import COLUMNS, EpisodeRecords, Scalars, flatten_config, mean_and_se
+from .logging import EpisodeRecords, Scalars, flatten_config, mean_and_se
 
 TERMS = ("distance", "rotation", "collision", "goal", "total", "score", "success", "wall")
 EPISODE_KEYS = ("return", "distance", "rotation", "collision", "goal", "return_minus_rotation", "score", "success", "length")
@@ -115,7 +114,6 @@ class Trainer:
         self.acc = torch.zeros(S, len(TERMS), dtype=torch.float64)
         self.final = {k: torch.zeros_like(getattr(self.learners.qnet, k)) for k in PARAM_NAMES}
         self.final_step = torch.zeros(S, dtype=torch.int64)
-        self.best_eval = []
         self.records = EpisodeRecords(self.run_dir / "episodes.csv")
         from torch.utils.tensorboard import SummaryWriter
 
@@ -202,6 +200,13 @@ class Trainer:
         cfg, tc = self.cfg, self.cfg.train
         S, n = self.S, self.n
         self.log(f"run folder: {self.run_dir}")
+        result_file = self.run_dir / "result.json"
+        if self.resumed and bool(self.frozen.all()) and result_file.exists() and (self.run_dir / ckpt.FINAL).exists():
+            # a finished run (e.g. a sweep job run again): nothing to do, report what it found
+            self.log(f"already finished: {result_file}")
+            self.writer.close()
+            self.records.close()
+            return json.loads(result_file.read_text())
         self.log(f"team size n={n}, replicas S={S}, seed={cfg.seed}, reward: "
                  f"C_d={cfg.reward.distance} C_r={cfg.reward.rotation}, episodes per replica: {tc.episodes:,}")
         td = self.env.observe() if self.resumed else self.env.reset()
@@ -209,7 +214,7 @@ class Trainer:
         total = S * tc.episodes
         bar = tqdm(total=total, initial=int(self.episodes.clamp(max=tc.episodes).sum()), unit="ep",
                    disable=None if tc.progress else True, dynamic_ncols=True, file=sys.stderr)
-        t0, steps0, updates0, last_loss = time.perf_counter(), self.step, self.updates, float("nan")
+        t0, steps0, last_loss = time.perf_counter(), self.step, float("nan")
         t_log, s_log, u_log = t0, self.step, self.updates
         while not bool(self.frozen.all()):
             self.learners.act(td)
@@ -232,7 +237,7 @@ class Trainer:
 
             if self.step % tc.log_every_steps == 0:
                 now = time.perf_counter()
-                stats = self.scalars.flush(self.step)
+                self.scalars.flush(self.step)
                 w = self.writer
                 w.add_scalar("train/epsilon", self.learners.epsilon, self.step)
                 w.add_scalar("train/loss", last_loss, self.step)

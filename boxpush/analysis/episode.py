@@ -1,0 +1,143 @@
+"""Fig. 3 (a greedy trajectory with motion traces) and GIF/MP4 videos of greedy episodes of a trained run.
+
+Both replay one greedy episode of one replica's networks from the exact start pose (no jitter), so the
+picture is the policy itself, reproducible from the run folder alone.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from matplotlib.patches import Polygon, Rectangle  # noqa: E402
+
+from ..env import BoxPushEnv, EnvConfig, RewardConfig  # noqa: E402
+from ..env.geometry import box_corners  # noqa: E402
+from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet  # noqa: E402
+from ..training.checkpoint import load_final  # noqa: E402
+
+
+def replica_team(run_dir: Path, replica: int | None = None):
+    """(env config, reward config, network of one replica [1, n], replica index, its final score)."""
+    final = load_final(run_dir)
+    scores = final["final_score"]
+    r = int(torch.argmax(scores)) if replica is None else replica
+    if not 0 <= r < final["n_seeds"]:
+        raise ValueError(f"replica {r} outside 0..{final['n_seeds'] - 1}")
+    arch = final["architecture"]
+    net = StackedDuelingQNet((1, final["n_agents"]), arch["obs_size"], tuple(arch["hidden"]), arch["n_actions"])
+    with torch.no_grad():
+        for k in PARAM_NAMES:
+            getattr(net, k).copy_(final["params"][k][r : r + 1])
+    reward = RewardConfig(**final["reward"]) if final["reward"] else RewardConfig()
+    return EnvConfig(**final["env"]), reward, net, r, float(scores[r])
+
+
+def greedy_episode(env_cfg: EnvConfig, reward: RewardConfig, net: StackedDuelingQNet) -> dict:
+    """Poses ``[T + 1, 3]``, actions ``[T, n]`` and per-step info of one greedy episode from the start pose."""
+    cfg = EnvConfig(**{**asdict(env_cfg), "start_jitter_px": 0.0, "start_jitter_deg": 0.0})
+    env = BoxPushEnv(cfg, reward, batch_size=1, seed=0)
+    td = env.reset()
+    pose = lambda: np.array([*env.physics.position[0], env.physics.angle[0]])
+    poses, actions, infos = [pose()], [], []
+    while True:
+        with torch.no_grad():
+            a = net(td["agents", "observation"][None])[0].argmax(-1)
+        td.set(("agents", "action"), a)
+        td = env.step(td)
+        nxt = td["next"]
+        actions.append(a[0].numpy())
+        infos.append({k: float(nxt["info", k]) for k in ("distance", "rotation", "collision", "goal", "total", "score")})
+        poses.append(pose())
+        if bool(nxt["done"]):
+            break
+        td = env.step_mdp(td)
+    return {"env": cfg, "poses": np.stack(poses), "actions": np.stack(actions), "info": infos,
+            "score": infos[-1]["score"], "success": infos[-1]["score"] > 0 or infos[-1]["goal"] > 0}
+
+
+def trajectory_figure(run_dir: Path, path: Path, replica: int | None = None, every: int = 3) -> Path:
+    env_cfg, reward, net, r, final_score = replica_team(run_dir, replica)
+    ep = greedy_episode(env_cfg, reward, net)
+    poses = ep["poses"]
+    cfg = ep["env"]
+    fig, ax = plt.subplots(figsize=(6.2, 6.2), dpi=120)
+    s = cfg.arena_size
+    ax.add_patch(Rectangle((0, 0), s, s, fill=False, lw=2.5, edgecolor="0.2"))
+    tw, tl = cfg.target_size
+    tc = np.array(cfg.target_position)
+    t_corners = box_corners(torch.tensor(tc), torch.tensor(math.radians(cfg.target_angle_deg), dtype=torch.float64), tw, tl).numpy()
+    ax.add_patch(Polygon(t_corners, closed=True, color="0.6", label="target"))
+    steps = list(range(0, len(poses), max(1, every)))
+    if steps[-1] != len(poses) - 1:
+        steps.append(len(poses) - 1)
+    w, l = cfg.box_size
+    for k, t in enumerate(steps):
+        alpha = 0.12 + 0.88 * (k + 1) / len(steps)
+        c = box_corners(torch.tensor(poses[t, :2]), torch.tensor(poses[t, 2]), w, l).numpy()
+        last = t == len(poses) - 1
+        ax.add_patch(Polygon(c, closed=True, facecolor=(0.59, 0.37, 0.18, alpha if not last else 1.0),
+                             edgecolor=(0.3, 0.18, 0.08, alpha), lw=0.6))
+    ax.plot(poses[:, 0], poses[:, 1], color="tab:green", lw=1.2, alpha=0.8, label="box centre")
+    ax.plot(*poses[0, :2], "o", color="tab:green", ms=4)
+    ax.set_xlim(-10, s + 10)
+    ax.set_ylim(-10, s + 10)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (px)")
+    ax.set_ylabel("y (px)")
+    outcome = "T formed" if ep["score"] > 0 else ("wall hit" if ep["info"][-1]["collision"] < 0 else "time out")
+    ax.set_title(f"Greedy trajectory, n={net.group_shape[1]} agents (replica {r}): {outcome}, "
+                 f"score {ep['score']:.1f}\n{len(poses) - 1} steps, box drawn every {every} steps", fontsize=9)
+    ax.legend(loc="upper left", fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def video(run_dir: Path, path: Path, replica: int | None = None, fps: int = 4, size: int = 400) -> list[Path]:
+    """A GIF of one greedy episode (and an MP4 beside it where imageio's ffmpeg plugin is installed)."""
+    import imageio.v2 as imageio
+
+    from ..env.render import render_frame
+
+    env_cfg, reward, net, r, _ = replica_team(run_dir, replica)
+    ep = greedy_episode(env_cfg, reward, net)
+    frames = []
+    fig = plt.figure(figsize=(size / 100, size / 100), dpi=100)
+    for t in range(len(ep["poses"])):
+        acts = ep["actions"][t] if t < len(ep["actions"]) else None
+        img = render_frame(ep["env"], ep["poses"][t, :2], float(ep["poses"][t, 2]), acts, size=size)
+        fig.clf()
+        ax = fig.add_axes([0, 0, 1, 1])
+        ax.imshow(img)
+        ax.axis("off")
+        if t > 0:
+            i = ep["info"][t - 1]
+            text = (f"step {t}\nR_dis {i['distance']:+.2f}\nR_rot {i['rotation']:+.3f}\n"
+                    f"R_col {i['collision'] + 0.0:+.0f}\nR_goal {i['goal']:.1f}")
+        else:
+            text = "step 0"
+        ax.text(0.98, 0.98, text, transform=ax.transAxes, ha="right", va="top", fontsize=7, family="monospace",
+                bbox=dict(facecolor="white", alpha=0.8, edgecolor="none"))
+        fig.canvas.draw()
+        frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
+    plt.close(fig)
+    frames += [frames[-1]] * fps  # hold the last frame a second
+    path = Path(path)
+    imageio.mimsave(path, frames, duration=1000 / fps, loop=0)
+    written = [path]
+    mp4 = path.with_suffix(".mp4")
+    try:
+        imageio.mimsave(mp4, frames, fps=fps)
+        written.append(mp4)
+    except Exception:  # no ffmpeg backend (pip install imageio-ffmpeg): the GIF is enough
+        mp4.unlink(missing_ok=True)
+    return written

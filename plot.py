@@ -1,0 +1,17 @@
+"""Figures and videos from trained runs and sweeps.
+
+    python plot.py all RUN                     # Fig. 4 curves, Fig. 3 trajectory and a GIF into RUN/figures/
+    python plot.py curves RUN_OR_SWEEP ... [--window 100] [--ci se|bootstrap]
+    python plot.py trajectory RUN [--replica R] [--every 3]
+    python plot.py video RUN [--replica R] [--fps 4]
+
+Add --pdf for PDF instead of PNG (figures), --out PATH to choose the file. Transfer heatmaps and Fig. 5 are
+written by evaluate.py.
+"""
+
+import sys
+
+from boxpush.analysis.cli import main
+
+if __name__ == "__main__":
+    sys.exit(main())
