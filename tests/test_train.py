@@ -48,21 +48,30 @@ def final_state(run_dir: Path):
 
 
 def test_killed_run_resumes_to_identical_parameters_and_records(tmp_path):
+    """SIGKILL at three moments, one of them half way through writing a checkpoint, then resume each time."""
     whole, broken = tmp_path / "whole", tmp_path / "broken"
-    args = [*TINY, "train.checkpoint_every_steps=300"]
+    args = [*TINY, "train.checkpoint_every_steps=150"]
     train(*args, f"hydra.run.dir={whole}")
     total_steps = json.loads((whole / "result.json").read_text())["env_steps"]
     assert total_steps > 900
 
     cmd = [sys.executable, "train.py", *args, f"hydra.run.dir={broken}"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 240
-    while not (broken / "checkpoint.pt").exists():
-        assert proc.poll() is None and time.time() < deadline, "the run ended before its first checkpoint"
-        time.sleep(0.05)
-    time.sleep(1.0)  # die between checkpoints, with episodes recorded after the last one
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    for attempt, (fault, delay) in enumerate([("", 0.7), ("kill-in-save:2", None), ("", 1.5)]):
+        env = {**os.environ, "BOXPUSH_FAULT": fault}
+        before = (broken / "checkpoint.pt").stat().st_mtime_ns if (broken / "checkpoint.pt").exists() else None
+        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+        deadline = time.time() + 240
+        if delay is None:  # the fault kills it inside its second checkpoint write
+            proc.wait(timeout=240)
+            assert proc.returncode == -signal.SIGKILL
+            assert list(broken.glob(".checkpoint.pt.tmp-*")), "the interrupted write left its temporary file"
+            continue
+        while not (broken / "checkpoint.pt").exists() or (broken / "checkpoint.pt").stat().st_mtime_ns == before:
+            assert proc.poll() is None and time.time() < deadline, f"attempt {attempt}: ended before a new checkpoint"
+            time.sleep(0.02)
+        time.sleep(delay)  # die between checkpoints, with episodes recorded after the last one
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
     assert not (broken / "final_networks.pt").exists()
 
     out = train(*args, f"hydra.run.dir={broken}")
@@ -146,3 +155,13 @@ def test_corrupted_checkpoint_is_named_and_the_previous_one_used(tmp_path):
     (tmp_path / ckpt.PREVIOUS).write_bytes(b"garbage")
     with pytest.raises(ckpt.CheckpointError, match="no usable checkpoint"):
         ckpt.load_checkpoint(tmp_path, warn=warnings.append)
+
+
+def test_same_seed_is_bit_identical_and_another_seed_differs(tmp_path):
+    runs = {}
+    for name, seed in (("a", 0), ("b", 0), ("c", 1)):
+        train(*TINY, "train.episodes=10", f"seed={seed}", f"hydra.run.dir={tmp_path / name}")
+        runs[name] = final_state(tmp_path / name)
+    (pa, ra), (pb, rb), (pc, rc) = runs["a"], runs["b"], runs["c"]
+    assert all(torch.equal(pa[k], pb[k]) for k in pa) and ra == rb
+    assert not all(torch.equal(pa[k], pc[k]) for k in pa) and ra != rc

@@ -9,6 +9,7 @@ Loading verifies a completion marker and falls back to the previous file with a 
 from __future__ import annotations
 
 import os
+import signal
 from pathlib import Path
 
 import torch
@@ -24,11 +25,28 @@ class CheckpointError(RuntimeError):
     pass
 
 
+# Fault injection for the reliability tests: BOXPUSH_FAULT=kill-in-save:K makes the K-th checkpoint write of
+# this process SIGKILL itself half way through writing its temporary file.
+_FAULT = os.environ.get("BOXPUSH_FAULT", "")
+_saves = 0
+
+
+def _maybe_die_mid_write(f) -> None:
+    global _saves
+    _saves += 1
+    if _FAULT.startswith("kill-in-save:") and _saves == int(_FAULT.split(":")[1]):
+        f.flush()
+        f.truncate(max(1, f.tell() // 2))
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
 def atomic_save(obj, path: Path) -> None:
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     with open(tmp, "wb") as f:
         torch.save(obj, f)
+        if _FAULT:
+            _maybe_die_mid_write(f)
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)
