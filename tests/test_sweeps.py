@@ -152,3 +152,22 @@ def test_slurm_preset_composes_with_its_documented_keys():
     assert launcher["_target_"].endswith("SlurmLauncher") and launcher["partition"] == "debug"
     for key in ("timeout_min", "cpus_per_task", "mem_gb", "array_parallelism", "max_num_timeout", "account", "qos"):
         assert key in launcher, key
+
+
+def test_rerunning_an_interrupted_multirun_only_finishes_what_is_unfinished(tmp_path):
+    sweep = tmp_path / "sweep"
+    args = ["-m", "hydra/launcher=local", "env.n_agents=1,2", "train.n_seeds=2", "train.episodes=4", "algo.eps_steps=100",
+            "train.eval_every_steps=0", "train.final_eval_episodes=2", "train.checkpoint_every_steps=20",
+            "train.progress=false", f"hydra.sweep.dir={sweep}"]
+    assert run_train(*args).returncode == 0
+    done, cut = sweep / "n1_s0_full_j0", sweep / "n2_s0_full_j1"
+    # job 1 "was killed" after its last checkpoint: no result, no final networks
+    (cut / "result.json").unlink()
+    (cut / "final_networks.pt").unlink()
+    stamp = (done / "final_networks.pt").stat().st_mtime_ns
+    proc = run_train(*args)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert (done / "final_networks.pt").stat().st_mtime_ns == stamp  # finished job skipped
+    assert (cut / "result.json").exists() and (cut / "final_networks.pt").exists()  # unfinished job completed
+    rows = json.loads((sweep / "summary.json").read_text())["jobs"]
+    assert [r["status"] for r in rows] == ["finished", "finished"]

@@ -18,7 +18,7 @@ from boxpush.training import checkpoint as ckpt
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def fake_run(path: Path, n_agents: int, scores, seed=0, **env_overrides) -> Path:
+def fake_run(path: Path, n_agents: int, scores, seed=0, rotation=0.1, **env_overrides) -> Path:
     """A final_networks.pt of untrained networks with the given per-replica scores."""
     torch.manual_seed(seed)
     env = EnvConfig(n_agents=n_agents, **env_overrides)
@@ -32,7 +32,7 @@ def fake_run(path: Path, n_agents: int, scores, seed=0, **env_overrides) -> Path
         "obs_layout": {"obs_size": env.obs_size, "n_sectors": env.n_sectors, "include_beta": env.include_beta,
                        "sensor_range": env.sensor_range, "angular_velocity_scale_deg": env.angular_velocity_scale_deg,
                        "velocity_scale": env.velocity_scale},
-        "env": asdict(env), "reward": {}, "name": "fake", "final_score": torch.tensor(scores, dtype=torch.float64),
+        "env": asdict(env), "reward": {"rotation": rotation}, "name": "fake", "final_score": torch.tensor(scores, dtype=torch.float64),
         "final_success": torch.zeros(len(scores)), "final_length": torch.zeros(len(scores)),
         "final_eval_episodes": 1, "env_steps": torch.zeros(len(scores)), "episodes": 1,
     }, path / ckpt.FINAL)
@@ -54,7 +54,7 @@ def test_j_up_to_i_draws_distinct_networks_and_j_above_i_includes_all():
 
 
 def test_top_k_keeps_the_best_and_defaults_to_half():
-    pool = Pool(2, {}, torch.tensor([10.0, 90.0, 50.0, 70.0, 20.0, 95.0]), [], {}, {}, {})
+    pool = Pool(2, {}, torch.tensor([10.0, 90.0, 50.0, 70.0, 20.0, 95.0]), [], {}, {}, {}, {})
     assert top_k(pool, None).tolist() == [5, 1, 3]
     assert top_k(pool, 2).tolist() == [5, 1]
     with pytest.raises(EvaluationError, match="only 6 replicas"):
@@ -72,6 +72,12 @@ def test_bad_sources_fail_clearly(tmp_path):
         evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a"), str(tmp_path / "b")], test_sizes=[1]))
     with pytest.raises(EvaluationError, match=r"team size\(s\) \[4\]"):
         evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a")], train_sizes=[2, 4], test_sizes=[1]))
+    fake_run(tmp_path / "c", 3, [50.0, 60.0], rotation=0.0)
+    with pytest.raises(EvaluationError, match="mix runs trained with different rotation weights"):
+        evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a"), str(tmp_path / "c")], test_sizes=[1]))
+    res = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a"), str(tmp_path / "c")], rotation_weight=0.0,
+                                           test_sizes=[1], episodes=2), log=lambda *_: None)
+    assert res["protocol"]["train_sizes"] == [3]
     with pytest.raises(EvaluationError, match="top_k=5"):
         evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a")], top_k=5, test_sizes=[1]))
 
@@ -109,6 +115,9 @@ def test_cli_refuses_bad_input_without_leaving_results(tmp_path):
     assert proc.returncode != 0 and "episodes must be >= 2" in proc.stderr
     proc = evaluate_cli("sources=[x]", "nosie=[0.1]", f"output_dir={out}")
     assert proc.returncode != 0 and "nosie" in proc.stderr
+    fake_run(tmp_path / "a", 2, [50.0, 60.0])
+    proc = evaluate_cli(f"sources=[{tmp_path / 'a'}]", "output_dir=/proc/boxpush-cannot-write")
+    assert proc.returncode == 2 and "cannot write to output folder" in proc.stderr
 
 
 @pytest.mark.slow
@@ -124,7 +133,7 @@ def test_tiny_end_to_end_trains_two_sizes_and_writes_every_output(tmp_path):
                         f"output_dir={out}")
     assert proc.returncode == 0, proc.stderr[-3000:]
     files = sorted(p.name for p in out.iterdir() if p.is_file())
-    assert files == ["fig5.png", "heatmap_noise0.00.png", "heatmap_noise0.10.png", "transfer.csv", "transfer.json"]
+    assert files == ["fig5.png", "heatmap_noise0.1.png", "heatmap_noise0.png", "transfer.csv", "transfer.json"]
     data = json.loads((out / "transfer.json").read_text())
     mean = torch.tensor(data["mean"])
     assert mean.shape == (2, 2, 3) and torch.tensor(data["se"]).shape == (2, 2, 3)

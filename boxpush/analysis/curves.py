@@ -120,7 +120,7 @@ def learning_curves(runs: list[Path], path: Path, window: int = 100, ci: str = "
             ax[2].set_ylim(lo, hi)
             ax[3].set_ylim(lo, hi)
     fig.suptitle(f"Learning curves: mean over replicas, {band} band, moving average over {window} episodes", fontsize=11)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.3 / fig.get_figheight()))  # room for the title above the top row
     fig.savefig(path)
     plt.close(fig)
     return path

@@ -54,13 +54,13 @@ def greedy_episode(env_cfg: EnvConfig, reward: RewardConfig, net: StackedDueling
         td = env.step(td)
         nxt = td["next"]
         actions.append(a[0].numpy())
-        infos.append({k: float(nxt["info", k]) for k in ("distance", "rotation", "collision", "goal", "total", "score")})
+        infos.append({k: float(nxt["info", k]) for k in ("distance", "rotation", "collision", "goal", "total", "score", "success", "wall")})
         poses.append(pose())
         if bool(nxt["done"]):
             break
         td = env.step_mdp(td)
     return {"env": cfg, "poses": np.stack(poses), "actions": np.stack(actions), "info": infos,
-            "score": infos[-1]["score"], "success": infos[-1]["score"] > 0 or infos[-1]["goal"] > 0}
+            "score": infos[-1]["score"], "success": bool(infos[-1]["success"])}
 
 
 def trajectory_figure(run_dir: Path, path: Path, replica: int | None = None, every: int = 3) -> Path:
@@ -92,7 +92,8 @@ def trajectory_figure(run_dir: Path, path: Path, replica: int | None = None, eve
     ax.set_aspect("equal")
     ax.set_xlabel("x (px)")
     ax.set_ylabel("y (px)")
-    outcome = "T formed" if ep["score"] > 0 else ("wall hit" if ep["info"][-1]["collision"] < 0 else "time out")
+    last = ep["info"][-1]
+    outcome = "target reached" if last["success"] else ("wall hit" if last["wall"] and len(poses) - 1 < cfg.max_steps else "time out")
     ax.set_title(f"Greedy trajectory, n={net.group_shape[1]} agents (replica {r}): {outcome}, "
                  f"score {ep['score']:.1f}\n{len(poses) - 1} steps, box drawn every {every} steps", fontsize=9)
     ax.legend(loc="upper left", fontsize=7)

@@ -44,13 +44,18 @@ class BoxPushEnv(EnvBase):
     """B worlds × n agents. ``reward`` is a :class:`RewardConfig` or a preset name (``"full"``, …)."""
 
     def __init__(self, cfg: EnvConfig | None = None, reward: RewardConfig | str = "full",
-                 batch_size: int = 1, seed: int | None = None, **overrides):
+                 batch_size: int = 1, seed: int | None = None, pose_repeat: int = 1, **overrides):
         if overrides:  # keyword overrides of single fields, validated like a config file
             cfg = EnvConfig(**{**(vars(cfg) if cfg is not None else {}), **overrides})
         cfg = cfg if cfg is not None else EnvConfig()
         if not isinstance(batch_size, int) or batch_size < 1:
             raise ValueError(f"batch_size must be an int >= 1, got {batch_size!r}")
+        if pose_repeat < 1 or batch_size % pose_repeat:
+            raise ValueError(f"pose_repeat ({pose_repeat}) must divide batch_size ({batch_size})")
         self.cfg = cfg
+        # pose_repeat = R: a full reset gives worlds b and b' the same start pose when b // R == b' // R,
+        # so R replicas evaluated side by side meet the same (jittered) test starts
+        self.pose_repeat = pose_repeat
         self.reward_cfg = reward_preset(reward) if isinstance(reward, str) else reward
         super().__init__(device="cpu", batch_size=torch.Size([batch_size]))
         B, n = batch_size, cfg.n_agents
@@ -155,7 +160,13 @@ class BoxPushEnv(EnvBase):
             if ("agents", "_reset") in tensordict.keys(True):
                 mask = mask & tensordict.get(("agents", "_reset")).reshape(B, -1).any(-1)
         index = mask.nonzero().squeeze(-1)
-        if index.numel():
+        if index.numel() == B and self.pose_repeat > 1:
+            pos, ang = self.start_poses(B // self.pose_repeat)
+            pos, ang = pos.repeat(self.pose_repeat, 0), ang.repeat(self.pose_repeat, 0)
+            self.physics.set_pose(index.numpy(), pos, ang)
+            self.steps[index] = 0
+            self._observe()
+        elif index.numel():
             pos, ang = self.start_poses(index.numel())
             self.physics.set_pose(index.numpy(), pos, ang)
             self.steps[index] = 0

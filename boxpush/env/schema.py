@@ -61,7 +61,7 @@ class EnvConfig:
         require(self.step_seconds > 0, f"env.step_seconds must be positive, got {self.step_seconds}")
         require(self.substeps >= 1, f"env.substeps must be >= 1, got {self.substeps}")
         require(self.sensor_range > 0, f"env.sensor_range must be positive, got {self.sensor_range}")
-        require(self.n_sectors >= 3, f"env.n_sectors must be >= 3, got {self.n_sectors}")
+        require(3 <= self.n_sectors <= 62, f"env.n_sectors must be in 3..62 (the sensor packs sectors into int64 bit masks), got {self.n_sectors}")
         require(self.start_jitter_px >= 0, f"env.start_jitter_px must be >= 0, got {self.start_jitter_px}")
         require(self.start_jitter_deg >= 0, f"env.start_jitter_deg must be >= 0, got {self.start_jitter_deg}")
         require(self.on_wall in ("end", "continue"), f"env.on_wall must be 'end' or 'continue', got {self.on_wall!r}")

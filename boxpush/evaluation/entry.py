@@ -47,7 +47,7 @@ def write_outputs(result: dict, out: Path) -> list[Path]:
     span = lambda d: (f"{min(d.values())}" if min(d.values()) == max(d.values()) else f"{min(d.values())}–{max(d.values())}")
     counts = f"{p['episodes']} episodes per cell, top {span(p['top_k'])} of {span(p['replicas_available'])} replicas per i"
     for a, noise in enumerate(p["noise"]):
-        heatmap(mean[a], se[a], p["train_sizes"], p["test_sizes"], noise, counts, partial / f"heatmap_noise{noise:.2f}.png")
+        heatmap(mean[a], se[a], p["train_sizes"], p["test_sizes"], noise, counts, partial / f"heatmap_noise{noise:g}.png")
     fig5(mean, se, p["train_sizes"], p["test_sizes"], p["noise"], counts, partial / "fig5.png")
     written = []
     for f in sorted(partial.iterdir()):

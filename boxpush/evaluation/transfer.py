@@ -48,6 +48,7 @@ class TransferConfig:
     train_sizes: list | None = None
     test_sizes: list = field(default_factory=lambda: list(range(1, 11)))
     top_k: int | None = None
+    rotation_weight: float | None = None
     episodes: int = 100
     noise: list = field(default_factory=lambda: [0.0, 0.1])
     seed: int = 0
@@ -68,7 +69,10 @@ def find_network_files(source: Path) -> list[Path]:
     """The ``final_networks.pt`` files a source names: a run folder, a sweep folder, or a summary.json."""
     source = Path(source)
     if source.is_file() and source.suffix == ".json":
-        data = json.loads(source.read_text())
+        try:
+            data = json.loads(source.read_text())
+        except ValueError as exc:
+            raise EvaluationError(f"{source} is not valid JSON ({exc})") from exc
         jobs = data.get("jobs") if isinstance(data, dict) else None
         if jobs is None:
             raise EvaluationError(f"{source} is not a sweep summary (no 'jobs' list)")
@@ -79,6 +83,8 @@ def find_network_files(source: Path) -> list[Path]:
         if (source / FINAL).exists():
             return [source / FINAL]
         return sorted(source.glob(f"**/{FINAL}"))
+    if source.exists():
+        raise EvaluationError(f"source {source} is neither a run or sweep folder, a {FINAL} nor a summary.json")
     raise EvaluationError(f"source {source} does not exist")
 
 
@@ -92,9 +98,10 @@ class Pool:
     architecture: dict
     layout: dict
     env: dict
+    reward: dict
 
 
-def load_pools(sources: list) -> tuple[dict[int, Pool], list[str]]:
+def load_pools(sources: list, rotation_weight: float | None = None) -> tuple[dict[int, Pool], list[str]]:
     files = []
     for s in sources:
         found = find_network_files(Path(s))
@@ -102,13 +109,24 @@ def load_pools(sources: list) -> tuple[dict[int, Pool], list[str]]:
             raise EvaluationError(f"no trained runs (no {FINAL}) under {s}")
         files += found
     files = sorted(set(Path(f).resolve() for f in files))
-    by_size: dict[int, list] = {}
-    layout_ref = None
+    loaded = []
     for f in files:
         try:
-            data = load_final(f)
+            loaded.append((f, load_final(f)))
         except (FileNotFoundError, CheckpointError) as exc:
             raise EvaluationError(str(exc)) from exc
+    weights = sorted({float(d["reward"].get("rotation", float("nan"))) for _, d in loaded})
+    if rotation_weight is not None:
+        loaded = [(f, d) for f, d in loaded if float(d["reward"].get("rotation", float("nan"))) == float(rotation_weight)]
+        if not loaded:
+            raise EvaluationError(f"no runs trained with rotation weight C_r = {rotation_weight}; found {weights}")
+    elif len(weights) > 1:
+        raise EvaluationError(f"the sources mix runs trained with different rotation weights C_r {weights}; "
+                              "choose one with rotation_weight=<C_r>")
+    files = [f for f, _ in loaded]
+    by_size: dict[int, list] = {}
+    layout_ref = env_ref = None
+    for f, data in loaded:
         layout = {k: data["obs_layout"][k] for k in LAYOUT_KEYS}
         if layout_ref is None:
             layout_ref = (f, layout, data["architecture"])
@@ -116,13 +134,21 @@ def load_pools(sources: list) -> tuple[dict[int, Pool], list[str]]:
             diff = {k: (layout_ref[1][k], layout[k]) for k in LAYOUT_KEYS if layout_ref[1][k] != layout[k]}
             raise EvaluationError(f"{f} has another observation layout or network than {layout_ref[0]}: "
                                   f"{diff or 'architecture ' + str((layout_ref[2], data['architecture']))}")
+        world = {k: v for k, v in data["env"].items() if k != "n_agents"}
+        if env_ref is None:
+            env_ref = (f, world)
+        elif world != env_ref[1]:
+            diff = {k: (env_ref[1].get(k), world.get(k)) for k in world if env_ref[1].get(k) != world.get(k)}
+            raise EvaluationError(f"{f} was trained in another world than {env_ref[0]}: {diff}; "
+                                  "transfer compares team sizes in one world")
         by_size.setdefault(int(data["n_agents"]), []).append((f, data))
     pools = {}
     for i, items in sorted(by_size.items()):
         params = {k: torch.cat([d["params"][k] for _, d in items]) for k in PARAM_NAMES}
         scores = torch.cat([d["final_score"].double() for _, d in items])
         origins = [(str(f), r) for f, d in items for r in range(d["n_seeds"])]
-        pools[i] = Pool(i, params, scores, origins, items[0][1]["architecture"], layout_ref[1], items[0][1]["env"])
+        pools[i] = Pool(i, params, scores, origins, items[0][1]["architecture"], layout_ref[1], items[0][1]["env"],
+                        items[0][1]["reward"])
     return pools, [str(f) for f in files]
 
 
@@ -154,7 +180,7 @@ def sample_teams(kept: torch.Tensor, i: int, j: int, episodes: int, gen: torch.G
 
 
 def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
-    pools, files = load_pools(cfg.sources)
+    pools, files = load_pools(cfg.sources, cfg.rotation_weight)
     train_sizes = sorted(int(i) for i in cfg.train_sizes) if cfg.train_sizes is not None else sorted(pools)
     missing = [i for i in train_sizes if i not in pools]
     if missing:
@@ -198,7 +224,8 @@ def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
         "protocol": {"train_sizes": train_sizes, "test_sizes": test_sizes, "noise": noise, "episodes": M,
                      "top_k": {str(i): len(kept[i]) for i in train_sizes},
                      "replicas_available": {str(i): len(pools[i].scores) for i in train_sizes},
-                     "seed": cfg.seed, "score": "goal reward (Eq. 9), 0 when the target is not reached"},
+                     "seed": cfg.seed, "rotation_weight": float(next(iter(pools.values())).reward.get("rotation", float("nan"))),
+                     "score": "goal reward (Eq. 9), 0 when the target is not reached"},
         "sources": files,
         "kept_replicas": {str(i): [pools[i].origins[r] for r in kept[i].tolist()] for i in train_sizes},
         "mean": mean, "se": se, "success": success,

@@ -30,6 +30,7 @@ def train_from_hydra(cfg: DictConfig) -> dict:
     from hydra.core.hydra_config import HydraConfig
 
     from ..config import to_run_config
+    from ..learners.iql import NumericalError
     from .checkpoint import CheckpointError
     from .trainer import Trainer
 
@@ -46,5 +47,5 @@ def train_from_hydra(cfg: DictConfig) -> dict:
     try:
         trainer = Trainer(run_cfg, run_dir)
         return trainer.run()
-    except (CheckpointError, ConfigError) as exc:
+    except (CheckpointError, ConfigError, NumericalError) as exc:
         fail(str(exc))

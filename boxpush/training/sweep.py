@@ -41,8 +41,11 @@ def job_row(job: Path, sweep_dir: Path) -> dict:
         "episodes": cfg.train.episodes,
     }
     result = job / "result.json"
-    if result.exists():
-        r = json.loads(result.read_text())
+    try:
+        r = json.loads(result.read_text()) if result.exists() else None
+    except ValueError:  # a result being written or cut short: not finished
+        r = None
+    if r is not None:
         row.update(status="finished", **{k: r[k] for k in ("final_score_mean", "final_score_se", "final_scores",
                                                             "final_success_mean", "env_steps", "networks")})
     else:
@@ -81,7 +84,7 @@ try:
         def on_multirun_end(self, config, **kwargs) -> None:
             try:
                 summarize(Path(config.hydra.sweep.dir))
-            except FileNotFoundError as exc:
+            except (FileNotFoundError, OSError, ValueError) as exc:
                 print(f"boxpush: no sweep summary: {exc}", file=sys.stderr)
 except ImportError:  # pragma: no cover - hydra is a dependency
     pass

@@ -86,7 +86,7 @@ def evaluate_greedy(qnet: StackedDuelingQNet, env_cfg: EnvConfig, reward: Reward
     per-replica ``score``, ``success`` and ``length`` means ``[R]``.
     """
     R = qnet.group_shape[0]
-    env = BoxPushEnv(env_cfg, reward, batch_size=R * episodes, seed=seed)
+    env = BoxPushEnv(env_cfg, reward, batch_size=R * episodes, seed=seed, pose_repeat=R)
     gen = torch.Generator().manual_seed(seed)
     res = run_episodes(env, lambda td: greedy_actions(qnet, td["agents", "observation"]), 1, noise, gen)
     replica = res["world"] % R
@@ -95,6 +95,14 @@ def evaluate_greedy(qnet: StackedDuelingQNet, env_cfg: EnvConfig, reward: Reward
         total = torch.zeros(R, dtype=torch.float64).index_add_(0, replica, res[key].double())
         out[key] = total / episodes
     return out
+
+
+def _readable_json(path: Path) -> bool:
+    try:
+        json.loads(path.read_text())
+        return True
+    except (OSError, ValueError):
+        return False
 
 
 class Trainer:
@@ -114,10 +122,13 @@ class Trainer:
         self.acc = torch.zeros(S, len(TERMS), dtype=torch.float64)
         self.final = {k: torch.zeros_like(getattr(self.learners.qnet, k)) for k in PARAM_NAMES}
         self.final_step = torch.zeros(S, dtype=torch.int64)
-        self.records = EpisodeRecords(self.run_dir / "episodes.csv")
         from torch.utils.tensorboard import SummaryWriter
 
         resumed = ckpt.load_checkpoint(self.run_dir, warn=self.log)
+        if resumed is None:  # a fresh start: drop records and events of an attempt that never checkpointed
+            (self.run_dir / "episodes.csv").unlink(missing_ok=True)
+            shutil.rmtree(self.run_dir / "tb", ignore_errors=True)
+        self.records = EpisodeRecords(self.run_dir / "episodes.csv")
         if resumed is not None:
             self._restore(resumed)
         self.writer = SummaryWriter(str(self.run_dir / "tb"), purge_step=self.step if resumed else None)
@@ -197,15 +208,20 @@ class Trainer:
         return int(ended.numel())
 
     def run(self) -> dict:
+        try:
+            return self._run()
+        finally:  # whatever stops the run, keep the TensorBoard events and records written so far
+            self.writer.close()
+            self.records.close()
+
+    def _run(self) -> dict:
         cfg, tc = self.cfg, self.cfg.train
         S, n = self.S, self.n
         self.log(f"run folder: {self.run_dir}")
         result_file = self.run_dir / "result.json"
-        if self.resumed and bool(self.frozen.all()) and result_file.exists() and (self.run_dir / ckpt.FINAL).exists():
+        if self.resumed and bool(self.frozen.all()) and _readable_json(result_file) and (self.run_dir / ckpt.FINAL).exists():
             # a finished run (e.g. a sweep job run again): nothing to do, report what it found
             self.log(f"already finished: {result_file}")
-            self.writer.close()
-            self.records.close()
             return json.loads(result_file.read_text())
         self.log(f"team size n={n}, replicas S={S}, seed={cfg.seed}, reward: "
                  f"C_d={cfg.reward.distance} C_r={cfg.reward.rotation}, episodes per replica: {tc.episodes:,}")
@@ -225,8 +241,9 @@ class Trainer:
             if self.learners.ready():
                 per_agent = self.learners.update()
                 self.updates += 1
-                if not bool(torch.isfinite(per_agent).all()):
-                    bad = (~torch.isfinite(per_agent)).nonzero()[0].tolist()
+                live = ~self.frozen[:, None]  # a frozen replica's snapshot is safe: only live ones must stay finite
+                if not bool((torch.isfinite(per_agent) | ~live).all()):
+                    bad = (~torch.isfinite(per_agent) & live).nonzero()[0].tolist()
                     raise NumericalError(f"non-finite loss at env step {self.step} in replica {bad[0]}, agent {bad[1]}; "
                                          f"the last good checkpoint is in {self.run_dir}")
                 last_loss = per_agent[~self.frozen].mean().item() if bool((~self.frozen).any()) else last_loss
@@ -296,13 +313,14 @@ class Trainer:
             "env_steps": self.step, "wall_seconds_this_session": round(seconds, 1),
             "networks": str((self.run_dir / ckpt.FINAL).resolve()),
         }
-        (self.run_dir / "result.json").write_text(json.dumps(result, indent=2))
+        tmp = self.run_dir / ".result.json.tmp"
+        tmp.write_text(json.dumps(result, indent=2))
+        tmp.replace(self.run_dir / "result.json")  # atomic: a reader never sees half a result
         self.writer.add_scalar("final/score", score_m, self.step)
         self.writer.add_hparams(flatten_config(asdict(cfg)), {"final/score_mean": score_m, "final/score_se": score_se,
                                                                "final/success": result["final_success_mean"]}, run_name="hparams")
-        self.writer.close()
+        self.writer.flush()
         self.save()
-        self.records.close()
         self.log(f"final greedy score over {tc.final_eval_episodes} episodes per replica: "
                  f"{score_m:.1f} ± {score_se:.1f} (replicas: {', '.join(f'{x:.0f}' for x in ev['score'].tolist())})")
         self.log(f"final networks: {self.run_dir / ckpt.FINAL}; TensorBoard: tensorboard --logdir {self.run_dir / 'tb'}")

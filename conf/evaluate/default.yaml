@@ -3,6 +3,7 @@
 sources: []              # run folders, sweep folders or sweep summary.json files holding final_networks.pt
 train_sizes: null        # training team sizes i to evaluate (null: every size found in the sources)
 test_sizes: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]  # test team sizes j
+rotation_weight: null    # evaluate only runs trained with this C_r (null: the sources must all share one)
 top_k: null              # keep the K best replicas per i by final greedy score (null: half of those present; the paper: 50 of 100)
 episodes: 100            # test episodes M per cell (i, j) and noise level (the paper: 100)
 noise: [0.0, 0.1]        # probabilities of replacing each agent's action by a random one, per step (the paper: 0 and 0.1)
