@@ -46,8 +46,9 @@ def fig5(mean: np.ndarray, se: np.ndarray, train_sizes, test_sizes, noise: list,
         ax.grid(alpha=0.3)
         ax.set_title(f"{noise[p]:.0%} random actions")
     axes[0][0].set_ylabel("performance score (mean ± SE)")
-    axes[0][-1].legend(title="trained with", fontsize=7, ncol=2, loc="lower right")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, title="trained with", fontsize=8, loc="center right")  # outside the data
     fig.suptitle(f"Transfer of trained networks to other team sizes ({counts})", fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1 - 0.9 / fig.get_figwidth(), 1))
     fig.savefig(path)
     plt.close(fig)

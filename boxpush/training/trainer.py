@@ -18,6 +18,7 @@ is killed and resumed from its folder continues bit for bit as if it had not bee
 from __future__ import annotations
 
 import json
+import shutil
 import sys
 import time
 from dataclasses import asdict, dataclass
