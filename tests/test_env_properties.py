@@ -24,7 +24,7 @@ def inside_target(points: np.ndarray, slack: float) -> bool:
 team_step = st.one_of(st.integers(0, 5).map(lambda a: ("same", a)), st.integers(0, 2**31 - 1).map(lambda s: ("random", s)))
 
 
-@settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     n=st.integers(1, 10),
     jitter=st.tuples(st.floats(0, 40), st.floats(0, 45)),

@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -26,12 +27,8 @@ def train(*overrides, timeout=300, check=True):
 
 
 @pytest.mark.parametrize("override, message", [
-    ("env.n_agnts=3", "n_agnts"),                 # misspelt key
-    ("train.n_seeds=0", "train.n_seeds must be >= 1"),
-    ("algo.eps_init=1.5", "algo.eps_init must be in [0, 1]"),
-    ("algo.batch_size=5000", "algo.batch_size (5000) must not exceed algo.buffer_size"),
-    ("env.substeps=abc", "substeps"),              # wrong type
-    ("reward=nonexistent", "nonexistent"),         # unknown preset
+    ("env.n_agnts=3", "n_agnts"),                 # misspelt key: Hydra's own message
+    ("algo.batch_size=5000", "algo.batch_size (5000) must not exceed algo.buffer_size"),  # ours
 ])
 def test_bad_input_fails_at_start_up_with_a_clear_message(override, message, tmp_path):
     proc = train(override, f"hydra.run.dir={tmp_path / 'run'}", check=False, timeout=120)
@@ -40,6 +37,26 @@ def test_bad_input_fails_at_start_up_with_a_clear_message(override, message, tmp
     assert message in err, err[-2000:]
     assert "Traceback" not in err, err[-2000:]
     assert not (tmp_path / "run" / "checkpoint.pt").exists()
+
+
+@pytest.mark.parametrize("override, message", [
+    ("train.n_seeds=0", "train.n_seeds must be >= 1"),
+    ("algo.eps_init=1.5", "algo.eps_init must be in [0, 1]"),
+    ("env.substeps=abc", "substeps"),              # wrong type
+    ("reward=nonexistent", "nonexistent"),         # unknown preset
+    ("env.box_size=[60,-1]", "env.box_size must be positive"),
+])
+def test_bad_values_are_refused_when_the_config_is_built(override, message):
+    from hydra import compose, initialize_config_dir
+
+    from boxpush.config import register, to_run_config
+    from boxpush.env.schema import ConfigError
+
+    register()
+    with pytest.raises(Exception, match=re.escape(message)) as info:
+        with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+            to_run_config(compose("config", overrides=[override, "name=x"]))
+    assert isinstance(info.value, ConfigError) or "hydra" in type(info.value).__module__ or "omegaconf" in type(info.value).__module__
 
 
 def final_state(run_dir: Path):
