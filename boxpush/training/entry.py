@@ -42,8 +42,8 @@ def train_from_hydra(cfg: DictConfig) -> dict:
     run_dir = Path(hc.runtime.output_dir)
     overrides = [o for o in hc.overrides.task if not o.startswith("hydra.run.dir=")]
     print(f"boxpush: {versions()}")
-    print(f"boxpush: experiment {run_cfg.name!r}; to resume this run if interrupted:\n"
-          f"  python train.py {' '.join(overrides)} hydra.run.dir={run_dir}".rstrip())
+    resume = " ".join(["python train.py", *overrides, f"hydra.run.dir={run_dir}"])
+    print(f"boxpush: experiment {run_cfg.name!r}; to resume this run if interrupted:\n  {resume}")
     try:
         trainer = Trainer(run_cfg, run_dir)
         return trainer.run()
