@@ -137,6 +137,13 @@ class BoxPushEnv(EnvBase):
             batch_size=(B,),
         )
 
+    def _pack_reset(self, obs: torch.Tensor) -> TensorDict:
+        """A start-of-episode tensordict: the observation, no flags set, every info term zero."""
+        false = torch.zeros(self.batch_size[0], dtype=torch.bool)
+        info = {k: torch.zeros_like(false, dtype=torch.float32) for k in INFO_KEYS}
+        info.update({k: false for k in INFO_FLAGS})
+        return self._pack(obs, false, false, info)
+
     # ---------------------------------------------------------------- EnvBase API
     def _set_seed(self, seed: int | None) -> None:
         self.rng = torch.Generator().manual_seed(int(seed) if seed is not None else 0)
@@ -174,11 +181,7 @@ class BoxPushEnv(EnvBase):
                 self._observe()
             else:  # only the reset worlds changed: refresh their rows of the cached state
                 self._observe(index)
-        obs = self._obs.clone()
-        false = torch.zeros(B, dtype=torch.bool)
-        info = {k: torch.zeros(B, dtype=torch.float32) for k in INFO_KEYS}
-        info.update({k: false for k in INFO_FLAGS})
-        return self._pack(obs, false, false, info)
+        return self._pack_reset(self._obs.clone())
 
     def _step(self, tensordict: TensorDictBase) -> TensorDict:
         action = tensordict.get(("agents", "action"))
@@ -213,11 +216,7 @@ class BoxPushEnv(EnvBase):
     def observe(self) -> TensorDict:
         """The current observation of every world without stepping (after ``load_world_state``)."""
         obs, *_ = self._observe()
-        B = self.batch_size[0]
-        false = torch.zeros(B, dtype=torch.bool)
-        info = {k: torch.zeros(B, dtype=torch.float32) for k in INFO_KEYS}
-        info.update({k: false for k in INFO_FLAGS})
-        return self._pack(obs, false, false, info)
+        return self._pack_reset(obs)
 
     def render(self, index: int = 0, actions: torch.Tensor | None = None, size: int = 400) -> np.ndarray:
         """An RGB frame ``[size, size, 3]`` (uint8) of world ``index``; ``actions [n]`` draws the agents."""
