@@ -11,17 +11,20 @@ from .boxpush_env import BoxPushEnv
 
 
 def run_episodes(env: BoxPushEnv, policy: Callable[[TensorDictBase], torch.Tensor],
-                 episodes_per_world: int = 1, noise: float = 0.0,
+                 episodes_per_world: int = 1, noise: float | torch.Tensor = 0.0,
                  generator: torch.Generator | None = None, trajectory: bool = False) -> dict[str, torch.Tensor]:
     """Step every world until each has finished ``episodes_per_world`` episodes.
 
     ``policy(td) -> actions [B, n]`` sees the current env tensordict. With ``noise = p``, each agent's action
-    is replaced by a uniformly random one with probability p at every step (drawn from ``generator``).
+    is replaced by a uniformly random one with probability p at every step (drawn from ``generator``); a
+    tensor ``[B]`` gives each world its own p.
     Returns per-episode ``world``, ``score``, ``success``, ``wall``, ``length`` and ``return`` (flat tensors,
     in order of finishing); with ``trajectory=True`` also ``poses [T, B, 3]`` and ``actions [T, B, n]``.
     Worlds that are done keep stepping (and their further episodes are ignored): the batch stays whole.
     """
     B, n = env.batch_size[0], env.n_agents
+    p = torch.as_tensor(noise, dtype=torch.float32).expand(B)[:, None]  # [B, 1]
+    noisy = bool((p > 0).any())
     td = env.reset()
     finished = torch.zeros(B, dtype=torch.int64)
     ret = torch.zeros(B, dtype=torch.float64)
@@ -29,8 +32,8 @@ def run_episodes(env: BoxPushEnv, policy: Callable[[TensorDictBase], torch.Tenso
     poses, acts = [], []
     while bool((finished < episodes_per_world).any()):
         actions = policy(td)
-        if noise > 0:
-            flip = torch.rand(B, n, generator=generator) < noise
+        if noisy:
+            flip = torch.rand(B, n, generator=generator) < p
             actions = torch.where(flip, torch.randint(0, 6, (B, n), generator=generator), actions)
         if trajectory:
             poses.append(torch.cat([torch.from_numpy(env.physics.position), torch.from_numpy(env.physics.angle)[:, None]], -1).clone())

@@ -214,7 +214,8 @@ def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
             with torch.no_grad():
                 return net(td["agents", "observation"][None])[0].argmax(-1)
 
-        res = _run_noisy(env, policy, world_noise, gen)
+        res = run_episodes(env, policy, episodes_per_world=1, noise=world_noise, generator=gen)
+        res = {k: v[torch.argsort(res["world"])] for k, v in res.items()}  # back into world order
         score = res["score"].double().view(P, I, M)
         mean[:, :, jj] = score.mean(-1)
         se[:, :, jj] = score.std(-1, unbiased=True) / math.sqrt(M)
@@ -230,24 +231,3 @@ def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
         "kept_replicas": {str(i): [pools[i].origins[r] for r in kept[i].tolist()] for i in train_sizes},
         "mean": mean, "se": se, "success": success,
     }
-
-
-def _run_noisy(env: BoxPushEnv, policy, world_noise: torch.Tensor, gen: torch.Generator) -> dict:
-    """One episode per world, with each world's own noise level; results in world order."""
-    B = env.batch_size[0]
-    res = run_episodes(env, _NoisyPolicy(policy, world_noise, env.n_agents, gen), episodes_per_world=1)
-    order = torch.argsort(res["world"])
-    return {k: v[order] for k, v in res.items() if v.shape[:1] == (B,)}
-
-
-class _NoisyPolicy:
-    """Replace each agent's action by a uniform random one with its world's probability."""
-
-    def __init__(self, policy, world_noise, n_agents, gen):
-        self.policy, self.p, self.n, self.gen = policy, world_noise.float()[:, None], n_agents, gen
-
-    def __call__(self, td):
-        a = self.policy(td)
-        B = a.shape[0]
-        flip = torch.rand(B, self.n, generator=self.gen) < self.p
-        return torch.where(flip, torch.randint(0, 6, (B, self.n), generator=self.gen), a)

@@ -231,7 +231,7 @@ class Trainer:
         total = S * tc.episodes
         bar = tqdm(total=total, initial=int(self.episodes.clamp(max=tc.episodes).sum()), unit="ep",
                    disable=None if tc.progress else True, dynamic_ncols=True, file=sys.stderr)
-        t0, steps0, last_loss = time.perf_counter(), self.step, float("nan")
+        t0, steps0, per_agent = time.perf_counter(), self.step, None
         t_log, s_log, u_log = t0, self.step, self.updates
         while not bool(self.frozen.all()):
             self.learners.act(td)
@@ -247,7 +247,6 @@ class Trainer:
                     bad = (~torch.isfinite(per_agent) & live).nonzero()[0].tolist()
                     raise NumericalError(f"non-finite loss at env step {self.step} in replica {bad[0]}, agent {bad[1]}; "
                                          f"the last good checkpoint is in {self.run_dir}")
-                last_loss = per_agent[~self.frozen].mean().item() if bool((~self.frozen).any()) else last_loss
             info = out["next", "info"]
             self.acc += torch.cat([info[k].double() for k in TERMS], -1)
             done = out["next", "done"].squeeze(-1)
@@ -258,7 +257,8 @@ class Trainer:
                 self.scalars.flush(self.step)
                 w = self.writer
                 w.add_scalar("train/epsilon", self.learners.epsilon, self.step)
-                w.add_scalar("train/loss", last_loss, self.step)
+                if per_agent is not None and bool((~self.frozen).any()):  # the latest update's loss, live replicas
+                    w.add_scalar("train/loss", per_agent[~self.frozen].mean().item(), self.step)
                 w.add_scalar("time/env_steps_per_s", S * (self.step - s_log) / (now - t_log), self.step)
                 w.add_scalar("time/agent_updates_per_s", S * n * (self.updates - u_log) / (now - t_log), self.step)
                 t_log, s_log, u_log = now, self.step, self.updates
