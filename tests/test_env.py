@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
+from torchrl.envs import EnvBase
 from torchrl.envs.utils import check_env_specs
 
 from boxpush.env import BoxPushEnv, ConfigError, RewardConfig, reward_preset
@@ -224,6 +225,46 @@ def test_partial_reset_only_resets_finished_worlds():
     assert np.allclose(env.physics.position[1], [200, 200])  # reset to the start pose
     assert np.allclose(env.physics.position[[0, 2]], before[[0, 2]] + [0, -3])  # 1 px/s, for 2 + 1 s
     assert env.steps.tolist() == [2, 0, 2]
+
+
+def test_a_reset_keeps_the_final_observation_of_the_finished_episode():
+    # Regression: a partial reset once wrote the new start into the tensor the step had handed out as its
+    # ("next", observation), so a stored truncated transition bootstrapped on the wrong state.
+    env = BoxPushEnv(batch_size=3, n_agents=2, max_steps=3, seed=0)
+    td = env.reset()
+    td.set(("agents", "action"), torch.tensor([[0, 2]] * 3))
+    for reset in (env.maybe_reset, lambda t: EnvBase.maybe_reset(env, t)):  # ours and TorchRL's generic one
+        env.steps[:] = torch.tensor([0, 2, 0])  # world 1 truncates on the next step, alone
+        out = env.step(td)
+        final = out["next", "agents", "observation"].clone()
+        assert out["next", "truncated"].squeeze(-1).tolist() == [False, True, False]
+        after = reset(env._step_mdp(out))
+        assert torch.equal(out["next", "agents", "observation"], final)
+        assert not torch.equal(after["agents", "observation"][1], final[1])  # world 1 starts anew
+
+
+@pytest.mark.parametrize("on_wall", ["end", "continue"])
+def test_fast_maybe_reset_equals_torchrl_generic_path(on_wall):
+    """BoxPushEnv.maybe_reset skips TorchRL's generic merge; its result must be the same, leaf for leaf."""
+    make = lambda: BoxPushEnv(batch_size=16, n_agents=3, max_steps=12, on_wall=on_wall,
+                              start_jitter_px=20, start_jitter_deg=10, seed=5)
+    fast, generic = make(), make()
+    td_f, td_g = fast.reset(), generic.reset()
+    gen = torch.Generator().manual_seed(0)
+    resets = 0
+    for _ in range(60):
+        action = torch.randint(0, 6, (16, 3), generator=gen)
+        td_f.set(("agents", "action"), action)
+        td_g.set(("agents", "action"), action.clone())
+        out_f, td_f = fast.step_and_maybe_reset(td_f)
+        out_g = generic.step(td_g)
+        td_g = EnvBase.maybe_reset(generic, generic._step_mdp(out_g))
+        resets += int(out_f["next", "done"].sum())
+        for a, b in ((out_f, out_g), (td_f, td_g)):
+            assert set(a.keys(True, True)) == set(b.keys(True, True))
+            for k in a.keys(True, True):
+                assert torch.equal(a[k], b[k]), k
+    assert resets >= 16  # every world restarted at least about once
 
 
 def test_scripted_team_solves_the_task_and_random_teams_rarely_score():

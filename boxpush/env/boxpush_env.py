@@ -114,7 +114,12 @@ class BoxPushEnv(EnvBase):
         if index is None:
             self._obs, self._dist, self._alpha = obs, dist, a
         else:
-            self._obs[index], self._dist[index], self._alpha[index] = obs, dist, a
+            # Out of place: the step that ended these episodes handed the cached tensors out as its "next"
+            # observation, and the transition stored after this reset must keep its true final state (a
+            # truncated episode bootstraps on it). Writing in place here once replaced it by the new start.
+            self._obs = self._obs.index_put((index,), obs)
+            self._dist = self._dist.index_put((index,), dist)
+            self._alpha = self._alpha.index_put((index,), a)
         return obs, dist, a, b
 
     def _pack(self, obs: torch.Tensor, terminated: torch.Tensor, truncated: torch.Tensor,
@@ -158,6 +163,23 @@ class BoxPushEnv(EnvBase):
             ang += (torch.rand(count, generator=self.rng, dtype=torch.float64) * 2 - 1) * math.radians(self.cfg.start_jitter_deg)
         return pos.numpy(), ang.numpy()
 
+    def _restart(self, index: torch.Tensor) -> None:
+        """Put the worlds ``index`` at (jittered) start poses and refresh their cached state."""
+        B = self.batch_size[0]
+        if index.numel() == B and self.pose_repeat > 1:
+            pos, ang = self.start_poses(B // self.pose_repeat)
+            pos, ang = pos.repeat(self.pose_repeat, 0), ang.repeat(self.pose_repeat, 0)
+        elif index.numel():
+            pos, ang = self.start_poses(index.numel())
+        else:
+            return
+        self.physics.set_pose(index.numpy(), pos, ang)
+        self.steps[index] = 0
+        if index.numel() == B:
+            self._observe()
+        else:  # only the reset worlds changed: refresh their rows of the cached state
+            self._observe(index)
+
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDict:
         B = self.batch_size[0]
         mask = torch.ones(B, dtype=torch.bool)
@@ -166,22 +188,32 @@ class BoxPushEnv(EnvBase):
                 mask = tensordict.get("_reset").reshape(B, -1).any(-1)
             if ("agents", "_reset") in tensordict.keys(True):
                 mask = mask & tensordict.get(("agents", "_reset")).reshape(B, -1).any(-1)
-        index = mask.nonzero().squeeze(-1)
-        if index.numel() == B and self.pose_repeat > 1:
-            pos, ang = self.start_poses(B // self.pose_repeat)
-            pos, ang = pos.repeat(self.pose_repeat, 0), ang.repeat(self.pose_repeat, 0)
-            self.physics.set_pose(index.numpy(), pos, ang)
-            self.steps[index] = 0
-            self._observe()
-        elif index.numel():
-            pos, ang = self.start_poses(index.numel())
-            self.physics.set_pose(index.numpy(), pos, ang)
-            self.steps[index] = 0
-            if index.numel() == B:
-                self._observe()
-            else:  # only the reset worlds changed: refresh their rows of the cached state
-                self._observe(index)
-        return self._pack_reset(self._obs.clone())
+        self._restart(mask.nonzero().squeeze(-1))
+        return self._pack_reset(self._obs)
+
+    def maybe_reset(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Restart the finished worlds of a ``step_mdp`` tensordict: ``EnvBase.maybe_reset``'s result, cheaper.
+
+        The generic version builds a full start-of-episode tensordict and merges it into every leaf with a
+        masked ``where`` (a third of an env step at B = 256). The result is known without it: at the
+        finished rows every leaf is 0 / False (what the generic merge pads, and what a start tensordict
+        holds) except the observation, which is the new start's. (When all worlds finish at once the generic
+        path keeps leaves a start does not set, such as the action; that case is left to it.) Equal to the generic path leaf for leaf
+        (tests/test_env.py). ``step_and_maybe_reset`` and TorchRL's collectors call this.
+        """
+        done = tensordict.get("done", None)
+        if done is None or "_reset" in tensordict.keys():
+            return super().maybe_reset(tensordict)
+        done = done.reshape(-1)
+        if not bool(done.any()):
+            return tensordict
+        if bool(done.all()):  # TorchRL then updates instead of padding (keeps e.g. the action): same cost anyway
+            return super().maybe_reset(tensordict)
+        self._restart(done.nonzero().squeeze(-1))
+        out = tensordict.apply(lambda x: x.masked_fill(done.view(-1, *([1] * (x.ndim - 1))), 0))
+        key = ("agents", "observation")
+        out.set(key, torch.where(done.view(-1, 1, 1), self._obs.unsqueeze(1), tensordict.get(key)))
+        return out
 
     def _step(self, tensordict: TensorDictBase) -> TensorDict:
         action = tensordict.get(("agents", "action"))
