@@ -10,7 +10,9 @@ For each (n agents, S replicas):
 It prints agent-updates/s and env-steps/s (both counted over all replicas), the speed-up, and the share of
 this machine's float32 matmul peak (a 2048² matmul, measured here with the same thread count) that the
 training loop reaches, counting 2.7 MFLOP per agent-update (forward + backward of (76, 64, 128, 6) at
-batch 32; the target network's forward is not counted).
+batch 32; the target network's forward is not counted). The last column is the ceiling: the same share
+for the bare arithmetic of the update alone (``floor``: forward, target forward, backward, fused Adam on a
+fixed batch; no env, replay or TorchRL), which no implementation of this update can beat on this machine.
 
 Usage: ``python benchmarks/train_throughput.py [--configs 8x1 8x32] [--seconds 3] [--threads 1]``
 """
@@ -108,6 +110,37 @@ class NaiveLearners:
                 tgt.load_state_dict(net.state_dict())
 
 
+def floor(S: int, n: int, seconds: float) -> float:
+    """Updates per second of the bare arithmetic of one DQN update of all S × n agents: online forward,
+    target forward, squared TD error, backward, fused Adam, on a fixed random minibatch. No env, no replay
+    sampling, no TorchRL: no implementation of this update can be faster here, so its share of the matmul
+    peak is the ceiling for the training loop's."""
+    from boxpush.learners.qnet import StackedDuelingQNet
+
+    cfg = AlgoConfig()
+    net, target = StackedDuelingQNet((S, n), OBS), StackedDuelingQNet((S, n), OBS)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, fused=True)
+    B = cfg.batch_size
+    obs, next_obs = torch.randn(B, S, n, OBS), torch.randn(B, S, n, OBS)
+    action, reward = torch.randint(0, ACTIONS, (B, S, n, 1)), torch.randn(B, S, n)
+
+    def one_update():
+        with torch.no_grad():
+            y = reward + cfg.gamma * target(next_obs).max(-1).values
+        q = net(obs).gather(-1, action).squeeze(-1)
+        opt.zero_grad(set_to_none=True)
+        ((q - y) ** 2).mean(0).sum().backward()
+        opt.step()
+
+    for _ in range(3):
+        one_update()
+    count, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds or count < 3:
+        one_update()
+        count += 1
+    return count / (time.perf_counter() - t0)
+
+
 def measure(S: int, n: int, seconds: float, naive: bool) -> float:
     """Env steps per second of the full training step (act, env, store, update)."""
     cfg = AlgoConfig()
@@ -154,15 +187,16 @@ def main() -> None:
     peak = matmul_peak(2.0)
     flop = agent_update_flop()
     print(f"torch threads={args.threads}; float32 matmul peak {peak / 1e9:.1f} GFLOP/s; {flop / 1e6:.2f} MFLOP per agent-update")
-    print("| n | S | boxpush agent-updates/s | boxpush env-steps/s | naive agent-updates/s | naive env-steps/s | speed-up | share of matmul peak |")
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("| n | S | boxpush agent-updates/s | boxpush env-steps/s | naive agent-updates/s | naive env-steps/s | speed-up | share of matmul peak | ceiling: bare update's share |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for spec in args.configs:
         n, S = (int(x) for x in spec.split("x"))
         fast = measure(S, n, args.seconds, naive=False)
         slow = measure(S, n, max(args.seconds, 1.0), naive=True)
+        bare = floor(S, n, args.seconds)
         share = fast * S * n * flop / peak
         print(f"| {n} | {S} | {fast * S * n:,.0f} | {fast * S:,.0f} | {slow * S * n:,.0f} | {slow * S:,.0f} | "
-              f"{fast / slow:.1f}x | {share:.0%} |", flush=True)
+              f"{fast / slow:.1f}x | {share:.0%} | {bare * S * n * flop / peak:.0%} |", flush=True)
 
 
 if __name__ == "__main__":

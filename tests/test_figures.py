@@ -79,3 +79,39 @@ def test_curves_compare_reward_presets_and_write_pdf(two_runs, tmp_path):
 def test_plot_refuses_a_folder_without_runs(tmp_path):
     proc = plot("curves", tmp_path)
     assert proc.returncode == 2 and "neither a run folder" in proc.stderr
+
+
+def test_report_quotes_the_runs_and_the_transfer_matrix(two_runs, tmp_path):
+    import json
+
+    from boxpush.analysis.report import main as report
+
+    # a hand-made matrix: sizes 1..3, noise 0 and 0.1
+    mean = [[[90, 80, 70], [60, 95, 85], [50, 40, 99]], [[80, 70, 60], [50, 90, 80], [45, 38, 98]]]
+    se = [[[1.0] * 3] * 3] * 2
+    proto = {"train_sizes": [1, 2, 3], "test_sizes": [1, 2, 3], "noise": [0.0, 0.1], "episodes": 100,
+             "top_k": {"1": 1}, "replicas_available": {"1": 2}}
+    transfer = tmp_path / "transfer"
+    transfer.mkdir()
+    (transfer / "transfer.json").write_text(json.dumps({"protocol": proto, "mean": mean, "se": se}))
+    out = tmp_path / "report"
+    assert report(["--runs", *map(str, two_runs), "--transfer", str(transfer), "--out", str(out),
+                   "--ablation-size", "2", "--window", "5"]) == 0
+    claims = json.loads((out / "claims.json").read_text())
+    t = claims["transfer"]["noise_0"]
+    assert t["upward"] == pytest.approx([(80 + 70 + 85) / 3, 3 ** 0.5 / 3])
+    assert t["downward"] == pytest.approx([(60 + 50 + 40) / 3, 3 ** 0.5 / 3])
+    assert t["diagonal_above_90"] == 2 and t["diagonal"]["2"] == [95, 1.0]
+    assert claims["transfer"]["noise_drop_diagonal"] == {"1": 10, "2": 5, "3": 1}
+    assert claims["transfer"]["noise_drop_vs_team_size_spearman"]["rho"] == pytest.approx(-1.0)
+    abl = claims["ablation"]
+    for run, preset in zip(two_runs, ("full", "no_rotation")):
+        rec = read_records(run)
+        last = smooth(rec["total"], 5)[:, -1]
+        assert abl[preset]["total"]["final"][0] == pytest.approx(last.mean())
+        result = json.loads((run / "result.json").read_text())
+        assert abl[preset]["final_greedy"][0] == pytest.approx(result["final_score_mean"])
+    rows = (out / "fig4_curves.csv").read_text().splitlines()
+    assert len(rows) == 1 + abl["episodes"] and "full_total_mean" in rows[0]
+    assert len((out / "training_summary.csv").read_text().splitlines()) == 3
+    assert report(["--runs", str(two_runs[0]), "--out", str(out)]) == 2  # no n = 8 pair: one clear line

@@ -4,6 +4,7 @@ the target and ε schedules, and a network moved between team sizes."""
 import pytest
 import torch
 from torch import nn
+from torchrl.data import LazyTensorStorage
 
 from boxpush.env import BoxPushEnv
 from boxpush.learners.iql import AlgoConfig, IQLearners, greedy_actions
@@ -87,6 +88,19 @@ def test_vectorized_update_equals_per_agent_reference(double_dqn):
             assert torch.allclose(online.l1.weight.grad.T, net.w1.grad[r, k], rtol=1e-4, atol=1e-6)
             assert torch.allclose(online.a.bias.grad, net.ba.grad[r, k, 0], rtol=1e-4, atol=1e-6)
     assert adam_before  # Adam had state, i.e. this was a genuine second step
+
+
+@pytest.mark.parametrize("steps", [40, 130])  # storage partly filled, and wrapped around
+def test_per_agent_storage_gathers_what_torchrl_advanced_indexing_gathers(steps):
+    learners = filled_learners(AlgoConfig(buffer_size=100), steps=steps)
+    storage = learners.memory._storage
+    index, _ = learners.memory._sampler.sample(storage, 32)
+    fast, reference = storage.get(index), LazyTensorStorage.get(storage, index)
+    assert fast.batch_size == reference.batch_size == (32, S, N)
+    assert set(fast.keys(True, True)) == set(reference.keys(True, True))
+    for key in reference.keys(True, True):
+        assert torch.equal(fast[key], reference[key]), key
+    assert storage.get(slice(0, 5)).batch_size == (5, S, N)  # any other index goes to the base class
 
 
 def test_target_network_is_copied_exactly_every_200_env_steps():

@@ -210,8 +210,8 @@ class BoxPushEnv(EnvBase):
         if bool(done.all()):  # TorchRL then updates instead of padding (keeps e.g. the action): same cost anyway
             return super().maybe_reset(tensordict)
         self._restart(done.nonzero().squeeze(-1))
-        out = tensordict.apply(lambda x: x.masked_fill(done.view(-1, *([1] * (x.ndim - 1))), 0))
         key = ("agents", "observation")
+        out = tensordict.exclude(key).apply(lambda x: x.masked_fill(done.view(-1, *([1] * (x.ndim - 1))), 0))
         out.set(key, torch.where(done.view(-1, 1, 1), self._obs.unsqueeze(1), tensordict.get(key)))
         return out
 
