@@ -12,7 +12,7 @@ this machine's float32 matmul peak (a 2048² matmul, measured here with the same
 training loop reaches, counting 2.7 MFLOP per agent-update (forward + backward of (76, 64, 128, 6) at
 batch 32; the target network's forward is not counted). The last column is the ceiling: the same share
 for the bare arithmetic of the update alone (``floor``: forward, target forward, backward, fused Adam on a
-fixed batch; no env, replay or TorchRL), which no implementation of this update can beat on this machine.
+fixed batch; no env, replay or TorchRL), which a loop built on these stacked networks cannot beat here.
 
 Usage: ``python benchmarks/train_throughput.py [--configs 8x1 8x32] [--seconds 3] [--threads 1]``
 """
@@ -113,8 +113,8 @@ class NaiveLearners:
 def floor(S: int, n: int, seconds: float) -> float:
     """Updates per second of the bare arithmetic of one DQN update of all S × n agents: online forward,
     target forward, squared TD error, backward, fused Adam, on a fixed random minibatch. No env, no replay
-    sampling, no TorchRL: no implementation of this update can be faster here, so its share of the matmul
-    peak is the ceiling for the training loop's."""
+    sampling, no TorchRL, inputs hot in cache: a training loop built on this stacked float32 formulation
+    cannot be faster here, so its share of the matmul peak is the ceiling for the loop's.""")
     from boxpush.learners.qnet import StackedDuelingQNet
 
     cfg = AlgoConfig()

@@ -6,7 +6,7 @@ defaults:
   - reward: full      # reward weights: full | no_rotation | rotation_0.05 | rotation_0.2
   - algo: iql         # the learner: independent dueling DQN, paper Table 2
   - train: default    # run length, replicas, logging, checkpoints
-  - experiment: quick # a named protocol that overrides the above: quick | paper | paper_small | study
+  - experiment: quick # a named protocol that overrides the above: quick | paper | paper_small | study | study_sizes
   - _self_
 
 seed: 0     # seeds the whole run: start jitter, network init, exploration coins, replay sampling

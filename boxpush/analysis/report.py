@@ -1,6 +1,6 @@
 """The numbers behind ``docs/reproduction.md``: each of the paper's claims measured on finished sweeps.
 
-    python -m boxpush.analysis.report --runs SWEEP [SWEEP ...] --transfer TRANSFER_DIR --out docs/reproduction
+    python -m boxpush.analysis.report --runs SWEEP [SWEEP ...] [--ablation SWEEP] --transfer TRANSFER_DIR --out DIR
 
 Reads the training runs of the sweeps (``episodes.csv``, ``result.json``) and one ``evaluate.py`` output
 folder (``transfer.json``; trained with R_rot), and writes into ``--out``:
@@ -13,7 +13,8 @@ folder (``transfer.json``; trained with R_rot), and writes into ``--out``:
 
 and prints them as Markdown tables. Standard errors are over replicas for training numbers and over test
 episodes for transfer cells (as ``evaluate.py`` reports them); a mean over several cells carries the
-pooled SE sqrt(Σ se²) / cells.
+pooled SE sqrt(Σ se²) / cells. Cells share the kept networks of their row (and both noise levels the same
+sampled teams), so these episode-level SEs understate the uncertainty between trained replicas.
 """
 
 from __future__ import annotations
@@ -55,6 +56,11 @@ def training_rows(runs: list[Path], window: int) -> list[dict]:
             "final_scores": result["final_scores"], "final_success_mean": result["final_success_mean"],
             "train_return_last_mean": mean_se(last)[0], "train_return_last_se": mean_se(last)[1],
             "train_score_last_mean": float(rec["score"][:, -window:].mean()),
+            "length_last_mean": float(rec["length"][:, -window:].mean()),
+            # replicas step in lockstep: env_steps counts steps of the group, each one step of every replica
+            # (results written before env_steps_this_session existed: assumes the run was never resumed)
+            "replica_steps_per_second": (result.get("env_steps_this_session", result["env_steps"]) * len(result["final_scores"])
+                                         / result["wall_seconds_this_session"] if result.get("wall_seconds_this_session") else None),
             "_dir": run,
         })
     return sorted(rows, key=lambda r: (r["n_agents"], -r["rotation"]))
@@ -69,6 +75,8 @@ def ablation(rows: list[dict], size: int, window: int) -> tuple[dict, list[dict]
                          f"found {len(with_rot)} and {len(without)}")
     recs = {"full": read_records(with_rot[0]["_dir"]), "no_rotation": read_records(without[0]["_dir"])}
     E = min(r["total"].shape[1] for r in recs.values())
+    if E < max(window, 4):
+        raise ValueError(f"the ablation runs have {E} episodes, fewer than the window ({window}) or 4")
     out: dict = {"team_size": size, "window": window, "episodes": E}
     curves = []
     smoothed = {p: {k: smooth(rec[k][:, :E], window) for k in ("total", "rotation", "total_minus_rotation")}
@@ -79,7 +87,8 @@ def ablation(rows: list[dict], size: int, window: int) -> tuple[dict, list[dict]
         for k, v in s.items():
             m = v.mean(0)
             se = v.std(0, ddof=1) / math.sqrt(R)
-            q[k] = {"final": mean_se(v[:, -1]), "min": float(m.min()), "argmin_episode": int(m.argmin()) + 1,
+            full = m[window - 1:]  # the first window - 1 points average fewer episodes: left out of min/argmin
+            q[k] = {"final": mean_se(v[:, -1]), "min": float(full.min()), "argmin_episode": int(full.argmin()) + window,
                     "at_quarters": [float(m[int(E * f) - 1]) for f in (0.25, 0.5, 0.75, 1.0)],
                     "first": float(m[window - 1])}
             q[k]["_curve"] = (m, se)
@@ -171,12 +180,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", nargs="+", required=True, help="sweep or run folders of the training runs")
     ap.add_argument("--transfer", type=Path, default=None, help="an evaluate.py output folder (transfer.json)")
     ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--ablation", nargs="+", default=None,
+                    help="sweep or run folders of the Fig. 4 ablation (default: among --runs)")
     ap.add_argument("--ablation-size", type=int, default=8)
     ap.add_argument("--window", type=int, default=100, help="episodes in the moving average / final window")
     args = ap.parse_args(argv)
     try:
         rows = training_rows(expand_runs(args.runs), args.window)
-        abl, curves = ablation(rows, args.ablation_size, args.window)
+        abl_rows = rows if args.ablation is None else training_rows(expand_runs(args.ablation), args.window)
+        abl, curves = ablation(abl_rows, args.ablation_size, args.window)
         claims = {"training": [{k: v for k, v in r.items() if k != "_dir"} for r in rows], "ablation": abl}
         if args.transfer is not None:
             claims["transfer"] = transfer_claims(args.transfer)
@@ -195,12 +207,14 @@ def main(argv: list[str] | None = None) -> int:
         w.writerows(curves)
     (args.out / "claims.json").write_text(json.dumps(claims, indent=1, default=float) + "\n")
 
-    print("| n | C_r | replicas | episodes | env steps | wall | final greedy score | training return (last window) |")
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("| n | C_r | replicas | episodes | env steps | wall | replica-steps/s | final greedy score | training return (last window) | episode length (last window) |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         wall = f"{r['wall_seconds'] / 60:.1f} min" if r["wall_seconds"] else "?"
-        print(f"| {r['n_agents']} | {r['rotation']:g} | {r['replicas']} | {r['episodes']} | {r['env_steps']:,} | {wall} | "
-              f"{fmt((r['final_score_mean'], r['final_score_se']))} | {fmt((r['train_return_last_mean'], r['train_return_last_se']))} |")
+        rate = f"{r['replica_steps_per_second']:,.0f}" if r["replica_steps_per_second"] else "?"
+        print(f"| {r['n_agents']} | {r['rotation']:g} | {r['replicas']} | {r['episodes']} | {r['env_steps']:,} | {wall} | {rate} | "
+              f"{fmt((r['final_score_mean'], r['final_score_se']))} | {fmt((r['train_return_last_mean'], r['train_return_last_se']))} | "
+              f"{r['length_last_mean']:.1f} |")
     print(f"\nablation n={abl['team_size']} (moving average over {abl['window']} episodes, SE over replicas):")
     for p in ("full", "no_rotation"):
         q = abl[p]

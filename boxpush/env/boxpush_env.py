@@ -199,7 +199,8 @@ class BoxPushEnv(EnvBase):
         finished rows every leaf is 0 / False (what the generic merge pads, and what a start tensordict
         holds) except the observation, which is the new start's. (When all worlds finish at once the generic
         path keeps leaves a start does not set, such as the action; that case is left to it.) Equal to the generic path leaf for leaf
-        (tests/test_env.py). ``step_and_maybe_reset`` and TorchRL's collectors call this.
+        (tests/test_env.py). ``step_and_maybe_reset`` and TorchRL's collectors call this on the bare env
+        (a ``TransformedEnv`` runs the generic path: correct, only slower).
         """
         done = tensordict.get("done", None)
         if done is None or "_reset" in tensordict.keys():

@@ -94,8 +94,9 @@ class PerAgentStorage(LazyTensorStorage):
     """
 
     def get(self, index):
-        if not (isinstance(index, tuple) and self.initialized and len(index) == self._storage.batch_dims):
-            return super().get(index)
+        if not (isinstance(index, tuple) and self.initialized and len(index) == self._storage.batch_dims
+                and all(isinstance(i, torch.Tensor) and i.shape == index[0].shape for i in index)):
+            return super().get(index)  # any index but PerAgentSampler's
         t, *cells = index
         group = self._storage.batch_size[1:]
         flat = t * group.numel()

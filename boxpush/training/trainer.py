@@ -311,7 +311,7 @@ class Trainer:
             "final_score_mean": score_m, "final_score_se": score_se,
             "final_scores": [round(x, 4) for x in ev["score"].tolist()],
             "final_success_mean": ev["success"].mean().item(),
-            "env_steps": self.step, "wall_seconds_this_session": round(seconds, 1),
+            "env_steps": self.step, "env_steps_this_session": self.step - steps0, "wall_seconds_this_session": round(seconds, 1),
             "networks": str((self.run_dir / ckpt.FINAL).resolve()),
         }
         tmp = self.run_dir / ".result.json.tmp"
