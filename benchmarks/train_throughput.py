@@ -114,7 +114,7 @@ def floor(S: int, n: int, seconds: float) -> float:
     """Updates per second of the bare arithmetic of one DQN update of all S × n agents: online forward,
     target forward, squared TD error, backward, fused Adam, on a fixed random minibatch. No env, no replay
     sampling, no TorchRL, inputs hot in cache: a training loop built on this stacked float32 formulation
-    cannot be faster here, so its share of the matmul peak is the ceiling for the loop's.""")
+    cannot be faster here, so its share of the matmul peak is the ceiling for the loop's."""
     from boxpush.learners.qnet import StackedDuelingQNet
 
     cfg = AlgoConfig()

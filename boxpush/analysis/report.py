@@ -164,6 +164,8 @@ def transfer_claims(path: Path) -> dict:
         out["noise_drop_row_mean"] = rows_drop
         rho = stats.spearmanr(list(rows_drop.keys()), list(rows_drop.values()))
         out["noise_drop_vs_team_size_spearman"] = {"rho": float(rho.statistic), "p": float(rho.pvalue)}
+        rho = stats.spearmanr(list(drop.keys()), list(drop.values()))
+        out["noise_drop_diagonal_vs_team_size_spearman"] = {"rho": float(rho.statistic), "p": float(rho.pvalue)}
     return out
 
 
@@ -235,6 +237,9 @@ def main(argv: list[str] | None = None) -> int:
         if "noise_drop_row_mean" in t:
             print("  noise drop (row mean over j) by i: " + ", ".join(f"{i}: {v:.1f}" for i, v in t["noise_drop_row_mean"].items())
                   + f"; Spearman rho = {t['noise_drop_vs_team_size_spearman']['rho']:.2f} (p = {t['noise_drop_vs_team_size_spearman']['p']:.3f})")
+            d = t["noise_drop_diagonal_vs_team_size_spearman"]
+            print("  noise drop on the diagonal (same size) by i: " + ", ".join(f"{i}: {v:.1f}" for i, v in t["noise_drop_diagonal"].items())
+                  + f"; Spearman rho = {d['rho']:.2f} (p = {d['p']:.3f})")
     return 0
 
 
