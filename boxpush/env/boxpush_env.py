@@ -135,11 +135,12 @@ class BoxPushEnv(EnvBase):
             agents["reward"] = per_agent(reward.to(torch.float32))
         return TensorDict(
             {
-                "agents": TensorDict(agents, batch_size=(B, n)),
-                "info": TensorDict({k: v.view(B, 1) for k, v in info.items()}, batch_size=(B,)),
+                "agents": TensorDict(agents, batch_size=(B, n), device=self.device),
+                "info": TensorDict({k: v.view(B, 1) for k, v in info.items()}, batch_size=(B,), device=self.device),
                 "done": done.view(B, 1), "terminated": terminated.view(B, 1), "truncated": truncated.view(B, 1),
             },
-            batch_size=(B,),
+            # on the env's device: step_and_maybe_reset otherwise copies the tensordict with .to() every step
+            batch_size=(B,), device=self.device,
         )
 
     def _pack_reset(self, obs: torch.Tensor) -> TensorDict:
