@@ -198,10 +198,10 @@ class BoxPushEnv(EnvBase):
         The generic version builds a full start-of-episode tensordict and merges it into every leaf with a
         masked ``where`` (a third of an env step at B = 256). The result is known without it: at the
         finished rows every leaf is 0 / False (what the generic merge pads, and what a start tensordict
-        holds) except the observation, which is the new start's. (When all worlds finish at once the generic
-        path keeps leaves a start does not set, such as the action; that case is left to it.) Equal to the generic path leaf for leaf
-        (tests/test_env.py). ``step_and_maybe_reset`` and TorchRL's collectors call this on the bare env
-        (a ``TransformedEnv`` runs the generic path: correct, only slower).
+        holds) except the observation, which is the new start's. When all worlds finish at once the generic
+        path keeps leaves a start does not set, such as the action; that case is left to it. Equal to the
+        generic path leaf for leaf (tests/test_env.py). ``step_and_maybe_reset`` and TorchRL's collectors
+        call this on the bare env (a ``TransformedEnv`` runs the generic path: correct, only slower).
         """
         done = tensordict.get("done", None)
         if done is None or "_reset" in tensordict.keys():
