@@ -110,6 +110,17 @@ class NaiveLearners:
                 tgt.load_state_dict(net.state_dict())
 
 
+def calls_per_second(fn, seconds: float, warmup: int) -> float:
+    """Rate of ``fn`` over at least ``seconds`` (and 3 calls), after ``warmup`` untimed calls."""
+    for _ in range(warmup):
+        fn()
+    count, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds or count < 3:
+        fn()
+        count += 1
+    return count / (time.perf_counter() - t0)
+
+
 def floor(S: int, n: int, seconds: float) -> float:
     """Updates per second of the bare arithmetic of one DQN update of all S × n agents: online forward,
     target forward, squared TD error, backward, fused Adam, on a fixed random minibatch. No env, no replay
@@ -132,13 +143,7 @@ def floor(S: int, n: int, seconds: float) -> float:
         ((q - y) ** 2).mean(0).sum().backward()
         opt.step()
 
-    for _ in range(3):
-        one_update()
-    count, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds or count < 3:
-        one_update()
-        count += 1
-    return count / (time.perf_counter() - t0)
+    return calls_per_second(one_update, seconds, warmup=3)
 
 
 def measure(S: int, n: int, seconds: float, naive: bool) -> float:
@@ -167,13 +172,7 @@ def measure(S: int, n: int, seconds: float, naive: bool) -> float:
             if learners.ready():
                 learners.update()
 
-    for _ in range(cfg.learning_starts + 3):
-        one_step()
-    count, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds or count < 3:
-        one_step()
-        count += 1
-    return count / (time.perf_counter() - t0)
+    return calls_per_second(one_step, seconds, warmup=cfg.learning_starts + 3)
 
 
 def main() -> None:
