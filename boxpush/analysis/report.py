@@ -78,7 +78,7 @@ def ablation(rows: list[dict], size: int, window: int) -> tuple[dict, list[dict]
     if E < max(window, 4):
         raise ValueError(f"the ablation runs have {E} episodes, fewer than the window ({window}) or 4")
     out: dict = {"team_size": size, "window": window, "episodes": E}
-    curves = []
+    curve = {}  # (preset, term) -> (mean, SE) per episode: the data behind fig4_curves.csv
     smoothed = {p: {k: smooth(rec[k][:, :E], window) for k in ("total", "rotation", "total_minus_rotation")}
                 for p, rec in recs.items()}
     for p, s in smoothed.items():
@@ -91,10 +91,10 @@ def ablation(rows: list[dict], size: int, window: int) -> tuple[dict, list[dict]
             q[k] = {"final": mean_se(v[:, -1]), "min": float(full.min()), "argmin_episode": int(full.argmin()) + window,
                     "at_quarters": [float(m[int(E * f) - 1]) for f in (0.25, 0.5, 0.75, 1.0)],
                     "first": float(m[window - 1])}
-            q[k]["_curve"] = (m, se)
+            curve[p, k] = (m, se)
         # stability: how far each replica's curve falls below its own best in the last third of training
         tail = s["total"][:, 2 * E // 3:]
-        q["last_third_drop"] = mean_se(np.maximum.accumulate(tail, axis=1).max(1) - tail[:, -1])
+        q["last_third_drop"] = mean_se(tail.max(1) - tail[:, -1])
         q["replicas"] = R
         out[p] = q
     run_rows = {"full": with_rot[0], "no_rotation": without[0]}
@@ -104,16 +104,12 @@ def ablation(rows: list[dict], size: int, window: int) -> tuple[dict, list[dict]
     out["welch_total_minus_rotation_vs_no_rotation"] = _welch(fr("full", "total_minus_rotation"), fr("no_rotation", "total"))
     out["welch_final_greedy"] = _welch(run_rows["full"]["final_scores"], run_rows["no_rotation"]["final_scores"])
     out["ratio_no_rotation_to_full"] = float(fr("no_rotation", "total").mean() / fr("full", "total_minus_rotation").mean())
+    curves = []
     for e in range(E):
         row = {"episode": e + 1}
-        for p in smoothed:
-            for k in ("total", "rotation", "total_minus_rotation"):
-                m, se = out[p][k]["_curve"]
-                row[f"{p}_{k}_mean"], row[f"{p}_{k}_se"] = round(float(m[e]), 4), round(float(se[e]), 4)
+        for (p, k), (m, se) in curve.items():
+            row[f"{p}_{k}_mean"], row[f"{p}_{k}_se"] = round(float(m[e]), 4), round(float(se[e]), 4)
         curves.append(row)
-    for p in smoothed:
-        for k in ("total", "rotation", "total_minus_rotation"):
-            del out[p][k]["_curve"]
     return out, curves
 
 
