@@ -47,14 +47,14 @@ def training_rows(runs: list[Path], window: int) -> list[dict]:
         result = json.loads(result_path.read_text())
         info = run_info(run)
         rec = read_records(run)
-        last = rec["total"][:, -window:].mean(1)
+        last_mean, last_se = mean_se(rec["total"][:, -window:].mean(1))
         rows.append({
             "run": run.name, "n_agents": info["n_agents"], "rotation": info["rotation"],
             "replicas": len(result["final_scores"]), "episodes": result["episodes"],
             "env_steps": result["env_steps"], "wall_seconds": result.get("wall_seconds_this_session"),
             "final_score_mean": result["final_score_mean"], "final_score_se": result["final_score_se"],
             "final_scores": result["final_scores"], "final_success_mean": result["final_success_mean"],
-            "train_return_last_mean": mean_se(last)[0], "train_return_last_se": mean_se(last)[1],
+            "train_return_last_mean": last_mean, "train_return_last_se": last_se,
             "train_score_last_mean": float(rec["score"][:, -window:].mean()),
             "length_last_mean": float(rec["length"][:, -window:].mean()),
             # replicas step in lockstep: env_steps counts steps of the group, each one step of every replica
