@@ -118,10 +118,9 @@ def test_perfect_t_scores_100_and_a_30_degree_turn_scores_the_formula():
     place(env, 570 - half_diag_x - 0.5, 400, 120)
     out = step(env, [0])
     assert out["info", "success"].item()
-    pos, a = torch.from_numpy(env.physics.position[0]), torch.tensor(env.physics.angle[0])
-    expected = 100 * geometry.goal_quality(geometry.alpha(pos, a, torch.tensor([600.0, 400.0], dtype=torch.float64)),
-                                           geometry.beta(pos, torch.tensor([600.0, 400.0], dtype=torch.float64), 0.0))
-    assert out["info", "score"].item() == pytest.approx(expected.item(), abs=1e-3)
+    pos, a, target = env.physics.position[0], env.physics.angle[0], np.array([600.0, 400.0])
+    expected = 100 * geometry.goal_quality(geometry.alpha(pos, a, target), geometry.beta(pos, target, 0.0))
+    assert out["info", "score"].item() == pytest.approx(float(expected), abs=1e-3)
     assert out["info", "score"].item() == pytest.approx(100 * math.sin(math.radians(120)), abs=3.0)
 
 
@@ -187,8 +186,8 @@ def test_sensor_sees_walls_and_target_in_the_expected_sectors():
 
 def test_reward_terms_sign_and_size():
     cfg = RewardConfig()
-    z = torch.zeros(1, dtype=torch.float64)
-    f = torch.zeros(1, dtype=torch.bool)
+    z = np.zeros(1)
+    f = np.zeros(1, dtype=bool)
     t = reward_terms(cfg, z + 300, z + 290, z, z, z, f, f)
     assert t["distance"].item() == pytest.approx(0.2)
     assert t["rotation"].item() == pytest.approx((1 - 0.98) * 0.1)
@@ -265,6 +264,37 @@ def test_fast_maybe_reset_equals_torchrl_generic_path(on_wall):
             for k in a.keys(True, True):
                 assert torch.equal(a[k], b[k]), k
     assert resets >= 16  # every world restarted at least about once
+
+
+def test_restart_states_computed_by_the_step_equal_the_physics_read_back():
+    """A finishing step computes its worlds' next start states ahead, before the boxes are placed: they must
+    be the states the physics reports after placing, bit for bit, whether maybe_reset or reset follows."""
+    env = BoxPushEnv(batch_size=16, n_agents=3, max_steps=5, start_jitter_px=20, start_jitter_deg=10, seed=1)
+    td = env.reset()
+    gen = torch.Generator().manual_seed(0)
+    restarted = 0
+    for t in range(30):
+        td.set(("agents", "action"), torch.randint(0, 6, (16, 3), generator=gen))
+        if t % 3 == 2:  # a plain step, then the generic reset of the finished worlds
+            out = env.step(td)
+            td = EnvBase.maybe_reset(env, env._step_mdp(out))
+        else:
+            out, td = env.step_and_maybe_reset(td)
+        restarted += int(out["next", "done"].sum())
+        cached = env._now
+        fresh = env._observe()
+        assert torch.equal(td["agents", "observation"][:, 0], fresh[0])
+        assert np.array_equal(cached.dist, fresh[1]) and np.array_equal(cached.alpha, fresh[2])
+    assert restarted >= 32
+    # a restart drawn by a step that no reset followed is dropped: the next step's finished worlds get their own
+    env.steps[:] = 4
+    env.step(td)
+    assert env._now.pending_restart is not None and env._now.pending_restart.index.size == 16
+    env.steps[:] = torch.tensor([4] + [0] * 15)
+    out = env.step(td)
+    assert env._now.pending_restart.index.tolist() == [0]
+    env.maybe_reset(env._step_mdp(out))
+    assert env.steps.tolist() == [0] + [1] * 15 and env._now.pending_restart is None
 
 
 def test_scripted_team_solves_the_task_and_random_teams_rarely_score():

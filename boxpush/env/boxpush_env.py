@@ -16,12 +16,17 @@ done / terminated / truncated   [B, 1]       root flags; the same three under "a
 An episode terminates when the box touches the target (goal) or, with ``on_wall="end"``, a wall; it is
 truncated after ``max_steps`` steps. Envs reset independently (``step_and_maybe_reset`` resets only the
 finished ones). The only randomness is the optional start jitter, drawn from the env's own generator
-seeded by ``set_seed``.
+seeded by ``set_seed``: a world's next start is drawn by the step that ends its episode (its state is
+computed in the same pass as everyone's new state), any other reset draws when it happens.
+
+The per-step state math (sensor, α, β, distances, rewards) runs in numpy on ``[B]`` arrays: at these sizes
+numpy's per-call overhead is a fraction of torch's, and the pymunk state arrives as numpy anyway.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -35,6 +40,31 @@ from .render import render_frame
 from .rewards import reward_terms
 from .schema import EnvConfig, RewardConfig, reward_preset
 from .sensing import Sensor, state_vector
+
+@dataclass
+class _Restart:
+    """Start poses drawn, and their states computed, by the step that finished the worlds ``index``."""
+
+    index: np.ndarray
+    position: np.ndarray
+    angle: np.ndarray
+    obs: torch.Tensor
+    dist: np.ndarray
+    alpha: np.ndarray
+
+
+@dataclass
+class _Now:
+    """The current state's observation, distance and α (the next step's "old" ones), and a pending restart.
+
+    A plain object: attribute writes on the env itself go through ``nn.Module.__setattr__`` (slow per step).
+    """
+
+    obs: torch.Tensor
+    dist: np.ndarray
+    alpha: np.ndarray
+    pending_restart: _Restart | None = None
+
 
 INFO_KEYS = ("distance", "rotation", "collision", "goal", "total", "score")
 INFO_FLAGS = ("success", "wall")
@@ -63,9 +93,11 @@ class BoxPushEnv(EnvBase):
         self.physics = PhysicsWorlds(cfg, B)
         self.sensor = Sensor(cfg)
         self._dv_table, self._dw_table = geometry.push_effect_tables(*cfg.box_size, cfg.impulse, cfg.box_mass)
-        self.target_pos = torch.tensor(cfg.target_position, dtype=torch.float64)
+        self.target_pos = np.array(cfg.target_position, dtype=np.float64)
         self.target_angle = math.radians(cfg.target_angle_deg)
+        self._dv_np, self._dw_np = self._dv_table.numpy(), self._dw_table.numpy()
         self.steps = torch.zeros(B, dtype=torch.int64)
+        self._steps = self.steps.numpy()  # the same memory: numpy's view for the per-step arithmetic
         self._observe()
         self.rng = torch.Generator().manual_seed(0 if seed is None else seed)
         self._make_specs(B, n)
@@ -95,31 +127,18 @@ class BoxPushEnv(EnvBase):
         )
 
     # ---------------------------------------------------------------- state
-    def _box(self, index: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        pos, ang = torch.from_numpy(self.physics.position), torch.from_numpy(self.physics.angle)
-        return (pos, ang) if index is None else (pos[index], ang[index])
-
-    def _observe(self, index: torch.Tensor | None = None):
-        """State vector, distance to the target, α and β of all worlds (or of the worlds ``index``)."""
-        pos, ang = self._box(index)
+    def _state(self, pos: np.ndarray, ang: np.ndarray, w: np.ndarray, vx: np.ndarray):
+        """State vector (tensor ``[k, obs]``), distance to the target, α and β (numpy ``[k]``) of k poses."""
         a = geometry.alpha(pos, ang, self.target_pos)
         b = geometry.beta(pos, self.target_pos, self.target_angle)
-        dist = torch.linalg.vector_norm(self.target_pos - pos, dim=-1)
-        sectors = self.sensor.read(pos.numpy(), ang.numpy())
-        w = torch.from_numpy(self.physics.angular_velocity)
-        vx = torch.from_numpy(self.physics.velocity[:, 0])
-        if index is not None:
-            w, vx = w[index], vx[index]
-        obs = state_vector(self.cfg, sectors, a, b, w, vx)
-        if index is None:
-            self._obs, self._dist, self._alpha = obs, dist, a
-        else:
-            # Out of place: the step that ended these episodes handed the cached tensors out as its "next"
-            # observation, and the transition stored after this reset must keep its true final state (a
-            # truncated episode bootstraps on it). Writing in place here once replaced it by the new start.
-            self._obs = self._obs.index_put((index,), obs)
-            self._dist = self._dist.index_put((index,), dist)
-            self._alpha = self._alpha.index_put((index,), a)
+        dist = np.hypot(self.target_pos[0] - pos[:, 0], self.target_pos[1] - pos[:, 1])
+        return state_vector(self.cfg, self.sensor.read(pos, ang), a, b, w, vx), dist, a, b
+
+    def _observe(self):
+        """Recompute the cached state of every world from the physics (after placing boxes by hand)."""
+        ph = self.physics
+        obs, dist, a, b = self._state(ph.position, ph.angle, ph.angular_velocity, ph.velocity[:, 0])
+        self._now = _Now(obs, dist, a)
         return obs, dist, a, b
 
     def _pack(self, obs: torch.Tensor, terminated: torch.Tensor, truncated: torch.Tensor,
@@ -164,22 +183,40 @@ class BoxPushEnv(EnvBase):
             ang += (torch.rand(count, generator=self.rng, dtype=torch.float64) * 2 - 1) * math.radians(self.cfg.start_jitter_deg)
         return pos.numpy(), ang.numpy()
 
-    def _restart(self, index: torch.Tensor) -> None:
-        """Put the worlds ``index`` at (jittered) start poses and refresh their cached state."""
+    def _draw_starts(self, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Start poses for the worlds ``index``; a restart of every world repeats each pose ``pose_repeat`` times."""
         B = self.batch_size[0]
-        if index.numel() == B and self.pose_repeat > 1:
+        if index.size == B and self.pose_repeat > 1:
             pos, ang = self.start_poses(B // self.pose_repeat)
-            pos, ang = pos.repeat(self.pose_repeat, 0), ang.repeat(self.pose_repeat, 0)
-        elif index.numel():
-            pos, ang = self.start_poses(index.numel())
-        else:
+            return pos.repeat(self.pose_repeat, 0), ang.repeat(self.pose_repeat, 0)
+        return self.start_poses(index.size)
+
+    def _restart(self, index: np.ndarray) -> None:
+        """Put the worlds ``index`` at (jittered) start poses and refresh their cached state.
+
+        The step that finished these worlds already drew their starts and computed their states (one pass
+        of the state math over B + k poses instead of a second pass over k); any other restart draws now.
+        """
+        now = self._now
+        pending, now.pending_restart = now.pending_restart, None
+        if index.size == 0:
             return
-        self.physics.set_pose(index.numpy(), pos, ang)
-        self.steps[index] = 0
-        if index.numel() == B:
-            self._observe()
-        else:  # only the reset worlds changed: refresh their rows of the cached state
-            self._observe(index)
+        if pending is not None and np.array_equal(pending.index, index):
+            pos, ang, obs, dist, alpha = pending.position, pending.angle, pending.obs, pending.dist, pending.alpha
+        else:
+            pos, ang = self._draw_starts(index)
+            at_rest = np.zeros(index.size)
+            obs, dist, alpha, _ = self._state(self.physics.as_placed(index, pos), ang, at_rest, at_rest)
+        self.physics.set_pose(index, pos, ang)
+        self._steps[index] = 0
+        if index.size == self.batch_size[0]:
+            now.obs, now.dist, now.alpha = obs, dist, alpha
+        else:
+            # Out of place: the step that ended these episodes handed the cached tensor out as its "next"
+            # observation, and the transition stored after this reset must keep its true final state (a
+            # truncated episode bootstraps on it). Writing in place here once replaced it by the new start.
+            now.obs = now.obs.index_put((torch.from_numpy(index),), obs)
+            now.dist[index], now.alpha[index] = dist, alpha  # numpy, never handed out: in place is safe
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDict:
         B = self.batch_size[0]
@@ -189,8 +226,8 @@ class BoxPushEnv(EnvBase):
                 mask = tensordict.get("_reset").reshape(B, -1).any(-1)
             if ("agents", "_reset") in tensordict.keys(True):
                 mask = mask & tensordict.get(("agents", "_reset")).reshape(B, -1).any(-1)
-        self._restart(mask.nonzero().squeeze(-1))
-        return self._pack_reset(self._obs)
+        self._restart(np.flatnonzero(mask.numpy()))
+        return self._pack_reset(self._now.obs)
 
     def maybe_reset(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Restart the finished worlds of a ``step_mdp`` tensordict: ``EnvBase.maybe_reset``'s result, cheaper.
@@ -211,32 +248,50 @@ class BoxPushEnv(EnvBase):
             return tensordict
         if bool(done.all()):  # TorchRL then updates instead of padding (keeps e.g. the action): same cost anyway
             return super().maybe_reset(tensordict)
-        self._restart(done.nonzero().squeeze(-1))
+        self._restart(np.flatnonzero(done.numpy()))
         key = ("agents", "observation")
         out = tensordict.exclude(key).apply(lambda x: x.masked_fill(done.view(-1, *([1] * (x.ndim - 1))), 0))
-        out.set(key, torch.where(done.view(-1, 1, 1), self._obs.unsqueeze(1), tensordict.get(key)))
+        obs = tensordict.get(key)
+        if obs.stride(1) == 0:  # one row shared by the agents (as the step hands it out): merge B rows, not B × n
+            out.set(key, torch.where(done.view(-1, 1), self._now.obs, obs[:, 0]).unsqueeze(1).expand_as(obs))
+        else:
+            out.set(key, torch.where(done.view(-1, 1, 1), self._now.obs.unsqueeze(1), obs))
         return out
 
     def _step(self, tensordict: TensorDictBase) -> TensorDict:
         action = tensordict.get(("agents", "action"))
-        if action.shape != (self.batch_size[0], self.n_agents):
-            raise ValueError(f"('agents', 'action') must have shape {(self.batch_size[0], self.n_agents)}, got {tuple(action.shape)}")
-        if action.dtype.is_floating_point or bool(((action < 0) | (action >= geometry.N_ACTIONS)).any()):
-            bad = action[(action < 0) | (action >= geometry.N_ACTIONS)].flatten()[:5].tolist()
+        B = self.batch_size[0]
+        if action.shape != (B, self.n_agents):
+            raise ValueError(f"('agents', 'action') must have shape {(B, self.n_agents)}, got {tuple(action.shape)}")
+        a = action.numpy().astype(np.int64, copy=False)  # an index into the push tables (bool too, as 0/1)
+        if action.dtype.is_floating_point or a.min() < 0 or a.max() >= geometry.N_ACTIONS:
+            bad = a[(a < 0) | (a >= geometry.N_ACTIONS)].flatten()[:5].tolist()
             raise ValueError(f"actions must be integers in 0..{geometry.N_ACTIONS - 1}, got {bad or action.dtype}")
-        alpha_old, dist_old = self._alpha, self._dist  # of the current state, cached by _observe
-        a = action.long()
-        self.physics.step(self._dv_table[a].sum(1).numpy(), self._dw_table[a].sum(1).numpy())
-        obs, dist, alpha_new, beta_new = self._observe()
-        wall = torch.from_numpy(self.physics.wall_contact.copy())
-        goal = torch.from_numpy(self.physics.target_contact.copy())
-        terms = reward_terms(self.reward_cfg, dist_old, dist, alpha_old, alpha_new, beta_new, wall, goal)
-        self.steps += 1
+        now = self._now
+        now.pending_restart = None  # a restart belongs to the step right before it
+        alpha_old, dist_old = now.alpha, now.dist  # of the current state
+        ph = self.physics
+        ph.step(self._dv_np[a].sum(1), self._dw_np[a].sum(1))
+        wall, goal = ph.wall_contact.copy(), ph.target_contact.copy()
+        self._steps += 1
         terminated = goal | (wall & (self.cfg.on_wall == "end"))
-        truncated = (self.steps >= self.cfg.max_steps) & ~terminated
-        info = {k: terms[k].to(torch.float32) for k in INFO_KEYS}
-        info.update(success=goal, wall=wall)
-        return self._pack(obs, terminated, truncated, info, reward=terms["total"])
+        truncated = (self._steps >= self.cfg.max_steps) & ~terminated
+        finished = np.flatnonzero(terminated | truncated)
+        pos, ang, w, vx = ph.position, ph.angle, ph.angular_velocity, ph.velocity[:, 0]
+        if finished.size:  # draw the restarts maybe_reset will ask for: their states join this one pass
+            start_pos, start_ang = self._draw_starts(finished)
+            at_rest = np.zeros(finished.size)
+            pos = np.concatenate([pos, ph.as_placed(finished, start_pos)])
+            ang, w, vx = np.concatenate([ang, start_ang]), np.concatenate([w, at_rest]), np.concatenate([vx, at_rest])
+        obs, dist, alpha, beta = self._state(pos, ang, w, vx)
+        if finished.size:
+            now.pending_restart = _Restart(finished, start_pos, start_ang, obs[B:], dist[B:], alpha[B:])
+            obs, dist, alpha, beta = obs[:B], dist[:B], alpha[:B], beta[:B]
+        now.obs, now.dist, now.alpha = obs, dist, alpha
+        terms = reward_terms(self.reward_cfg, dist_old, dist, alpha_old, alpha, beta, wall, goal)
+        info = {k: torch.from_numpy(terms[k].astype(np.float32)) for k in INFO_KEYS}
+        info.update(success=torch.from_numpy(goal), wall=torch.from_numpy(wall))
+        return self._pack(obs, torch.from_numpy(terminated), torch.from_numpy(truncated), info, reward=info["total"])
 
     # ---------------------------------------------------------------- exact save/restore, rendering
     def world_state(self) -> dict:
@@ -246,6 +301,7 @@ class BoxPushEnv(EnvBase):
         self.physics.set_state(state["physics"])
         self.steps.copy_(state["steps"])
         self.rng.set_state(state["rng"])
+        self._now.pending_restart = None
 
     def observe(self) -> TensorDict:
         """The current observation of every world without stepping (after ``load_world_state``)."""

@@ -13,13 +13,16 @@ centred ±37.5 px from the box centre; each short side is one region. An agent's
 box at its region's centre, so a long-side push turns the box by J·r/I = 37.5/2175 rad/s ≈ 0.99 °/s and a
 short-side push only translates it.
 
-All functions are pure and vectorized: tensors carry a leading batch shape ``[...]``.
+All functions are pure and vectorized: arrays carry a leading batch shape ``[...]``. The per-step state
+math (α, β, the goal quality) takes float64 numpy arrays: the env computes it every step on ``[B]`` arrays,
+where numpy's per-call overhead is a fraction of torch's; the rest (push tables, T pose, corners) is torch.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 
 N_ACTIONS = 6
@@ -68,26 +71,26 @@ def rotate(v: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
     return torch.stack((c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]), dim=-1)
 
 
-def wrap_angle(a: torch.Tensor) -> torch.Tensor:
-    """Wrap to (−π, π]."""
-    return torch.pi - torch.remainder(torch.pi - a, 2 * torch.pi)
+def wrap_angle(a):
+    """Wrap to (−π, π] (a torch tensor or a numpy array: both take Python's ``%``)."""
+    return math.pi - (math.pi - a) % (2 * math.pi)
 
 
-def alpha(box_pos: torch.Tensor, box_angle: torch.Tensor, target_pos: torch.Tensor) -> torch.Tensor:
-    """α in (−π, π]: the target vector's angle in the moving box's frame."""
-    d = rotate(target_pos - box_pos, -box_angle)
-    return torch.atan2(d[..., 1], d[..., 0])
+def alpha(box_pos: np.ndarray, box_angle: np.ndarray, target_pos: np.ndarray) -> np.ndarray:
+    """α in (−π, π]: the target vector's angle in the moving box's frame (``[..., 2]``, ``[...]`` → ``[...]``)."""
+    dx, dy = target_pos[0] - box_pos[..., 0], target_pos[1] - box_pos[..., 1]
+    c, s = np.cos(box_angle), np.sin(box_angle)
+    return np.arctan2(c * dy - s * dx, c * dx + s * dy)  # the target vector rotated by −angle
 
 
-def beta(box_pos: torch.Tensor, target_pos: torch.Tensor, target_angle: float) -> torch.Tensor:
+def beta(box_pos: np.ndarray, target_pos: np.ndarray, target_angle: float) -> np.ndarray:
     """β in (−π, π]: the moving box centre's angle in the target box's frame."""
-    d = box_pos - target_pos
-    return wrap_angle(torch.atan2(d[..., 1], d[..., 0]) - target_angle)
+    return wrap_angle(np.arctan2(box_pos[..., 1] - target_pos[1], box_pos[..., 0] - target_pos[0]) - target_angle)
 
 
-def goal_quality(alpha_: torch.Tensor, beta_: torch.Tensor) -> torch.Tensor:
+def goal_quality(alpha_: np.ndarray, beta_: np.ndarray) -> np.ndarray:
     """|sin α|·|cos β| ∈ [0, 1]: 1 for a perfect T (paper Eq. 9 without its factor 100)."""
-    return torch.sin(alpha_).abs() * torch.cos(beta_).abs()
+    return np.abs(np.sin(alpha_) * np.cos(beta_))
 
 
 def t_pose(

@@ -118,6 +118,11 @@ class PhysicsWorlds:
             self.space.reindex_shapes_for_body(b)
         self._read_state(index)
 
+    def as_placed(self, index: np.ndarray, position: np.ndarray) -> np.ndarray:
+        """The positions ``set_pose(index, position, …)`` will report: the shift into the shared space and
+        back rounds in the last bit, and a state computed before placing must match one read after it."""
+        return (position + self.offsets[index]) - self.offsets[index]
+
     def step(self, dv_local: np.ndarray, dw: np.ndarray) -> None:
         """Apply per-world velocity changes (box frame ``[B, 2]``, rad/s ``[B]``), then advance one step."""
         c, s = np.cos(self.angle), np.sin(self.angle)

@@ -6,12 +6,12 @@
 * goal      R_goal = C_goal·|sin α|·|cos β| in the step in which the box touches the target (Eq. 9)
 
 The *score* is the paper's performance measure: 100·|sin α|·|cos β| at target contact, else 0, whatever the
-goal weight. All tensors are ``[B]``.
+goal weight. All arrays are float64 / bool numpy ``[B]`` (the env's per-step math is numpy: see geometry).
 """
 
 from __future__ import annotations
 
-import torch
+import numpy as np
 
 from .geometry import goal_quality
 from .schema import RewardConfig
@@ -21,18 +21,18 @@ TERMS = ("distance", "rotation", "collision", "goal")
 
 def reward_terms(
     cfg: RewardConfig,
-    dist_old: torch.Tensor, dist_new: torch.Tensor,
-    alpha_old: torch.Tensor, alpha_new: torch.Tensor, beta_new: torch.Tensor,
-    wall_contact: torch.Tensor, target_contact: torch.Tensor,
-) -> dict[str, torch.Tensor]:
+    dist_old: np.ndarray, dist_new: np.ndarray,
+    alpha_old: np.ndarray, alpha_new: np.ndarray, beta_new: np.ndarray,
+    wall_contact: np.ndarray, target_contact: np.ndarray,
+) -> dict[str, np.ndarray]:
     """Each weighted term, their sum ``total`` and the 0–100 ``score``."""
     quality = goal_quality(alpha_new, beta_new)
     terms = {
         "distance": (dist_old - dist_new) * cfg.distance,
-        "rotation": (torch.cos(alpha_new - alpha_old) - cfg.rotation_offset) * cfg.rotation,
-        "collision": wall_contact.to(dist_new.dtype) * cfg.collision,
-        "goal": torch.where(target_contact, cfg.goal * quality, torch.zeros_like(quality)),
+        "rotation": (np.cos(alpha_new - alpha_old) - cfg.rotation_offset) * cfg.rotation,
+        "collision": wall_contact * cfg.collision,
+        "goal": target_contact * (cfg.goal * quality),
     }
-    terms["total"] = sum(terms[k] for k in TERMS)
-    terms["score"] = torch.where(target_contact, 100.0 * quality, torch.zeros_like(quality))
+    terms["total"] = terms["distance"] + terms["rotation"] + terms["collision"] + terms["goal"]
+    terms["score"] = target_contact * (100.0 * quality)
     return terms

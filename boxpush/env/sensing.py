@@ -89,7 +89,7 @@ class Sensor:
         mask = ((run << first) | (run >> (self.n_sectors - first))) & ((1 << self.n_sectors) - 1)
         return np.where(seen, mask, 0)
 
-    def read(self, box_pos, box_angle) -> torch.Tensor:
+    def read(self, box_pos: np.ndarray, box_angle: np.ndarray) -> np.ndarray:
         """Sector classes ``[B, K]`` (int64: NOTHING, OBSTACLE or TARGET; target wins over obstacle)."""
         m = self.sector_masks(np.asarray(box_pos, dtype=np.float64), np.asarray(box_angle, dtype=np.float64))
         w = self.N_WALL_SEGMENTS
@@ -97,17 +97,24 @@ class Sensor:
         target = np.bitwise_or.reduce(m[:, w:], axis=1)
         wall = (wall[:, None] >> self.bits) & 1  # OBSTACLE == 1, NOTHING == 0
         target = (target[:, None] >> self.bits) & 1
-        return torch.from_numpy(np.where(target == 1, TARGET, wall))
+        return np.where(target == 1, TARGET, wall)
+
+
+_ONE_HOT = np.eye(3, dtype=np.float32)
 
 
 def state_vector(
-    cfg: EnvConfig, sectors: torch.Tensor, alpha: torch.Tensor, beta: torch.Tensor,
-    angular_velocity: torch.Tensor, velocity_x: torch.Tensor,
+    cfg: EnvConfig, sectors: np.ndarray, alpha: np.ndarray, beta: np.ndarray,
+    angular_velocity: np.ndarray, velocity_x: np.ndarray,
 ) -> torch.Tensor:
-    """The float32 state ``[B, obs_size]`` every agent sees."""
-    onehot = torch.nn.functional.one_hot(sectors, 3).flatten(1).to(torch.float32)
+    """The float32 state ``[B, obs_size]`` every agent sees (built in numpy, handed out as a tensor)."""
+    B, K = sectors.shape
+    obs = np.empty((B, cfg.obs_size), dtype=np.float32)
+    obs[:, : 3 * K] = _ONE_HOT[sectors].reshape(B, 3 * K)
     scalars = [alpha / math.pi]
     if cfg.include_beta:
         scalars.append(beta / math.pi)
     scalars += [angular_velocity / math.radians(cfg.angular_velocity_scale_deg), velocity_x / cfg.velocity_scale]
-    return torch.cat([onehot, torch.stack(scalars, -1).to(torch.float32)], dim=-1)
+    for j, value in enumerate(scalars, start=3 * K):
+        obs[:, j] = value
+    return torch.from_numpy(obs)
