@@ -301,7 +301,21 @@ class BoxPushEnv(EnvBase):
         self.physics.set_state(state["physics"])
         self.steps.copy_(state["steps"])
         self.rng.set_state(state["rng"])
-        self._now.pending_restart = None
+        self._observe()  # the cached state (and no pending restart) of the loaded worlds
+
+    def subset(self, index) -> "BoxPushEnv":
+        """A new env of the worlds ``index`` (in that order, renumbered 0..k-1): their box states, step
+        counters and the start-jitter generator's state carry over (how the trainer retires finished
+        replicas). Positions move to the new worlds' places in the shared space, which may round in the
+        last bit; call ``observe()`` for the observation to act on."""
+        index = np.asarray(index, dtype=np.int64).reshape(-1)
+        if index.size == 0 or index.min() < 0 or index.max() >= self.batch_size[0]:
+            raise IndexError(f"a subset needs world indices in 0..{self.batch_size[0] - 1}, got {index.tolist()}")
+        env = BoxPushEnv(self.cfg, self.reward_cfg, batch_size=int(index.size))
+        physics = {k: v[index] for k, v in self.physics.get_state().items()}
+        physics["position"] = physics["position"] - self.physics.offsets[index] + env.physics.offsets
+        env.load_world_state({"physics": physics, "steps": self.steps[torch.from_numpy(index)], "rng": self.rng.get_state()})
+        return env
 
     def observe(self) -> TensorDict:
         """The current observation of every world without stepping (after ``load_world_state``)."""

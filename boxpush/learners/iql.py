@@ -14,6 +14,7 @@ Pipeline of one learner group (all agents of all replicas at once, no loop over 
 
 from __future__ import annotations
 
+from copy import copy
 from dataclasses import dataclass, field
 
 import torch
@@ -218,6 +219,34 @@ class IQLearners:
             "target_sync": self.target_sync.state_dict(),  # its step counter
             "memory": self.memory.state_dict(),
         }
+
+    def subset(self, replicas: torch.Tensor) -> "IQLearners":
+        """New learners of the replicas ``replicas`` (a 1-D index, in that order): their online and target
+        networks, Adam moments, replay memories, and the shared ε and target counters; how the trainer
+        retires finished replicas. The result continues exactly as these replicas would have, except for
+        the random draws (exploration coins, replay indices), whose shapes shrink with the group."""
+        replicas = torch.as_tensor(replicas, dtype=torch.int64).reshape(-1)
+        group = self.group_shape
+
+        def cut(tree):  # every tensor of a state dict whose leading dims are the group's, cut to the replicas
+            if isinstance(tree, dict):
+                out = copy(tree)  # keeps the type and attributes, such as a state dict's _metadata
+                for k, v in tree.items():
+                    out[k] = cut(v)
+                return out
+            if isinstance(tree, torch.Tensor) and tuple(tree.shape[: len(group)]) == group:
+                return tree.index_select(0, replicas)
+            return tree
+
+        state = self.state_dict()
+        state["loss"], state["optimizer"] = cut(state["loss"]), cut(state["optimizer"])  # parameters [S, n, ...]
+        storage = state["memory"]["_storage"]  # a tensordict [steps, S, n]: its state dict records the batch size
+        if storage["initialized"]:
+            storage["_storage"] = TensorDict().load_state_dict(storage["_storage"], strict=False)[:, replicas].state_dict()
+        # a private generator: initialising the throwaway parameters must not advance the global RNG
+        sub = IQLearners(self.cfg, (len(replicas), *group[1:]), self.qnet.obs_size, generator=torch.Generator())
+        sub.load_state_dict(state)
+        return sub
 
     def load_state_dict(self, state: dict) -> None:
         self.loss.load_state_dict(state["loss"])
