@@ -57,13 +57,20 @@ def training_rows(runs: list[Path], window: int) -> list[dict]:
             "train_return_last_mean": last_mean, "train_return_last_se": last_se,
             "train_score_last_mean": float(rec["score"][:, -window:].mean()),
             "length_last_mean": float(rec["length"][:, -window:].mean()),
-            # replicas step in lockstep: env_steps counts steps of the group, each one step of every replica
-            # (results written before env_steps_this_session existed: assumes the run was never resumed)
-            "replica_steps_per_second": (result.get("env_steps_this_session", result["env_steps"]) * len(result["final_scores"])
-                                         / result["wall_seconds_this_session"] if result.get("wall_seconds_this_session") else None),
+            "replica_steps_per_second": (replica_steps(result) / result["wall_seconds_this_session"]
+                                         if result.get("wall_seconds_this_session") else None),
             "_dir": run,
         })
     return sorted(rows, key=lambda r: (r["n_agents"], -r["rotation"]))
+
+
+def replica_steps(result: dict) -> int:
+    """Replica-steps a run computed in its last session. Results from before finished replicas could retire
+    (no ``replica_steps_this_session``) stepped in lockstep: every group step was one step of every replica
+    (and results older still, without ``env_steps_this_session``, are taken as never resumed)."""
+    if "replica_steps_this_session" in result:
+        return result["replica_steps_this_session"]
+    return result.get("env_steps_this_session", result["env_steps"]) * len(result["final_scores"])
 
 
 def ablation(rows: list[dict], size: int, window: int) -> tuple[dict, list[dict]]:

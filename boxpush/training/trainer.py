@@ -6,9 +6,13 @@ bookkeeping of finished episodes → periodic logs, greedy evaluations and check
 
 Replicas are the S worlds of one batched env, each with its own networks, memory and exploration noise;
 they share nothing but the clock, so each is statistically one separate run of the paper's protocol. A
-replica that has finished its ``train.episodes`` episodes first keeps stepping with the others (the batch
-stays whole) but is *frozen*: its networks are taken as they were at its last counted episode, and its
-later episodes are neither recorded nor logged. The run ends when every replica has finished.
+replica that has finished its ``train.episodes`` episodes is *frozen*: its networks are taken as they were
+at its last counted episode. With ``train.retire_finished`` (the default) it then leaves the batch: the
+worlds and learners of the others move into a smaller env and learner group (``BoxPushEnv.subset``,
+``IQLearners.subset``), so the run's tail costs what its live replicas cost, not what all S cost. Without
+it, a finished replica keeps stepping in lockstep (later episodes neither recorded nor logged), as the
+runs of ``docs/reproduction.md`` did. The run ends when every replica has finished. ``self.live`` maps the
+env's worlds and the learners' replicas to replica numbers; everything recorded is by replica number.
 
 Resume: a checkpoint holds everything that determines the future (networks, targets, Adam, replay memory,
 ε and target counters, RNG states, the exact box states of the worlds, episode accumulators), so a run that
@@ -25,6 +29,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import torch
+from tensordict import TensorDictBase
 from tqdm import tqdm
 
 from ..env import BoxPushEnv, EnvConfig, RewardConfig
@@ -50,6 +55,7 @@ class TrainConfig:
     checkpoint_every_steps: int = 10_000
     threads: int = 1
     progress: bool = True
+    retire_finished: bool = True
 
     def __post_init__(self) -> None:
         require(self.n_seeds >= 1, f"train.n_seeds must be >= 1, got {self.n_seeds}")
@@ -117,6 +123,7 @@ class Trainer:
         torch.manual_seed(cfg.seed)  # networks' init, exploration coins and replay sampling
         self.env = BoxPushEnv(cfg.env, cfg.reward, batch_size=S, seed=cfg.seed)
         self.learners = IQLearners(cfg.algo, (S, n), cfg.env.obs_size)
+        self.live = torch.arange(S)  # the replica number of each env world / learner replica
         self.step = 0
         self.updates = 0
         self.episodes = torch.zeros(S, dtype=torch.int64)
@@ -147,6 +154,7 @@ class Trainer:
             "step": self.step, "updates": self.updates,
             "episodes": self.episodes.clone(), "acc": self.acc.clone(),
             "final": {k: v.clone() for k, v in self.final.items()}, "final_step": self.final_step.clone(),
+            "live": self.live.clone(),
             "learners": self.learners.state_dict(),
             "env": self.env.world_state(),
             "torch_rng": torch.get_rng_state(),
@@ -171,6 +179,12 @@ class Trainer:
         for k in PARAM_NAMES:
             self.final[k].copy_(state["final"][k])
         self.final_step.copy_(state["final_step"])
+        self.live = state.get("live", torch.arange(self.S)).clone()
+        if len(self.live) < self.S:  # saved after replicas retired: rebuild at the live size, then load
+            cfg = self.cfg
+            self.env = BoxPushEnv(cfg.env, cfg.reward, batch_size=len(self.live))
+            # a private generator: initialising parameters that the checkpoint overwrites must not touch the RNG
+            self.learners = IQLearners(cfg.algo, (len(self.live), self.n), cfg.env.obs_size, generator=torch.Generator())
         self.learners.load_state_dict(state["learners"])
         self.env.load_world_state(state["env"])
         torch.set_rng_state(state["torch_rng"])
@@ -183,30 +197,42 @@ class Trainer:
 
     # ------------------------------------------------------------------ loop
     def _finish_episodes(self, done: torch.Tensor, lengths: torch.Tensor) -> int:
-        """Record the episodes that just ended in replicas that still count; returns how many."""
-        counted = done & ~self.frozen
-        self.episodes += done.long()
-        ended = counted.nonzero().squeeze(-1)
+        """Record the episodes that just ended (``done``, ``lengths``: per env world) in replicas that still
+        count; returns how many."""
+        live = self.live
+        rows = (done & ~self.frozen[live]).nonzero().squeeze(-1)
+        self.episodes[live] += done.long()
+        ended = live[rows]  # replica numbers
         if ended.numel():
             acc = self.acc[ended]
-            length = lengths[ended].double()
+            length = lengths[rows].double()
             col = {k: acc[:, j] for j, k in enumerate(TERMS)}
             values = torch.stack([col["total"], col["distance"], col["rotation"], col["collision"], col["goal"],
                                   col["total"] - col["rotation"], col["score"], col["success"], length], -1)
             self.scalars.add(ended, values)
-            rows = torch.cat([ended[:, None].double(), self.episodes[ended, None].double(),
+            lines = torch.cat([ended[:, None].double(), self.episodes[ended, None].double(),
                               torch.full((len(ended), 1), float(self.step)), length[:, None],
                               acc[:, :5], (col["total"] - col["rotation"])[:, None], acc[:, 5:8]], 1)
             self.records.write([[int(r[0]), int(r[1]), int(r[2]), int(r[3]), *(f"{x:.6g}" for x in r[4:11].tolist()),
-                                 int(r[11]), int(r[12])] for r in rows])
+                                 int(r[11]), int(r[12])] for r in lines])
             self._recent.extend(col["total"].tolist())
             self._recent_score.extend(col["score"].tolist())
-            newly = ended[self.episodes[ended] == self.cfg.train.episodes]
+            just_done = self.episodes[ended] == self.cfg.train.episodes
+            newly, newly_rows = ended[just_done], rows[just_done]
             for k in PARAM_NAMES:  # snapshot replicas that just completed their budget
-                self.final[k][newly] = getattr(self.learners.qnet, k).detach()[newly]
+                self.final[k][newly] = getattr(self.learners.qnet, k).detach()[newly_rows]
             self.final_step[newly] = self.step
-        self.acc[done] = 0
+        self.acc[live[done]] = 0
         return int(ended.numel())
+
+    def _retire_finished(self) -> TensorDictBase:
+        """Move the replicas still training into a smaller env and learner group; returns the observation
+        to act on next."""
+        keep = (~self.frozen[self.live]).nonzero().squeeze(-1)
+        self.env = self.env.subset(keep.numpy())
+        self.learners = self.learners.subset(keep)
+        self.live = self.live[keep]
+        return self.env.observe()
 
     def run(self) -> dict:
         try:
@@ -232,51 +258,59 @@ class Trainer:
         bar = tqdm(total=total, initial=int(self.episodes.clamp(max=tc.episodes).sum()), unit="ep",
                    disable=None if tc.progress else True, dynamic_ncols=True, file=sys.stderr)
         t0, steps0, per_agent = time.perf_counter(), self.step, None
-        t_log, s_log, u_log = t0, self.step, self.updates
+        t_log, work_log = t0, (0, 0)
+        replica_steps = replica_updates = 0  # this session's work, counted over the replicas that did it
         while not bool(self.frozen.all()):
             self.learners.act(td)
             lengths = self.env.steps + 1  # the env resets its counter of worlds that finish in this step
             out, td = self.env.step_and_maybe_reset(td)
             self.step += 1
+            replica_steps += len(self.live)
             self.learners.observe(out)
             if self.learners.ready():
                 per_agent = self.learners.update()
                 self.updates += 1
-                live = ~self.frozen[:, None]  # a frozen replica's snapshot is safe: only live ones must stay finite
-                if not bool((torch.isfinite(per_agent) | ~live).all()):
-                    bad = (~torch.isfinite(per_agent) & live).nonzero()[0].tolist()
-                    raise NumericalError(f"non-finite loss at env step {self.step} in replica {bad[0]}, agent {bad[1]}; "
+                replica_updates += len(self.live)
+                training = ~self.frozen[self.live, None]  # a frozen replica's snapshot is safe: only the others must stay finite
+                if not bool((torch.isfinite(per_agent) | ~training).all()):
+                    row, agent = (~torch.isfinite(per_agent) & training).nonzero()[0].tolist()
+                    raise NumericalError(f"non-finite loss at env step {self.step} in replica {int(self.live[row])}, agent {agent}; "
                                          f"the last good checkpoint is in {self.run_dir}")
             info = out["next", "info"]
-            self.acc += torch.cat([info[k].double() for k in TERMS], -1)
+            self.acc.index_add_(0, self.live, torch.cat([info[k].double() for k in TERMS], -1))
             done = out["next", "done"].squeeze(-1)
             bar.update(self._finish_episodes(done, lengths) if bool(done.any()) else 0)
+            if tc.retire_finished and bool(self.frozen[self.live].any()) and not bool(self.frozen.all()):
+                td = self._retire_finished()
 
             if self.step % tc.log_every_steps == 0:
                 now = time.perf_counter()
                 self.scalars.flush(self.step)
                 w = self.writer
                 w.add_scalar("train/epsilon", self.learners.epsilon, self.step)
-                if per_agent is not None and bool((~self.frozen).any()):  # the latest update's loss, live replicas
-                    w.add_scalar("train/loss", per_agent[~self.frozen].mean().item(), self.step)
-                w.add_scalar("time/env_steps_per_s", S * (self.step - s_log) / (now - t_log), self.step)
-                w.add_scalar("time/agent_updates_per_s", S * n * (self.updates - u_log) / (now - t_log), self.step)
-                t_log, s_log, u_log = now, self.step, self.updates
+                training = ~self.frozen[self.live]
+                if per_agent is not None and len(per_agent) == len(training) and bool(training.any()):
+                    w.add_scalar("train/loss", per_agent[training].mean().item(), self.step)  # the latest update's
+                # replica-steps and agent-updates per second, counted over the replicas that did them
+                w.add_scalar("time/env_steps_per_s", (replica_steps - work_log[0]) / (now - t_log), self.step)
+                w.add_scalar("time/agent_updates_per_s", n * (replica_updates - work_log[1]) / (now - t_log), self.step)
+                t_log, work_log = now, (replica_steps, replica_updates)
                 recent = self._recent[-100 * S:]
                 bar.set_postfix_str(f"return {sum(recent) / max(len(recent), 1):6.1f} "
                                     f"score {sum(self._recent_score[-100 * S:]) / max(len(recent), 1):5.1f} "
-                                    f"eps {self.learners.epsilon:.2f} steps/s {S * (self.step - steps0) / (now - t0):,.0f}")
+                                    f"eps {self.learners.epsilon:.2f} steps/s {replica_steps / (now - t0):,.0f}")
                 self._recent, self._recent_score = recent, self._recent_score[-100 * S:]
             if tc.eval_every_steps and self.step % tc.eval_every_steps == 0:
                 ev = evaluate_greedy(self.learners.qnet, cfg.env, cfg.reward, tc.eval_episodes, cfg.seed + EVAL_SEED_OFFSET)
+                training = ~self.frozen[self.live]
                 for key in ("score", "success", "length"):
-                    m, se = mean_and_se(ev[key][~self.frozen] if bool((~self.frozen).any()) else ev[key])
+                    m, se = mean_and_se(ev[key][training] if bool(training.any()) else ev[key])
                     self.writer.add_scalar(f"eval/{key}", m, self.step)
                     self.writer.add_scalar(f"eval/{key}_se", se, self.step)
             if tc.checkpoint_every_steps and self.step % tc.checkpoint_every_steps == 0:
                 self.save()
         bar.close()
-        return self._finish(time.perf_counter() - t0, steps0)
+        return self._finish(time.perf_counter() - t0, steps0, replica_steps)
 
     # ------------------------------------------------------------------ results
     def final_qnet(self) -> StackedDuelingQNet:
@@ -286,7 +320,7 @@ class Trainer:
                 getattr(net, k).copy_(self.final[k])
         return net
 
-    def _finish(self, seconds: float, steps0: int) -> dict:
+    def _finish(self, seconds: float, steps0: int, replica_steps: int) -> dict:
         cfg, tc = self.cfg, self.cfg.train
         net = self.final_qnet()
         ev = evaluate_greedy(net, cfg.env, cfg.reward, tc.final_eval_episodes, cfg.seed + EVAL_SEED_OFFSET)
@@ -311,7 +345,8 @@ class Trainer:
             "final_score_mean": score_m, "final_score_se": score_se,
             "final_scores": [round(x, 4) for x in ev["score"].tolist()],
             "final_success_mean": ev["success"].mean().item(),
-            "env_steps": self.step, "env_steps_this_session": self.step - steps0, "wall_seconds_this_session": round(seconds, 1),
+            "env_steps": self.step, "env_steps_this_session": self.step - steps0,
+            "replica_steps_this_session": replica_steps, "wall_seconds_this_session": round(seconds, 1),
             "networks": str((self.run_dir / ckpt.FINAL).resolve()),
         }
         tmp = self.run_dir / ".result.json.tmp"

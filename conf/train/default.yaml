@@ -8,3 +8,5 @@ log_every_steps: 1000        # TensorBoard scalars and progress-bar statistics e
 checkpoint_every_steps: 10000  # atomic checkpoint every this many env steps (0: only at the end)
 threads: 1                   # torch intra-op threads (0: torch's default); 1 is fastest for these small nets
 progress: true               # tqdm progress bar (silent anyway when stderr is not a terminal)
+retire_finished: true        # a finished replica leaves the batch, so the run's tail costs only the live replicas;
+                             # false: it keeps stepping in lockstep (how the runs in docs/reproduction.md were made)
