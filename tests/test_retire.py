@@ -131,3 +131,29 @@ def test_subsets_carry_the_worlds_and_learners_of_the_chosen_replicas():
     assert sub.epsilon == learners.epsilon and sub.target_sync.counter == learners.target_sync.counter
     with pytest.raises(IndexError, match="world indices"):
         env.subset([4])
+
+
+def test_a_checkpoint_from_before_retiring_existed_resumes_in_lockstep_only(tmp_path):
+    """Checkpoints written before ``train.retire_finished`` existed ran in lockstep: they resume with
+    ``train.retire_finished=false`` and are refused, naming the key, with the new default."""
+    from boxpush.training import checkpoint as ckpt
+    from boxpush.training.checkpoint import CheckpointError
+
+    run = tmp_path / "run"
+    trainer = Trainer(config(retire=False, checkpoint_every=30), run, log=lambda *_: None)
+    real_save = trainer.save
+
+    def save_then_die():
+        real_save()
+        raise Killed()
+    trainer.save = save_then_die
+    with pytest.raises(Killed):
+        trainer.run()
+    state = ckpt.load_checkpoint(run)
+    del state["config"]["train"]["retire_finished"], state["live"]  # as the older trainer wrote it
+    ckpt.save_checkpoint(state, run)
+    with pytest.raises(CheckpointError, match=r"train.retire_finished: False -> True"):
+        Trainer(config(retire=True), run, log=lambda *_: None)
+    resumed = Trainer(config(retire=False, checkpoint_every=30), run, log=lambda *_: None)
+    assert resumed.step == 30 and resumed.live.tolist() == [0, 1, 2, 3]
+    assert len(resumed.run()["final_scores"]) == 4

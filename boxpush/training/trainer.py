@@ -82,6 +82,10 @@ class RunConfig:
         require(self.seed >= 0, f"seed must be >= 0, got {self.seed}")
 
 
+# Keys added after checkpoints already existed, with the behaviour those checkpoints ran with: resuming one
+# compares against this value (so an old lockstep run resumes with train.retire_finished=false).
+KEYS_ADDED_LATER = {("train", "retire_finished"): False}
+
 EVAL_SEED_OFFSET = 1_000_003  # test worlds draw their start jitter apart from the training worlds
 
 
@@ -165,8 +169,9 @@ class Trainer:
         saved = state["config"]
         current = asdict(self.cfg)
         ignore = {("train", "threads"), ("train", "progress"), ("train", "checkpoint_every_steps"), ("train", "log_every_steps")}
-        diffs = [f"{g}.{k}: {saved[g][k]!r} -> {current[g][k]!r}" for g in current if isinstance(current[g], dict)
-                 for k in current[g] if (g, k) not in ignore and saved.get(g, {}).get(k) != current[g][k]]
+        was = lambda g, k: saved.get(g, {}).get(k, KEYS_ADDED_LATER.get((g, k)))
+        diffs = [f"{g}.{k}: {was(g, k)!r} -> {current[g][k]!r}" for g in current if isinstance(current[g], dict)
+                 for k in current[g] if (g, k) not in ignore and was(g, k) != current[g][k]]
         diffs += [f"{k}: {saved.get(k)!r} -> {current[k]!r}" for k in ("seed",) if saved.get(k) != current[k]]
         if diffs:
             raise ckpt.CheckpointError(
