@@ -3,8 +3,8 @@
 # Usage: bash scripts/reproduce_study.sh [OUT_DIR]    (default docs/reproduction; run from the repository root
 # with the virtualenv's python first on PATH, e.g. after `source .venv/bin/activate`)
 # train.retire_finished=false: the replicas step in lockstep to the end, as they did when the study was run
-# (before finished replicas could retire); without it a sweep is faster (30 % less training time in one
-# comparison: 8 agents, 8 replicas, 120 episodes) and statistically the same, not draw for draw.
+# (before finished replicas could retire); without it a sweep is faster (17 % less training time for 8 agents
+# x 8 replicas x 120 episodes, run side by side) and statistically the same, not draw for draw.
 set -euo pipefail
 OUT=${1:-docs/reproduction}
 SWEEPS=outputs/sweeps
