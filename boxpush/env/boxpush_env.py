@@ -318,9 +318,9 @@ class BoxPushEnv(EnvBase):
         return env
 
     def observe(self) -> TensorDict:
-        """The current observation of every world without stepping (after ``load_world_state``)."""
-        obs, *_ = self._observe()
-        return self._pack_reset(obs)
+        """The current observation of every world without stepping (after ``load_world_state`` or
+        ``subset``, which refresh the cached state; after placing boxes by hand, call ``_observe`` first)."""
+        return self._pack_reset(self._now.obs)
 
     def render(self, index: int = 0, actions: torch.Tensor | None = None, size: int = 400) -> np.ndarray:
         """An RGB frame ``[size, size, 3]`` (uint8) of world ``index``; ``actions [n]`` draws the agents."""
