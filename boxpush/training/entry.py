@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import platform
+import re
+import shutil
 import sys
 from pathlib import Path
 
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from ..env.schema import ConfigError
+
+HYDRA_COPY = ".boxpush-hydra"  # the .hydra/ files of the start that the run's own files belong to
 
 
 def versions() -> str:
@@ -26,26 +30,93 @@ def fail(message: str, code: int = 2):
     sys.exit(code)
 
 
+def remove_unused_run_folder(run_dir: Path) -> None:
+    """Remove a run folder that holds only what Hydra wrote on its way to a refused start (``.hydra/`` and
+    the job log), so that a configuration error leaves no folder named like a real run."""
+    try:
+        entries = list(run_dir.iterdir())
+    except OSError:
+        return
+    if all(p.name == ".hydra" or (p.is_file() and p.suffix == ".log") for p in entries):
+        shutil.rmtree(run_dir, ignore_errors=True)
+        parent = run_dir.parent
+        if re.fullmatch(r"\d{4}-\d{2}-\d{2}", parent.name):  # the default layout's date folder, if now empty
+            try:
+                parent.rmdir()
+            except OSError:
+                pass
+
+
+def keep_hydra_files(run_dir: Path) -> None:
+    """Copy the accepted start's .hydra/ files aside, to put back when a later start is refused."""
+    src = run_dir / ".hydra"
+    if src.is_dir():
+        dst = run_dir / HYDRA_COPY
+        dst.mkdir(exist_ok=True)
+        for f in src.glob("*.yaml"):
+            shutil.copy2(f, dst / f.name)
+
+
+def restore_hydra_files(run_dir: Path) -> None:
+    """Undo what Hydra wrote for a refused start: its .hydra/ describes the refused settings, not the run."""
+    src = run_dir / HYDRA_COPY
+    if src.is_dir():
+        for f in src.glob("*.yaml"):
+            shutil.copy2(f, run_dir / ".hydra" / f.name)
+
+
 def train_from_hydra(cfg: DictConfig) -> dict:
     from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
 
     from ..config import to_run_config
     from ..learners.iql import NumericalError
-    from .checkpoint import CheckpointError
+    from .checkpoint import CheckpointError, RunLocked, no_space
+    from .logging import RecordsError
+    from .resources import ResourceError
     from .trainer import Trainer
 
+    hc = HydraConfig.get()
+    run_dir = Path(hc.runtime.output_dir)
+    single = hc.mode == RunMode.RUN  # in a multirun, a failed job keeps its folder: the summary lists it as failed
     try:
         run_cfg = to_run_config(cfg)
     except ConfigError as exc:
+        if single:
+            remove_unused_run_folder(run_dir)
         fail(f"bad configuration: {exc}")
-    hc = HydraConfig.get()
-    run_dir = Path(hc.runtime.output_dir)
     overrides = [o for o in hc.overrides.task if not o.startswith("hydra.run.dir=")]
     print(f"boxpush: {versions()}")
     resume = " ".join(["python train.py", *overrides, f"hydra.run.dir={run_dir}"])
     print(f"boxpush: experiment {run_cfg.name!r}; to resume this run if interrupted:\n  {resume}")
+    meta = {"choices": {k: v for k, v in OmegaConf.to_container(hc.runtime.choices).items() if not k.startswith("hydra")},
+            "overrides": list(hc.overrides.task)}
     try:
-        trainer = Trainer(run_cfg, run_dir)
-        return trainer.run()
-    except (CheckpointError, ConfigError, NumericalError) as exc:
+        trainer = Trainer(run_cfg, run_dir, meta=meta)
+    except ResourceError as exc:
+        if single:
+            remove_unused_run_folder(run_dir)
         fail(str(exc))
+    except (CheckpointError, ConfigError, RecordsError) as exc:  # refused: this folder belongs to another start
+        restore_hydra_files(run_dir)
+        if single and not isinstance(exc, RunLocked):
+            remove_unused_run_folder(run_dir)
+        fail(str(exc))
+    except KeyboardInterrupt:
+        fail("interrupted (SIGINT) before training started; nothing was changed", 130)
+    except OSError as exc:
+        if no_space(exc):
+            fail(f"no space left on device in {run_dir}; the files already there are kept")
+        raise
+    keep_hydra_files(run_dir)
+    try:
+        return trainer.run()
+    except (CheckpointError, ConfigError, NumericalError, RecordsError) as exc:
+        fail(str(exc))
+    except KeyboardInterrupt:  # outside the loop (start-up, final evaluation): the last checkpoint stays
+        fail(f"interrupted (SIGINT) outside the training loop; the last checkpoint in {run_dir} is kept", 130)
+    except OSError as exc:
+        if no_space(exc):
+            fail(f"no space left on device while writing into {run_dir}; the last checkpoint is kept; free some "
+                 "space and run the same command again to resume")
+        raise

@@ -11,6 +11,8 @@
 from __future__ import annotations
 
 import csv
+import hashlib
+import io
 import math
 import os
 from pathlib import Path
@@ -21,32 +23,78 @@ COLUMNS = ("replica", "episode", "step", "length", "distance", "rotation", "coll
            "total", "total_minus_rotation", "score", "success", "wall")
 
 
-class EpisodeRecords:
-    """Append-only CSV of finished episodes; ``truncate`` rolls it back to a checkpoint's size."""
+class RecordsError(RuntimeError):
+    pass
 
-    def __init__(self, path: Path):
+
+class EpisodeRecords:
+    """Append-only CSV of finished episodes.
+
+    It keeps a running SHA-256 of every byte it wrote, its row count and its last (replica, episode), and
+    :meth:`sync` returns them for the checkpoint; :meth:`resume` checks the file against them, drops rows
+    written after that checkpoint, and refuses a file that was cut short, replaced or damaged.
+    """
+
+    def __init__(self, path: Path, fresh: bool = True):
         self.path = Path(path)
-        new = not self.path.exists() or self.path.stat().st_size == 0
-        self._file = open(self.path, "a", newline="")
-        self._csv = csv.writer(self._file)
-        if new:
-            self._csv.writerow(COLUMNS)
+        # a resumed run's file is opened without truncating it; resume() checks it before anything is written
+        self._file = open(self.path, "r+" if not fresh and self.path.exists() else "w", newline="")
+        self._hash = hashlib.sha256()
+        self.rows, self.last = 0, None
+        if fresh:
+            self._emit([COLUMNS])
+            self.rows = 0
             self._file.flush()
 
-    def write(self, rows: list[list]) -> None:
-        self._csv.writerows(rows)
+    def _emit(self, rows) -> None:
+        buf = io.StringIO()
+        csv.writer(buf).writerows(rows)
+        text = buf.getvalue()
+        self._file.write(text)
+        self._hash.update(text.encode())
 
-    def sync(self) -> int:
-        """Flush to disk; returns the file size to store in a checkpoint."""
+    def write(self, rows: list[list]) -> None:
+        if rows:
+            self._emit(rows)
+            self.rows += len(rows)
+            self.last = [int(rows[-1][0]), int(rows[-1][1])]
+
+    def sync(self) -> dict:
+        """Flush to disk; returns what a checkpoint stores to verify the file on resume."""
         self._file.flush()
         os.fsync(self._file.fileno())
-        return self._file.tell()
+        return {"size": self._file.tell(), "rows": self.rows, "last": self.last, "sha256": self._hash.hexdigest()}
 
-    def truncate(self, size: int) -> None:
-        """Drop rows written after the checkpoint we resume from (they will be written again)."""
+    def resume(self, saved: dict) -> None:
+        """Check the file against a checkpoint's ``saved`` (see :meth:`sync`; older checkpoints hold only
+        ``size`` and ``rows``) and drop the rows written after it (they will be written again)."""
+        size = int(saved["size"])
+        problem = None
+        with open(self.path, "rb") as f:
+            head = f.read(size)
+        if len(head) < size:
+            problem = f"it holds {len(head):,} bytes, the checkpoint recorded {size:,}"
+        elif saved.get("sha256") is not None and hashlib.sha256(head).hexdigest() != saved["sha256"]:
+            problem = "its content differs from what the run wrote"
+        else:
+            try:
+                rows = list(csv.reader(io.StringIO(head.decode(), newline="")))
+            except (UnicodeDecodeError, csv.Error) as exc:
+                rows, problem = [], f"it is not readable CSV ({exc})"
+            if problem is None and (not rows or tuple(rows[0]) != COLUMNS or any(len(r) != len(COLUMNS) for r in rows[1:])):
+                problem = "its header or rows are not those of boxpush episode records"
+            elif problem is None and len(rows) - 1 != saved["rows"]:
+                problem = f"it holds {len(rows) - 1:,} episodes, the checkpoint recorded {saved['rows']:,}"
+            elif problem is None and saved.get("last") is not None and [int(x) for x in rows[-1][:2]] != list(saved["last"]):
+                problem = f"its last episode is (replica, episode) {tuple(rows[-1][:2])}, the checkpoint's {tuple(saved['last'])}"
+        if problem is not None:
+            raise RecordsError(f"{self.path} does not match the run's checkpoint: {problem}; put back the original "
+                               "file, or start the run in a new folder")
         self._file.flush()
         self._file.truncate(size)
         self._file.seek(size)
+        self._hash = hashlib.sha256(head)
+        self.rows, self.last = int(saved["rows"]), saved.get("last")
 
     def close(self) -> None:
         self._file.close()

@@ -22,8 +22,12 @@ is killed and resumed from its folder continues bit for bit as if it had not bee
 from __future__ import annotations
 
 import json
+import math
+import os
 import shutil
+import signal
 import sys
+import threading
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -39,6 +43,7 @@ from ..learners.iql import AlgoConfig, IQLearners, NumericalError, greedy_action
 from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet
 from . import checkpoint as ckpt
 from .logging import EpisodeRecords, Scalars, flatten_config, mean_and_se
+from .resources import require_memory, training_memory
 
 TERMS = ("distance", "rotation", "collision", "goal", "total", "score", "success", "wall")
 EPISODE_KEYS = ("return", "distance", "rotation", "collision", "goal", "return_minus_rotation", "score", "success", "length")
@@ -68,6 +73,22 @@ class TrainConfig:
         require(self.threads >= 0, f"train.threads must be >= 0 (0: torch's default), got {self.threads}")
 
 
+EVAL_SEED_OFFSET = 1_000_003  # test worlds draw their start jitter apart from the training worlds
+SEED_MAX = 2**64 - 1 - EVAL_SEED_OFFSET  # torch seeds are < 2**64, and the test worlds add the offset
+
+
+def _non_finite(tree, prefix: str = "") -> list[str]:
+    """Keys of every float (or float in a list) that is inf or NaN."""
+    bad = []
+    for k, v in tree.items():
+        values = v if isinstance(v, (list, tuple)) else [v]
+        if isinstance(v, dict):
+            bad += _non_finite(v, f"{prefix}{k}.")
+        elif any(isinstance(x, float) and not math.isfinite(x) for x in values):
+            bad.append(f"{prefix}{k} ({v})")
+    return bad
+
+
 @dataclass
 class RunConfig:
     """The whole run: what ``conf/config.yaml`` composes."""
@@ -79,14 +100,40 @@ class RunConfig:
     name: str = "run"
 
     def __post_init__(self) -> None:
-        require(self.seed >= 0, f"seed must be >= 0, got {self.seed}")
+        require(0 <= self.seed <= SEED_MAX, f"seed must be in [0, {SEED_MAX}] (torch takes seeds below 2**64 and the "
+                f"test worlds add {EVAL_SEED_OFFSET}), got {self.seed}")
+        bad = _non_finite(asdict(self))  # an infinite learning rate or weight only shows as NaN losses later
+        require(not bad, f"every number must be finite: {', '.join(bad)}")
 
 
 # Keys added after checkpoints already existed, with the behaviour those checkpoints ran with: resuming one
 # compares against this value (so an old lockstep run resumes with train.retire_finished=false).
 KEYS_ADDED_LATER = {("train", "retire_finished"): False}
 
-EVAL_SEED_OFFSET = 1_000_003  # test worlds draw their start jitter apart from the training worlds
+# Keys that may change between a run's sessions: they change neither its numbers nor its records.
+MAY_CHANGE = {("train", "threads"), ("train", "progress"), ("train", "checkpoint_every_steps"), ("train", "log_every_steps")}
+RUN_FILE = "run.json"  # the run's own configuration, written by the trainer (Hydra's .hydra/ is rewritten by every start)
+RUN_FORMAT = "boxpush.run/1"
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGUSR2)  # SIGUSR2: what submitit asks Slurm to send before a time limit
+HYDRA_OWN = {".hydra", ".lock"}  # what Hydra and the lock put into a run folder before the trainer runs
+
+
+def config_diffs(saved: dict, current: dict) -> list[str]:
+    """``key: saved -> current`` for every setting that differs, except those that may change."""
+    was = lambda g, k: saved.get(g, {}).get(k, KEYS_ADDED_LATER.get((g, k)))
+    diffs = [f"{g}.{k}: {was(g, k)!r} -> {current[g][k]!r}" for g in current if isinstance(current[g], dict)
+             for k in current[g] if (g, k) not in MAY_CHANGE and was(g, k) != current[g][k]]
+    diffs += [f"{k}: {saved.get(k)!r} -> {current[k]!r}" for k in ("seed",) if saved.get(k) != current[k]]
+    return diffs
+
+
+def read_run_file(run_dir: Path) -> dict | None:
+    """A run folder's ``run.json`` (None if absent or unreadable)."""
+    try:
+        data = json.loads((Path(run_dir) / RUN_FILE).read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) and data.get("format") == RUN_FORMAT and isinstance(data.get("config"), dict) else None
 
 
 def evaluate_greedy(qnet: StackedDuelingQNet, env_cfg: EnvConfig, reward: RewardConfig, episodes: int,
@@ -117,9 +164,26 @@ def _readable_json(path: Path) -> bool:
 
 
 class Trainer:
-    def __init__(self, cfg: RunConfig, run_dir: Path, log=print):
+    def __init__(self, cfg: RunConfig, run_dir: Path, log=print, meta: dict | None = None):
         self.cfg, self.run_dir, self.log = cfg, Path(run_dir), log
+        # before anything is allocated or written: a run too large for this machine stops here
+        require_memory(training_memory(cfg), "this run", "use fewer replicas (train.n_seeds) or agents (env.n_agents), "
+                       "or a smaller algo.buffer_size")
         self.run_dir.mkdir(parents=True, exist_ok=True)
+        self._lock = ckpt.RunLock(self.run_dir)  # one process per run folder
+        try:
+            self._init(meta or {})
+        except BaseException:
+            self._lock.release()
+            raise
+
+    def _init(self, meta: dict) -> None:
+        cfg = self.cfg
+        ckpt.remove_stale_temporaries(self.run_dir)  # left by killed writes; safe now that we hold the lock
+        found = ckpt.find_checkpoint(self.run_dir, warn=self.log)
+        self.finished_result = None
+        if found is None:
+            self.finished_result = self._check_folder_without_checkpoint()
         if cfg.train.threads:
             torch.set_num_threads(cfg.train.threads)
         S, n = cfg.train.n_seeds, cfg.env.n_agents
@@ -136,16 +200,52 @@ class Trainer:
         self.final_step = torch.zeros(S, dtype=torch.int64)
         from torch.utils.tensorboard import SummaryWriter
 
-        resumed = ckpt.load_checkpoint(self.run_dir, warn=self.log)
-        if resumed is None:  # a fresh start: drop records and events of an attempt that never checkpointed
-            (self.run_dir / "episodes.csv").unlink(missing_ok=True)
+        resumed, self.resumed_from, self._current_readable = found if found is not None else (None, None, True)
+        fresh = resumed is None and self.finished_result is None
+        if fresh:  # a fresh start of this folder's own run: drop records and events of an attempt that never checkpointed
             shutil.rmtree(self.run_dir / "tb", ignore_errors=True)
-        self.records = EpisodeRecords(self.run_dir / "episodes.csv")
-        if resumed is not None:
-            self._restore(resumed)
-        self.writer = SummaryWriter(str(self.run_dir / "tb"), purge_step=self.step if resumed else None)
+        self.records = EpisodeRecords(self.run_dir / "episodes.csv", fresh=fresh)
+        try:
+            if resumed is not None:
+                self._restore(resumed)
+            self._write_run_file(meta)
+            self.writer = SummaryWriter(str(self.run_dir / "tb"), purge_step=self.step if resumed else None)
+        except BaseException:
+            self.records.close()
+            raise
         self.scalars = Scalars(self.writer, S, EPISODE_KEYS)
         self.resumed = resumed is not None
+        self._saved_at = self.step if self.resumed else None
+
+    def _check_folder_without_checkpoint(self) -> dict | None:
+        """A folder with no checkpoint: new (only what Hydra put there), this run's own (its run.json),
+        finished (result and networks kept, checkpoints deleted: returns its result), or refused."""
+        run = read_run_file(self.run_dir)
+        if run is None:
+            foreign = sorted(p.name + ("/" if p.is_dir() else "") for p in self.run_dir.iterdir()
+                             if p.name not in HYDRA_OWN and not (p.is_file() and p.suffix == ".log"))
+            if foreign:
+                shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
+                raise ckpt.CheckpointError(f"{self.run_dir} holds files but no boxpush run of its own ({shown}); "
+                                           "choose an empty or new run folder")
+            return None
+        diffs = config_diffs(run["config"], asdict(self.cfg))
+        if diffs:
+            raise ckpt.CheckpointError(f"{self.run_dir} holds a run with another configuration ({'; '.join(diffs)}); "
+                                       "resume with the original settings or choose a new run folder")
+        result_file = self.run_dir / "result.json"
+        if result_file.exists() or (self.run_dir / ckpt.FINAL).exists():
+            if _readable_json(result_file) and (self.run_dir / ckpt.FINAL).exists():
+                return json.loads(result_file.read_text())
+            raise ckpt.CheckpointError(f"{self.run_dir} holds a finished run whose result.json or {ckpt.FINAL} is "
+                                       "missing or damaged, and no checkpoint to redo its end from; choose a new run folder")
+        return None
+
+    def _write_run_file(self, meta: dict) -> None:
+        data = {"format": RUN_FORMAT, "config": asdict(self.cfg), **meta}
+        tmp = self.run_dir / f".{RUN_FILE}.tmp-{os.getpid()}"
+        tmp.write_text(json.dumps(data, indent=2))
+        tmp.replace(self.run_dir / RUN_FILE)
 
     # ------------------------------------------------------------------ state
     @property
@@ -162,17 +262,11 @@ class Trainer:
             "learners": self.learners.state_dict(),
             "env": self.env.world_state(),
             "torch_rng": torch.get_rng_state(),
-            "records_size": self.records.sync(),
+            "records": self.records.sync(),
         }
 
     def _restore(self, state: dict) -> None:
-        saved = state["config"]
-        current = asdict(self.cfg)
-        ignore = {("train", "threads"), ("train", "progress"), ("train", "checkpoint_every_steps"), ("train", "log_every_steps")}
-        was = lambda g, k: saved.get(g, {}).get(k, KEYS_ADDED_LATER.get((g, k)))
-        diffs = [f"{g}.{k}: {was(g, k)!r} -> {current[g][k]!r}" for g in current if isinstance(current[g], dict)
-                 for k in current[g] if (g, k) not in ignore and was(g, k) != current[g][k]]
-        diffs += [f"{k}: {saved.get(k)!r} -> {current[k]!r}" for k in ("seed",) if saved.get(k) != current[k]]
+        diffs = config_diffs(state["config"], asdict(self.cfg))
         if diffs:
             raise ckpt.CheckpointError(
                 f"{self.run_dir} holds a run with another configuration ({'; '.join(diffs)}); "
@@ -193,12 +287,16 @@ class Trainer:
         self.learners.load_state_dict(state["learners"])
         self.env.load_world_state(state["env"])
         torch.set_rng_state(state["torch_rng"])
-        self.records.truncate(state["records_size"])
-        self.log(f"resumed from {self.run_dir / ckpt.CHECKPOINT} at env step {self.step:,} "
+        # older checkpoints hold only the file size; the row count follows from the episode counters
+        recorded = int(self.episodes.clamp(max=self.cfg.train.episodes).sum())
+        self.records.resume(state.get("records") or {"size": state["records_size"], "rows": recorded})
+        self.log(f"resumed from {self.resumed_from} at env step {self.step:,} "
                  f"({int(self.episodes.clamp(max=self.cfg.train.episodes).sum()):,} episodes done)")
 
-    def save(self) -> None:
-        ckpt.save_checkpoint(self._state(), self.run_dir)
+    def save(self) -> Path:
+        path = ckpt.save_checkpoint(self._state(), self.run_dir, current_readable=self._current_readable)
+        self._current_readable, self._saved_at = True, self.step  # we just wrote and fsynced it
+        return path
 
     # ------------------------------------------------------------------ loop
     def _finish_episodes(self, done: torch.Tensor, lengths: torch.Tensor) -> int:
@@ -243,14 +341,52 @@ class Trainer:
         try:
             return self._run()
         finally:  # whatever stops the run, keep the TensorBoard events and records written so far
+            self._restore_handlers()
             self.writer.close()
             self.records.close()
+            self._lock.release()
+
+    # ------------------------------------------------------------------ signals
+    def _install_handlers(self) -> None:
+        """SIGTERM, SIGINT and SIGUSR2 only set a flag; the loop acts on it at the next step boundary."""
+        self._stop, self._previous = None, {}
+        if threading.current_thread() is not threading.main_thread():  # signal.signal works in the main thread only
+            return
+
+        def handler(signum, frame):
+            self._stop = signum
+
+        for s in STOP_SIGNALS:
+            self._previous[s] = signal.signal(s, handler)
+
+    def _restore_handlers(self) -> None:
+        for s, h in getattr(self, "_previous", {}).items():
+            signal.signal(s, h if h is not None else signal.SIG_DFL)  # None: a handler not set from Python
+        self._previous = {}
+
+    def _stop_on_signal(self, bar) -> None:
+        """Checkpoint, say so in one line, then hand SIGUSR2 to the handler it replaced (submitit's requeue)
+        or exit with 128 + the signal number."""
+        signum = self._stop
+        path = self.save() if self._saved_at != self.step else self.run_dir / ckpt.CHECKPOINT
+        bar.close()
+        previous = self._previous.get(signum)
+        self._restore_handlers()
+        self.log(f"boxpush: stopped by {signal.Signals(signum).name} at env step {self.step:,}; checkpoint {path}; "
+                 "run the same command again to resume")
+        sys.stdout.flush()
+        if signum == signal.SIGUSR2 and callable(previous):
+            previous(signum, None)
+        raise SystemExit(128 + signum)
 
     def _run(self) -> dict:
         cfg, tc = self.cfg, self.cfg.train
         S, n = self.S, self.n
         self.log(f"run folder: {self.run_dir}")
         result_file = self.run_dir / "result.json"
+        if self.finished_result is not None:  # finished, its checkpoints deleted: report, never retrain
+            self.log(f"already finished: {result_file} (its checkpoints are gone; the result and networks are kept)")
+            return self.finished_result
         if self.resumed and bool(self.frozen.all()) and _readable_json(result_file) and (self.run_dir / ckpt.FINAL).exists():
             # a finished run (e.g. a sweep job run again): nothing to do, report what it found
             self.log(f"already finished: {result_file}")
@@ -265,6 +401,7 @@ class Trainer:
         t0, steps0, per_agent = time.perf_counter(), self.step, None
         t_log, work_log = t0, (0, 0)
         replica_steps = replica_updates = 0  # this session's work, counted over the replicas that did it
+        self._install_handlers()
         while not bool(self.frozen.all()):
             self.learners.act(td)
             lengths = self.env.steps + 1  # the env resets its counter of worlds that finish in this step
@@ -279,8 +416,10 @@ class Trainer:
                 training = ~self.frozen[self.live, None]  # a frozen replica's snapshot is safe: only the others must stay finite
                 if not bool((torch.isfinite(per_agent) | ~training).all()):
                     row, agent = (~torch.isfinite(per_agent) & training).nonzero()[0].tolist()
+                    kept = (f"the last good checkpoint is {self.run_dir / ckpt.CHECKPOINT} (env step {self._saved_at:,})"
+                            if self._saved_at is not None else "no checkpoint was written before it")
                     raise NumericalError(f"non-finite loss at env step {self.step} in replica {int(self.live[row])}, agent {agent}; "
-                                         f"the last good checkpoint is in {self.run_dir}")
+                                         f"{kept}")
             info = out["next", "info"]
             self.acc.index_add_(0, self.live, torch.cat([info[k].double() for k in TERMS], -1))
             done = out["next", "done"].squeeze(-1)
@@ -314,6 +453,9 @@ class Trainer:
                     self.writer.add_scalar(f"eval/{key}_se", se, self.step)
             if tc.checkpoint_every_steps and self.step % tc.checkpoint_every_steps == 0:
                 self.save()
+            if self._stop is not None:  # the step boundary: a stop signal arrived during this step
+                self._stop_on_signal(bar)
+        self._restore_handlers()
         bar.close()
         return self._finish(time.perf_counter() - t0, steps0, replica_steps)
 

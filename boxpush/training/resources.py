@@ -1,0 +1,72 @@
+"""Memory estimates made before anything large is allocated, so that a run too big for this machine stops at
+once with a number instead of building worlds for minutes and then being killed by the kernel."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+WORLD_BYTES = 32 * 1024  # one BoxPushEnv world with its cached state (measured: 28 kB)
+N_ACTIONS = 6
+
+
+class ResourceError(RuntimeError):
+    pass
+
+
+def gb(n: float) -> str:
+    return f"{n / 1e9:.1f} GB" if n >= 1e8 else f"{n / 1e6:.0f} MB"
+
+
+def _read(path: str) -> str | None:
+    try:
+        return Path(path).read_text().strip()
+    except OSError:
+        return None
+
+
+def available_memory() -> int | None:
+    """Bytes this process can still allocate: the smaller of the kernel's MemAvailable and what the cgroup
+    limit leaves (a Slurm job or container is held to its limit, not to the machine's memory)."""
+    values = []
+    meminfo = _read("/proc/meminfo")
+    if meminfo:
+        for line in meminfo.splitlines():
+            if line.startswith("MemAvailable:"):
+                values.append(int(line.split()[1]) * 1024)
+    for limit_file, usage_file in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+                                   ("/sys/fs/cgroup/memory/memory.limit_in_bytes", "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
+        limit, usage = _read(limit_file), _read(usage_file)
+        if limit and usage and limit.isdigit() and usage.isdigit() and int(limit) < 1 << 60:
+            values.append(int(limit) - int(usage))
+    return min(values) if values else None
+
+
+def qnet_params(obs_size: int, hidden) -> int:
+    """Parameters of one agent's dueling network (obs, h1, h2, value 1 + advantage N_ACTIONS)."""
+    h1, h2 = (int(h) for h in hidden)
+    return obs_size * h1 + h1 + h1 * h2 + h2 + h2 * N_ACTIONS + N_ACTIONS + h2 + 1
+
+
+def training_memory(cfg) -> dict[str, int]:
+    """Bytes a training run allocates, by part (``cfg``: a RunConfig)."""
+    S, n, obs = cfg.train.n_seeds, cfg.env.n_agents, cfg.env.obs_size
+    agents = S * n
+    # per stored transition and agent: observation and next observation (float32), action and index
+    # (int64), reward (float32), done and terminated (bool): 630 bytes at 76 inputs, as measured
+    replay = cfg.algo.buffer_size * agents * (2 * obs * 4 + 8 + 8 + 4 + 2)
+    # online, target, gradient, Adam's two moments, the frozen final snapshot; plus a minibatch's activations
+    nets = agents * qnet_params(obs, cfg.algo.hidden) * 4 * 6
+    nets += agents * cfg.algo.batch_size * (2 * obs + 4 * sum(cfg.algo.hidden)) * 4 * 3
+    test_worlds = S * max(cfg.train.eval_episodes, cfg.train.final_eval_episodes)
+    worlds = (S + test_worlds) * WORLD_BYTES + test_worlds * n * obs * 4 * 4
+    return {"replay memories": replay, "networks": nets, "worlds": worlds}
+
+
+def require_memory(parts: dict[str, int], what: str, advice: str, available: int | None = None) -> None:
+    """Raise ResourceError when the estimate exceeds the memory available now."""
+    available = available_memory() if available is None else available
+    total = sum(parts.values())
+    if available is not None and total > available:
+        detail = ", ".join(f"{k} {gb(v)}" for k, v in parts.items())
+        raise ResourceError(f"{what} needs about {gb(total)} of memory ({detail}) but only {gb(available)} is "
+                            f"available; {advice}")
