@@ -30,7 +30,9 @@ What PettingZoo sees:
   drawn at the region it pushed in the last step. No ``"human"`` mode (no window).
 
 World options are :class:`BoxPushEnv`'s keywords: ``reward`` (a preset name or a ``RewardConfig``) and any
-:class:`~boxpush.env.EnvConfig` field, validated by it. Not supported: batched worlds (use the TorchRL env),
+:class:`~boxpush.env.EnvConfig` field, validated by it. Left out, they are ``EnvConfig``'s defaults, which
+start every episode at the same pose; ``train.py``'s world (``conf/env/default.yaml``) jitters the start:
+pass ``start_jitter_px=20, start_jitter_deg=10`` for that one. Not supported: batched worlds (use the TorchRL env),
 ``seed=`` in the constructor (seed through ``reset``).
 """
 
@@ -52,12 +54,14 @@ class BoxPushParallelEnv(ParallelEnv):
 
     metadata = {"name": "boxpush_v0", "render_modes": RENDER_MODES, "render_fps": 4, "is_parallelizable": True}
 
-    def __init__(self, n_agents: int = 4, render_mode: str | None = None, render_size: int = 400, **options):
+    def __init__(self, n_agents: int | None = None, render_mode: str | None = None, render_size: int = 400, **options):
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
         self.render_mode = render_mode
         self.render_size = render_size
-        self._world = OneWorld(n_agents=n_agents, **options)
+        if n_agents is not None:  # None: EnvConfig's default team size
+            options["n_agents"] = n_agents
+        self._world = OneWorld(**options)
         self.possible_agents = [f"agent_{i}" for i in range(self._world.n_agents)]
         self.agents: list[str] = []
         self._index = {agent: i for i, agent in enumerate(self.possible_agents)}
@@ -130,11 +134,14 @@ class BoxPushParallelEnv(ParallelEnv):
         self._world.close()
 
 
-def parallel_env(n_agents: int = 4, render_mode: str | None = None, **options) -> BoxPushParallelEnv:
-    """A PettingZoo ``ParallelEnv`` over one world of ``n_agents`` agents; ``options`` as for ``BoxPushEnv``."""
+def parallel_env(n_agents: int | None = None, render_mode: str | None = None, **options) -> BoxPushParallelEnv:
+    """A PettingZoo ``ParallelEnv`` over one world of ``n_agents`` agents (default: ``EnvConfig``'s team size).
+
+    ``options``: ``render_size`` (frame side in pixels, 400) and :class:`BoxPushEnv`'s keywords.
+    """
     return BoxPushParallelEnv(n_agents=n_agents, render_mode=render_mode, **options)
 
 
-def env(n_agents: int = 4, render_mode: str | None = None, **options):
+def env(n_agents: int | None = None, render_mode: str | None = None, **options):
     """The same world as a PettingZoo AEC env, converted by PettingZoo's ``parallel_to_aec`` (unchanged)."""
     return parallel_to_aec(parallel_env(n_agents=n_agents, render_mode=render_mode, **options))
