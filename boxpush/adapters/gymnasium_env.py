@@ -36,7 +36,7 @@ ENV_ID = "boxpush/BoxPush-v0"
 class BoxPushGymEnv(gymnasium.Env):
     """One agent, one world. ``options`` are :class:`BoxPushEnv`'s keywords except ``n_agents`` (fixed to 1)."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}  # plot.py's video speed, as in the PettingZoo adapter
 
     def __init__(self, render_mode: str | None = None, render_size: int = 400, **options):
         if "n_agents" in options and options["n_agents"] != 1:

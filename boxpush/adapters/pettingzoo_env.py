@@ -52,6 +52,7 @@ RENDER_MODES = ["rgb_array"]
 class BoxPushParallelEnv(ParallelEnv):
     """One box-pushing world as a PettingZoo ``ParallelEnv``; see the module docstring for the contract."""
 
+    # render_fps: a step is 1 s of world time; 4 frames/s is the playback speed of plot.py's videos
     metadata = {"name": "boxpush_v0", "render_modes": RENDER_MODES, "render_fps": 4, "is_parallelizable": True}
 
     def __init__(self, n_agents: int | None = None, render_mode: str | None = None, render_size: int = 400, **options):
