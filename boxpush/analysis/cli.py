@@ -41,16 +41,21 @@ def main(argv: list[str] | None = None) -> int:
     from .curves import learning_curves
     from .episode import trajectory_figure, video
 
+    from ..training.checkpoint import CheckpointError
+
     ext = ".pdf" if args.pdf else ".png"
+    folder, made = None, False
     try:
+        for flag in ("fps", "every", "window"):
+            if getattr(args, flag, 1) < 1:
+                raise ValueError(f"--{flag} must be >= 1, got {getattr(args, flag)}")
         runs = expand_runs(args.runs)
         home = Path(args.runs[0])
         folder = home / "figures"
+        made = not folder.exists()
         folder.mkdir(parents=True, exist_ok=True)
         written = []
         if args.what in ("all", "curves"):
-            if args.window < 1:
-                raise ValueError("--window must be >= 1")
             out = args.out if args.what == "curves" and args.out else folder / f"learning_curves{ext}"
             written.append(learning_curves(runs, out, args.window, args.ci))
         if args.what in ("all", "trajectory"):
@@ -59,7 +64,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.what in ("all", "video"):
             out = args.out if args.what == "video" and args.out else folder / "episode.gif"
             written += video(runs[0], out, args.replica, args.fps)
-    except (FileNotFoundError, ValueError) as exc:
+    except (FileNotFoundError, ValueError, CheckpointError, OSError) as exc:
+        if made and folder is not None and folder.is_dir() and not any(folder.iterdir()):
+            folder.rmdir()  # a failed command leaves no empty figures/ behind
         print(f"boxpush: error: {exc}", file=sys.stderr)
         return 2
     for w in written:

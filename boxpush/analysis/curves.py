@@ -25,26 +25,48 @@ from omegaconf import OmegaConf  # noqa: E402
 
 def read_records(run_dir: Path) -> dict[str, np.ndarray]:
     """Per-replica arrays ``[R, E]`` of every column of ``episodes.csv`` (E = the shortest replica's count)."""
+    from ..training.logging import COLUMNS
+
     path = Path(run_dir) / "episodes.csv"
     if not path.exists():
         raise FileNotFoundError(f"no episode records at {path}")
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    if not rows:
-        raise ValueError(f"{path} holds no episodes yet")
-    replicas = sorted({int(r["replica"]) for r in rows})
-    per = {rep: [r for r in rows if int(r["replica"]) == rep] for rep in replicas}
-    E = min(len(v) for v in per.values())
-    cols = [c for c in rows[0] if c != "replica"]
-    out = {c: np.array([[float(r[c]) for r in sorted(per[rep], key=lambda r: int(r["episode"]))[:E]] for rep in replicas])
-           for c in cols}
+    try:
+        with open(path, newline="") as f:
+            reader = csv.DictReader(f)
+            if tuple(reader.fieldnames or ()) != COLUMNS:
+                raise ValueError("its header is not that of boxpush episode records")
+            rows = list(reader)
+        if not rows:
+            raise ValueError(f"{path} holds no episodes yet")
+        replicas = sorted({int(r["replica"]) for r in rows})
+        per = {rep: [r for r in rows if int(r["replica"]) == rep] for rep in replicas}
+        E = min(len(v) for v in per.values())
+        cols = [c for c in rows[0] if c != "replica"]
+        out = {c: np.array([[float(r[c]) for r in sorted(per[rep], key=lambda r: int(r["episode"]))[:E]] for rep in replicas])
+               for c in cols}
+    except (csv.Error, UnicodeDecodeError, TypeError, ValueError) as exc:  # cut short, NUL bytes, foreign file
+        if str(exc).startswith(str(path)):
+            raise
+        raise ValueError(f"{path} is not readable episode records ({str(exc).splitlines()[0][:200]})") from None
     return out
 
 
 def run_info(run_dir: Path) -> dict:
-    """Team size and rotation weight of a run (from its result or resolved config)."""
+    """Team size and rotation weight of a run: from its own run.json (Hydra rewrites .hydra/ at every start,
+    also a refused one), else its result, else (runs older than run.json) the resolved config."""
+    from ..training.trainer import read_run_file
+
     run_dir = Path(run_dir)
+    run = read_run_file(run_dir)
+    if run is not None:
+        cfg = run["config"]
+        return {"n_agents": int(cfg["env"]["n_agents"]), "rotation": float(cfg["reward"]["rotation"]), "name": str(run_dir.name)}
+    if (run_dir / "result.json").exists():
+        result = json.loads((run_dir / "result.json").read_text())
+        return {"n_agents": result["n_agents"], "rotation": result["reward_rotation"], "name": str(run_dir.name)}
     cfg_path = run_dir / ".hydra" / "config.yaml"
+    if not cfg_path.exists():
+        raise FileNotFoundError(f"{run_dir} holds no run.json, result.json or .hydra/config.yaml to tell its team size")
     if cfg_path.exists():
         cfg = OmegaConf.load(cfg_path)
         return {"n_agents": int(cfg.env.n_agents), "rotation": float(cfg.reward.rotation), "name": str(run_dir.name)}

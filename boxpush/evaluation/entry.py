@@ -16,6 +16,7 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from ..env.schema import ConfigError
+from ..training.entry import remove_unused_run_folder
 from .transfer import EvaluationError, evaluate_transfer
 
 
@@ -79,7 +80,11 @@ def evaluate_from_hydra(cfg: DictConfig) -> dict:
     try:
         result = evaluate_transfer(tcfg)
     except (EvaluationError, ConfigError) as exc:
+        if not tcfg.output_dir:  # Hydra's own output folder of a refused evaluation: nothing in it is a result
+            remove_unused_run_folder(out)
         fail(str(exc))
+    except KeyboardInterrupt:
+        fail("interrupted (SIGINT); no result files were written", 130)
     written = write_outputs(result, out)
     print(f"boxpush: transfer matrix ({len(result['protocol']['train_sizes'])} x {len(result['protocol']['test_sizes'])}, "
           f"noise {result['protocol']['noise']}) in {time.perf_counter() - t0:.0f} s; wrote:")

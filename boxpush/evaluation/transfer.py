@@ -34,6 +34,7 @@ from ..env.episodes import run_episodes
 from ..env.schema import require
 from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet
 from ..training.checkpoint import FINAL, CheckpointError, load_final
+from ..training.resources import WORLD_BYTES, ResourceError, qnet_params, require_memory
 
 LAYOUT_KEYS = ("obs_size", "n_sectors", "include_beta", "sensor_range", "angular_velocity_scale_deg", "velocity_scale")
 
@@ -62,7 +63,7 @@ class TransferConfig:
         require(self.top_k is None or self.top_k >= 1, f"top_k must be >= 1 (or null for half), got {self.top_k}")
         require(self.episodes >= 2, f"episodes must be >= 2 (a standard error needs two), got {self.episodes}")
         require(len(self.noise) > 0 and all(0 <= float(p) <= 1 for p in self.noise), f"noise levels must lie in [0, 1], got {list(self.noise)}")
-        require(self.seed >= 0, f"seed must be >= 0, got {self.seed}")
+        require(0 <= self.seed < 2**64, f"seed must be in [0, 2**64 - 1] (what torch takes), got {self.seed}")
 
 
 def find_network_files(source: Path) -> list[Path]:
@@ -74,8 +75,12 @@ def find_network_files(source: Path) -> list[Path]:
         except ValueError as exc:
             raise EvaluationError(f"{source} is not valid JSON ({exc})") from exc
         jobs = data.get("jobs") if isinstance(data, dict) else None
-        if jobs is None:
+        if not isinstance(jobs, list):
             raise EvaluationError(f"{source} is not a sweep summary (no 'jobs' list)")
+        for k, j in enumerate(jobs):
+            if not isinstance(j, dict) or not isinstance(j.get("status", ""), str) or not isinstance(j.get("networks") or "", str):
+                raise EvaluationError(f"{source} is not a sweep summary: job {k} is not an object with a string "
+                                      f"'status' and 'networks' (got {str(j)[:100]})")
         return [Path(j["networks"]) for j in jobs if j.get("status") == "finished" and j.get("networks")]
     if source.is_file() and source.name == FINAL:
         return [source]
@@ -112,9 +117,15 @@ def load_pools(sources: list, rotation_weight: float | None = None) -> tuple[dic
     loaded = []
     for f in files:
         try:
-            loaded.append((f, load_final(f)))
+            data = load_final(f)
+            EnvConfig(**data["env"]), RewardConfig(**data["reward"])  # a file from another version or edited by hand
+            [data["obs_layout"][k] for k in LAYOUT_KEYS], [data["architecture"][k] for k in ("obs_size", "hidden", "n_actions")]
         except (FileNotFoundError, CheckpointError) as exc:
             raise EvaluationError(str(exc)) from exc
+        except (KeyError, TypeError, ValueError) as exc:
+            raise EvaluationError(f"{f} is a damaged boxpush final-networks file ({type(exc).__name__}: "
+                                  f"{str(exc).splitlines()[0][:200] if str(exc) else ''})") from exc
+        loaded.append((f, data))
     weights = sorted({float(d["reward"].get("rotation", float("nan"))) for _, d in loaded})
     if rotation_weight is not None:
         loaded = [(f, d) for f, d in loaded if float(d["reward"].get("rotation", float("nan"))) == float(rotation_weight)]
@@ -150,6 +161,14 @@ def load_pools(sources: list, rotation_weight: float | None = None) -> tuple[dic
         pools[i] = Pool(i, params, scores, origins, items[0][1]["architecture"], layout_ref[1], items[0][1]["env"],
                         items[0][1]["reward"])
     return pools, [str(f) for f in files]
+
+
+def transfer_memory(architecture: dict, j: int, worlds: int) -> dict[str, int]:
+    """Bytes one test size allocates: ``worlds`` worlds of j agents and a network per agent per world."""
+    obs = int(architecture["obs_size"])
+    params = qnet_params(obs, architecture["hidden"])
+    return {"networks": worlds * j * params * 4 * 3,  # gathered per train size, concatenated, copied into the net
+            "worlds": worlds * (WORLD_BYTES + j * obs * 4 * 6)}
 
 
 def top_k(pool: Pool, k: int | None) -> torch.Tensor:
@@ -190,6 +209,11 @@ def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
     kept = {i: top_k(pools[i], cfg.top_k) for i in train_sizes}
     ref = pools[train_sizes[0]]
     M, I, P = cfg.episodes, len(train_sizes), len(noise)
+    try:  # before any env or network is built: the largest test size is what must fit
+        require_memory(transfer_memory(ref.architecture, max(test_sizes), P * I * M), f"test team size {max(test_sizes)}",
+                       "test fewer team sizes at once, smaller ones, or fewer episodes or noise levels")
+    except ResourceError as exc:
+        raise EvaluationError(str(exc)) from None
     gen = torch.Generator().manual_seed(cfg.seed)
     mean = torch.zeros(P, I, len(test_sizes), dtype=torch.float64)
     se = torch.zeros_like(mean)

@@ -54,9 +54,10 @@ def training_memory(cfg) -> dict[str, int]:
     # per stored transition and agent: observation and next observation (float32), action and index
     # (int64), reward (float32), done and terminated (bool): 630 bytes at 76 inputs, as measured
     replay = cfg.algo.buffer_size * agents * (2 * obs * 4 + 8 + 8 + 4 + 2)
-    # online, target, gradient, Adam's two moments, the frozen final snapshot; plus a minibatch's activations
+    # online, target, gradient, Adam's two moments, the frozen final snapshot; plus a minibatch (observation
+    # and next observation) and its activations (online forward and backward, target forward)
     nets = agents * qnet_params(obs, cfg.algo.hidden) * 4 * 6
-    nets += agents * cfg.algo.batch_size * (2 * obs + 4 * sum(cfg.algo.hidden)) * 4 * 3
+    nets += agents * cfg.algo.batch_size * (2 * obs + 3 * sum(int(h) for h in cfg.algo.hidden)) * 4
     test_worlds = S * max(cfg.train.eval_episodes, cfg.train.final_eval_episodes)
     worlds = (S + test_worlds) * WORLD_BYTES + test_worlds * n * obs * 4 * 4
     return {"replay memories": replay, "networks": nets, "worlds": worlds}

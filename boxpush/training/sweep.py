@@ -20,25 +20,40 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
+from .trainer import RUN_FILE, read_run_file
+
 FIELDS = ("job", "status", "n_agents", "reward", "reward_rotation", "seed", "n_seeds", "episodes",
           "final_score_mean", "final_score_se", "final_scores", "final_success_mean", "env_steps", "networks")
 
 
 def job_dirs(sweep_dir: Path) -> list[Path]:
-    """Every folder below ``sweep_dir`` that Hydra made for a job (it holds ``.hydra/config.yaml``)."""
-    return sorted(p.parent.parent for p in Path(sweep_dir).glob("**/.hydra/config.yaml"))
+    """Every folder below ``sweep_dir`` that holds a job: its own ``run.json``, or Hydra's ``.hydra/config.yaml``
+    (a job that failed before training, or one written before run.json existed)."""
+    found = {p.parent for p in Path(sweep_dir).glob(f"**/{RUN_FILE}")}
+    found |= {p.parent.parent for p in Path(sweep_dir).glob("**/.hydra/config.yaml")}
+    return sorted(found)
 
 
-def job_row(job: Path, sweep_dir: Path) -> dict:
-    cfg = OmegaConf.load(job / ".hydra" / "config.yaml")
+def job_config(job: Path) -> tuple[dict, str]:
+    """(configuration, reward preset) of a job: from the run's own ``run.json`` where it has one, since
+    Hydra rewrites ``.hydra/`` at every start, also a refused one."""
+    run = read_run_file(job)
+    if run is not None:
+        return run["config"], str(run.get("choices", {}).get("reward", "?"))
+    cfg = OmegaConf.to_container(OmegaConf.load(job / ".hydra" / "config.yaml"))
     hydra_file = job / ".hydra" / "hydra.yaml"
     reward = "?"
     if hydra_file.exists():
         reward = OmegaConf.select(OmegaConf.load(hydra_file), "hydra.runtime.choices.reward", default="?")
+    return cfg, reward
+
+
+def job_row(job: Path, sweep_dir: Path) -> dict:
+    cfg, reward = job_config(job)
     row = {
-        "job": str(job.relative_to(sweep_dir)), "n_agents": cfg.env.n_agents, "reward": reward,
-        "reward_rotation": cfg.reward.rotation, "seed": cfg.seed, "n_seeds": cfg.train.n_seeds,
-        "episodes": cfg.train.episodes,
+        "job": str(job.relative_to(sweep_dir)), "n_agents": cfg["env"]["n_agents"], "reward": reward,
+        "reward_rotation": cfg["reward"]["rotation"], "seed": cfg["seed"], "n_seeds": cfg["train"]["n_seeds"],
+        "episodes": cfg["train"]["episodes"],
     }
     result = job / "result.json"
     try:

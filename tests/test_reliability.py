@@ -1,0 +1,481 @@
+"""Reliability (issue 13): no input, crash, signal or second process loses or mislabels a run's data.
+
+Each test reproduces one finding of the issue; the numbers in the section titles are the issue's. Most run
+the trainer in this process (a few hundred env steps); train.py, plot.py and evaluate.py run as
+subprocesses only where the exit code and the one-line message are what is tested.
+"""
+
+import csv
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from boxpush.env import EnvConfig, RewardConfig
+from boxpush.env.schema import ConfigError
+from boxpush.learners.iql import AlgoConfig, NumericalError
+from boxpush.training import checkpoint as ckpt
+from boxpush.training.logging import RecordsError
+from boxpush.training.resources import ResourceError, training_memory
+from boxpush.training.trainer import EVAL_SEED_OFFSET, RunConfig, TrainConfig, Trainer
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ["env.n_agents=2", "train.n_seeds=2", "train.episodes=8", "algo.eps_steps=300", "train.eval_every_steps=0",
+        "train.final_eval_episodes=2", "train.log_every_steps=100", "train.progress=false"]
+
+
+def config(episodes=12, checkpoint_every=20, seeds=3, **train) -> RunConfig:
+    # short episodes near a wall, so replicas finish (and retire) at different steps within ~200 env steps
+    env = EnvConfig(n_agents=2, max_steps=20, start_position=[110.0, 400.0], start_jitter_px=20, start_jitter_deg=10)
+    return RunConfig(env, RewardConfig(), AlgoConfig(eps_steps=200, target_update_steps=20),
+                     TrainConfig(n_seeds=seeds, episodes=episodes, eval_every_steps=0, final_eval_episodes=2,
+                                 log_every_steps=50, checkpoint_every_steps=checkpoint_every, progress=False, **train))
+
+
+class Killed(Exception):
+    pass
+
+
+def run_until_checkpoints(run_dir: Path, k: int, cfg: RunConfig | None = None) -> Trainer:
+    """A run that dies (as by SIGKILL: nothing after it runs) right after its k-th checkpoint."""
+    trainer = Trainer(cfg or config(), run_dir, log=lambda *_: None)
+    real_save, saves = trainer.save, []
+
+    def save():
+        path = real_save()
+        saves.append(trainer.step)
+        if len(saves) == k:
+            raise Killed()
+        return path
+    trainer.save = save
+    with pytest.raises(Killed):
+        trainer.run()
+    return trainer
+
+
+def outcome(run_dir: Path):
+    final = torch.load(run_dir / ckpt.FINAL, weights_only=True)
+    return final["params"], (run_dir / "episodes.csv").read_text()
+
+
+def assert_same(a: Path, b: Path) -> None:
+    (pa, ra), (pb, rb) = outcome(a), outcome(b)
+    for name in pa:
+        assert torch.equal(pa[name], pb[name]), name
+    assert ra == rb
+
+
+@pytest.fixture(scope="module")
+def whole(tmp_path_factory) -> Path:
+    """The uninterrupted run that interrupted ones must equal."""
+    run = tmp_path_factory.mktemp("whole") / "run"
+    Trainer(config(), run, log=lambda *_: None).run()
+    return run
+
+
+def run_py(script, *args, timeout=120, env=None):
+    env = {**os.environ, "HYDRA_FULL_ERROR": "0", **(env or {})}
+    return subprocess.run([sys.executable, script, *map(str, args)], cwd=ROOT, capture_output=True, text=True,
+                          timeout=timeout, env=env)
+
+
+def one_line_error(proc, *fragments, code=2):
+    """The process failed with exit ``code`` and one ``boxpush: error:`` line holding every fragment."""
+    lines = [line for line in proc.stderr.splitlines() if line.strip() and "[torchrl]" not in line]
+    assert proc.returncode == code, (proc.returncode, proc.stdout[-1500:], proc.stderr[-1500:])
+    assert "Traceback" not in proc.stderr, proc.stderr[-3000:]
+    assert len(lines) == 1 and lines[0].startswith("boxpush: error: "), proc.stderr[-3000:]
+    for f in fragments:
+        assert f in lines[0], (f, lines[0])
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory) -> Path:
+    """A finished train.py run, inside a sweep-like folder (copy it before changing it)."""
+    run = tmp_path_factory.mktemp("sweep") / "n2_s0_full_j0"
+    proc = run_py("train.py", *TINY, f"hydra.run.dir={run}", timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return run
+
+
+# ---------------------------------------------------------------------------------------------------------- 1
+def test_an_unreadable_newest_checkpoint_never_replaces_the_good_one(tmp_path, whole):
+    run = tmp_path / "run"
+    run_until_checkpoints(run, 3)
+    good = (run / ckpt.PREVIOUS).read_bytes()
+    data = (run / ckpt.CHECKPOINT).read_bytes()
+    (run / ckpt.CHECKPOINT).write_bytes(data[: len(data) // 2])  # cut short, as by a full disk
+    stale = run / ".checkpoint.pt.tmp-99999"  # a write that was killed
+    stale.write_bytes(b"half a checkpoint")
+    logs = []
+    trainer = Trainer(config(), run, log=logs.append)
+    assert not stale.exists()
+    resumed = [line for line in logs if line.startswith("resumed from")]
+    assert resumed and resumed[0].startswith(f"resumed from {run / ckpt.PREVIOUS} ")  # the file it actually used
+    trainer.save()  # the unreadable file must not be rotated over the good one
+    assert (run / ckpt.PREVIOUS).read_bytes() == good
+    assert ckpt.load_checkpoint(run)["step"] == trainer.step
+    trainer.run()
+    assert_same(whole, run)
+
+
+# ---------------------------------------------------------------------------------------------------------- 2
+@pytest.mark.parametrize("damage", ["deleted", "cut short", "garbage of the same size", "garbage prefix"])
+def test_damaged_episode_records_are_refused_on_resume_naming_the_file(tmp_path, damage):
+    run = tmp_path / "run"
+    run_until_checkpoints(run, 3)
+    path = run / "episodes.csv"
+    text = path.read_bytes()
+    size = ckpt.load_checkpoint(run)["records"]["size"]
+    assert size > 200
+    if damage == "deleted":
+        path.unlink()
+    elif damage == "cut short":
+        path.write_bytes(text[: size // 2])
+    elif damage == "garbage of the same size":
+        path.write_bytes(b"x" * len(text))
+    else:
+        path.write_bytes(b"a,b\n1,2\n" + text[8:])
+    before = path.read_bytes() if path.exists() else None
+    with pytest.raises(RecordsError, match=f"{path} does not match the run's checkpoint"):
+        Trainer(config(), run, log=lambda *_: None)
+    after = path.read_bytes() if path.exists() else None
+    assert after == before or (before is None and after == b"")  # untouched: no NUL padding, no rows added
+    assert b"\x00" not in (after or b"")
+
+
+def test_records_written_after_the_checkpoint_are_dropped_and_rewritten(tmp_path, whole):
+    run = tmp_path / "run"
+    run_until_checkpoints(run, 2)
+    with open(run / "episodes.csv", "a") as f:  # rows of steps after the checkpoint, as when killed between checkpoints
+        f.write("0,99,999,1,0,0,0,0,0,0,0,0,0\n")
+    Trainer(config(), run, log=lambda *_: None).run()
+    assert_same(whole, run)
+
+
+def test_train_py_stops_with_one_line_on_damaged_records(tmp_path, finished):
+    run = tmp_path / "run"
+    shutil.copytree(finished, run)
+    (run / "result.json").unlink()
+    (run / ckpt.FINAL).unlink()
+    (run / "episodes.csv").write_bytes(b"garbage\n")
+    proc = run_py("train.py", *TINY, f"hydra.run.dir={run}")
+    one_line_error(proc, f"{run / 'episodes.csv'} does not match the run's checkpoint")
+    assert (run / "episodes.csv").read_bytes() == b"garbage\n"
+
+
+def test_plot_curves_names_unreadable_records(tmp_path, finished, capsys):
+    from boxpush.analysis.cli import main
+
+    run = tmp_path / "run"
+    shutil.copytree(finished, run)
+    (run / "episodes.csv").write_bytes(b"\x00" * 500 + b"1,2,3\n")  # as the old resume left it
+    assert main(["curves", str(run), "--out", str(tmp_path / "c.png")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"boxpush: error: {run / 'episodes.csv'} is not readable episode records") and "\n" not in err
+
+
+# ---------------------------------------------------------------------------------------------------------- 3
+def test_a_refused_resume_does_not_relabel_the_run(tmp_path, finished):
+    from boxpush.analysis.curves import run_info
+    from boxpush.training.sweep import summarize
+
+    sweep = tmp_path / "sweep"
+    run = sweep / "n2_s0_full_j0"
+    shutil.copytree(finished, run)
+    hydra_before = (run / ".hydra" / "config.yaml").read_text()
+    proc = run_py("train.py", *TINY, "reward=no_rotation", f"hydra.run.dir={run}")
+    one_line_error(proc, "holds a run with another configuration", "reward.rotation: 0.1 -> 0.0")
+    assert (run / ".hydra" / "config.yaml").read_text() == hydra_before  # what Hydra rewrote is put back
+    (row,) = summarize(sweep, quiet=True)
+    assert row["reward"] == "full" and row["reward_rotation"] == 0.1 and row["status"] == "finished"
+    assert run_info(run)["rotation"] == 0.1
+    # even where .hydra/ says otherwise (as Hydra leaves it after a refused start), the run's own file wins
+    (run / ".hydra" / "config.yaml").write_text(hydra_before.replace("rotation: 0.1", "rotation: 0.0"))
+    assert summarize(sweep, quiet=True)[0]["reward_rotation"] == 0.1 and run_info(run)["rotation"] == 0.1
+
+
+# ---------------------------------------------------------------------------------------------------------- 4
+def test_a_folder_with_files_but_no_run_is_refused_and_left_alone(tmp_path):
+    run = tmp_path / "mine"
+    (run / "tb").mkdir(parents=True)
+    (run / "tb" / "events.user").write_text("my events")
+    (run / "result.json").write_text('{"mine": true}')
+    proc = run_py("train.py", *TINY, f"hydra.run.dir={run}")
+    one_line_error(proc, f"{run} holds files but no boxpush run of its own", "result.json", "tb/")
+    assert (run / "tb" / "events.user").read_text() == "my events"
+    assert (run / "result.json").read_text() == '{"mine": true}'
+    assert not (run / "episodes.csv").exists() and not (run / "run.json").exists()
+
+
+def test_a_finished_run_without_checkpoints_is_reported_not_retrained(tmp_path, finished):
+    run = tmp_path / "run"
+    shutil.copytree(finished, run)
+    for name in (ckpt.CHECKPOINT, ckpt.PREVIOUS):
+        (run / name).unlink(missing_ok=True)  # deleted to save disk
+    kept = {p: (run / p).read_bytes() for p in (ckpt.FINAL, "episodes.csv", "result.json")}
+    proc = run_py("train.py", *TINY, f"hydra.run.dir={run}")
+    assert proc.returncode == 0 and "already finished" in proc.stdout, proc.stderr[-2000:]
+    proc = run_py("train.py", *TINY, "seed=1", f"hydra.run.dir={run}")
+    one_line_error(proc, "holds a run with another configuration", "seed: 0 -> 1")
+    assert {p: (run / p).read_bytes() for p in kept} == kept
+
+
+# ---------------------------------------------------------------------------------------------------------- 5
+def test_one_process_per_run_folder(tmp_path):
+    run = tmp_path / "run"
+    first = Trainer(config(), run, log=lambda *_: None)
+    with pytest.raises(ckpt.RunLocked, match="in use by another train.py"):
+        Trainer(config(), run, log=lambda *_: None)
+    first.run()  # the lock goes with the run
+    Trainer(config(), run, log=lambda *_: None).run()
+    # across processes, and gone with a killed holder
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from boxpush.training.checkpoint import RunLock; "
+                               f"lock = RunLock({str(run)!r}); print('locked', flush=True); time.sleep(60)"],
+                              cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    assert holder.stdout.readline().strip() == "locked"
+    records = (run / "episodes.csv").read_bytes()
+    proc = run_py("train.py", *TINY, f"hydra.run.dir={run}")
+    one_line_error(proc, f"{run} is in use by another train.py (pid {holder.pid})")
+    assert (run / "episodes.csv").read_bytes() == records
+    holder.kill()
+    holder.wait()
+    ckpt.RunLock(run).release()  # the kernel dropped the dead process's lock
+
+
+# ---------------------------------------------------------------------------------------------------------- 6
+class Payload:
+    """Pickles into a call that creates a marker file: what a malicious shared file would do."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (exec, (f"open({self.marker!r}, 'w').close()",))
+
+
+def test_shared_files_cannot_run_code(tmp_path, capsys):
+    from boxpush.analysis.cli import main as plot_main
+
+    marker = tmp_path / "pwned"
+    run = tmp_path / "run"
+    run.mkdir()
+    torch.save({"format": ckpt.FINAL_FORMAT, "params": {}, "evil": Payload(marker)}, run / ckpt.FINAL)
+    proc = run_py("evaluate.py", f"sources=[{run}]", "test_sizes=[2]", "episodes=2", f"output_dir={tmp_path / 'out'}")
+    one_line_error(proc, str(run / ckpt.FINAL), "refused to run it")
+    (run / "episodes.csv").write_text("replica,episode\n")
+    assert plot_main(["trajectory", str(run)]) == 2
+    assert "refused to run it" in capsys.readouterr().err
+    torch.save({"mark": "boxpush.checkpoint/1", "state": {"evil": Payload(marker)}}, run / ckpt.CHECKPOINT)
+    with pytest.raises(ckpt.CheckpointError, match="refused to run it"):
+        ckpt.load_checkpoint(run, warn=lambda *_: None)
+    assert not marker.exists()
+
+
+def test_real_checkpoints_and_final_networks_load_weights_only(tmp_path):
+    """What the trainer writes (learners' and TorchRL's state dicts, the worlds' physics, after replicas
+    retired) loads with weights_only=True, as do checkpoints from before the physics state was stored as
+    tensors (numpy arrays admitted by the allowlist)."""
+    run = tmp_path / "run"
+    trainer = Trainer(config(), run, log=lambda *_: None)
+    real_save = trainer.save
+
+    def save():  # die at the first checkpoint after a replica retired
+        real_save()
+        if len(trainer.live) < trainer.S:
+            raise Killed()
+    trainer.save = save
+    with pytest.raises(Killed):
+        trainer.run()
+    raw = torch.load(run / ckpt.CHECKPOINT, weights_only=True)
+    state = ckpt.load_checkpoint(run)
+    assert isinstance(state["env"]["physics"]["position"], np.ndarray)
+    assert np.array_equal(state["env"]["physics"]["position"], raw["state"]["env"]["physics"]["position"]["__numpy__"].numpy())
+    legacy = tmp_path / "legacy"
+    legacy.mkdir()
+    torch.save({"mark": "boxpush.checkpoint/1", "state": state}, legacy / ckpt.CHECKPOINT)  # numpy arrays pickled
+    assert np.array_equal(ckpt.load_checkpoint(legacy)["env"]["physics"]["velocity"], state["env"]["physics"]["velocity"])
+    Trainer(config(), run, log=lambda *_: None).run()
+    assert ckpt.load_final(run)["n_seeds"] == 3
+
+
+# ---------------------------------------------------------------------------------------------------------- 7
+def interrupt_at(trainer: Trainer, step: int, signum: int) -> None:
+    real = trainer.learners.update
+
+    def update():
+        if trainer.step == step:
+            os.kill(os.getpid(), signum)  # arrives in the middle of a step
+        return real()
+    trainer.learners.update = update
+
+
+class Previous(Exception):
+    pass
+
+
+def test_sigterm_checkpoints_at_the_step_boundary_and_resumes_bit_for_bit(tmp_path, whole):
+    def previous(signum, frame):  # a handler installed before the run: SIGTERM must not reach it
+        raise Previous()
+    old = signal.signal(signal.SIGTERM, previous)
+    try:
+        run, logs = tmp_path / "run", []
+        trainer = Trainer(config(), run, log=logs.append)
+        interrupt_at(trainer, 57, signal.SIGTERM)
+        with pytest.raises(SystemExit) as stop:
+            trainer.run()
+        assert stop.value.code == 128 + signal.SIGTERM
+        assert signal.getsignal(signal.SIGTERM) is previous  # restored when the loop ended
+        assert logs[-1] == (f"boxpush: stopped by SIGTERM at env step 57; checkpoint {run / ckpt.CHECKPOINT}; "
+                            "run the same command again to resume")
+        assert ckpt.load_checkpoint(run)["step"] == 57
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    Trainer(config(), run, log=lambda *_: None).run()
+    assert_same(whole, run)
+
+
+def test_sigusr2_checkpoints_then_calls_the_previous_handler(tmp_path, whole):
+    calls = []
+
+    def requeue(signum, frame):  # what submitit's handler does: requeue the job and exit
+        calls.append((signum, ckpt.load_checkpoint(tmp_path / "run")["step"]))
+        raise Previous()
+    old = signal.signal(signal.SIGUSR2, requeue)
+    try:
+        trainer = Trainer(config(), tmp_path / "run", log=lambda *_: None)
+        interrupt_at(trainer, 33, signal.SIGUSR2)
+        with pytest.raises(Previous):
+            trainer.run()
+        assert calls == [(signal.SIGUSR2, 33)]
+        assert signal.getsignal(signal.SIGUSR2) is requeue
+    finally:
+        signal.signal(signal.SIGUSR2, old)
+    Trainer(config(), tmp_path / "run", log=lambda *_: None).run()
+    assert_same(whole, tmp_path / "run")
+
+
+def test_ctrl_c_of_train_py_checkpoints_and_exits_with_one_line(tmp_path):
+    run = tmp_path / "run"
+    args = [*TINY, "train.episodes=200", "train.checkpoint_every_steps=50"]
+    proc = subprocess.Popen([sys.executable, "train.py", *args, f"hydra.run.dir={run}"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not (run / ckpt.CHECKPOINT).exists():
+        assert proc.poll() is None and time.time() < deadline, proc.communicate()
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signal.SIGINT, err[-2000:]
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err[-2000:]
+    stops = [line for line in out.splitlines() if line.startswith("boxpush: stopped by SIGINT at env step ")]
+    assert len(stops) == 1 and str(run / ckpt.CHECKPOINT) in stops[0], out[-2000:]
+    step = int(stops[0].split("env step ")[1].split(";")[0].replace(",", ""))
+    assert ckpt.load_checkpoint(run)["step"] == step
+    assert not (run / ckpt.FINAL).exists()
+
+
+# ---------------------------------------------------------------------------------------------------------- 8
+@pytest.mark.parametrize("override, message", [
+    ("seed=18446744073709551616", "seed must be in [0, 18446744073708551612]"),  # 2**64: torch refuses it
+    ("seed=18446744073709551615", "seed must be in [0, "),  # 2**64 - 1: the test worlds' seed adds an offset
+    ("algo.lr=inf", "every number must be finite: algo.lr (inf)"),
+    ("train.n_seeds=1000000", "this run needs about"),  # terabytes: refused before any world is built
+])
+def test_bad_input_stops_at_start_up_with_one_line_and_leaves_no_folder(tmp_path, override, message):
+    t0 = time.time()
+    proc = run_py("train.py", *TINY, override, f"hydra.run.dir={tmp_path / 'run'}")
+    one_line_error(proc, message)
+    assert time.time() - t0 < 60
+    assert not (tmp_path / "run").exists()
+
+
+def test_every_seed_accepted_reaches_the_end(tmp_path):
+    cfg = config(episodes=1, checkpoint_every=0, seeds=1)
+    with pytest.raises(ConfigError, match="seed must be in"):
+        RunConfig(cfg.env, cfg.reward, cfg.algo, cfg.train, seed=2**64 - EVAL_SEED_OFFSET)
+    top = RunConfig(cfg.env, cfg.reward, cfg.algo, cfg.train, seed=2**64 - 1 - EVAL_SEED_OFFSET)
+    assert Trainer(top, tmp_path / "run", log=lambda *_: None).run()["seed"] == top.seed  # final evaluation included
+
+
+def test_memory_estimate_matches_the_replay_memory_and_refuses_what_does_not_fit(tmp_path):
+    cfg = config(seeds=2)
+    trainer = Trainer(cfg, tmp_path / "run", log=lambda *_: None)
+    td = trainer.env.reset()
+    trainer.learners.act(td)
+    trainer.learners.observe(trainer.env.step_and_maybe_reset(td)[0])  # the storage is allocated at the first write
+    storage = trainer.learners.memory._storage._storage
+    stored = sum(v.numel() * v.element_size() for v in storage.values(include_nested=True, leaves_only=True))
+    # an upper bound (so what it admits fits) that is not far off: the learners' storage layout may change
+    assert stored <= training_memory(cfg)["replay memories"] <= 2.5 * stored
+    from boxpush.training.resources import require_memory
+
+    with pytest.raises(ResourceError, match=r"needs about .* but only 1 MB is available"):
+        require_memory(training_memory(cfg), "this run", "use fewer replicas", available=10**6)
+
+
+def test_evaluate_refuses_what_does_not_fit_and_malformed_summaries(tmp_path, finished):
+    from boxpush.evaluation.transfer import EvaluationError, TransferConfig, evaluate_transfer, find_network_files
+
+    with pytest.raises(EvaluationError, match="test team size 100000 needs about"):
+        evaluate_transfer(TransferConfig(sources=[str(finished)], test_sizes=[100000]), log=lambda *_: None)
+    for jobs in ('"x"', '[{"status": "finished", "networks": 5}]', '[7]', '[{"status": ["finished"]}]'):
+        (tmp_path / "summary.json").write_text(f'{{"jobs": {jobs}}}')
+        with pytest.raises(EvaluationError, match="is not a sweep summary"):
+            find_network_files(tmp_path / "summary.json")
+    with pytest.raises(ConfigError, match="seed must be in"):
+        TransferConfig(sources=["x"], seed=2**64)
+
+
+def test_a_full_disk_is_named_and_the_previous_checkpoint_kept(tmp_path, monkeypatch):
+    run = tmp_path / "run"
+    monkeypatch.setattr(ckpt, "_FAULT", "enospc-in-save:3")
+    monkeypatch.setattr(ckpt, "_saves", 0)
+    trainer = Trainer(config(), run, log=lambda *_: None)
+    with pytest.raises(ckpt.CheckpointError, match=f"no space left on device while writing {run / ckpt.CHECKPOINT}"):
+        trainer.run()
+    assert ckpt.load_checkpoint(run)["step"] == 40 and torch.load(run / ckpt.PREVIOUS, weights_only=True)["state"]["step"] == 20
+    assert not list(run.glob(".*.tmp-*"))
+    proc = run_py("train.py", *TINY, "train.checkpoint_every_steps=20", f"hydra.run.dir={tmp_path / 'cli'}",
+                  env={"BOXPUSH_FAULT": "enospc-in-save:2"})
+    one_line_error(proc, "no space left on device")
+    assert torch.load(tmp_path / "cli" / ckpt.CHECKPOINT, weights_only=True)["state"]["step"] == 20
+
+
+def test_the_nan_guard_says_when_there_is_no_checkpoint(tmp_path):
+    trainer = Trainer(config(checkpoint_every=0), tmp_path / "run", log=lambda *_: None)
+    real = trainer.learners.update
+
+    def update():
+        loss = real()
+        loss[0, 0] = float("nan")
+        return loss
+    trainer.learners.update = update
+    with pytest.raises(NumericalError, match="no checkpoint was written before it"):
+        trainer.run()
+
+
+def test_plot_py_bad_input_is_one_line_and_leaves_no_empty_folder(tmp_path, finished, capsys):
+    from boxpush.analysis.cli import main
+
+    assert main(["video", str(finished), "--fps", "0"]) == 2
+    assert capsys.readouterr().err.strip() == "boxpush: error: --fps must be >= 1, got 0"
+    run = tmp_path / "run"
+    shutil.copytree(finished, run, ignore=shutil.ignore_patterns("figures"))
+    (run / ckpt.FINAL).unlink()
+    assert main(["video", str(run)]) == 2
+    assert "no trained networks" in capsys.readouterr().err and not (run / "figures").exists()
+    (run / ckpt.FINAL).write_bytes((finished / ckpt.FINAL).read_bytes()[:1000])  # cut short
+    assert main(["trajectory", str(run)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"boxpush: error: {run / ckpt.FINAL} is unreadable") and "\n" not in err
+    assert not (run / "figures").exists()
