@@ -1,0 +1,311 @@
+"""hydra/launcher=slurm on a real single-node Slurm cluster (scripts/slurm_local.sh): a sweep equal to the
+local one, a time limit and a pre-emption that both resume bit for bit, and a job with a bad configuration.
+
+The cluster (slurmctld + slurmd + munged, Debian's slurm-wlm) is started once for this module under a
+temporary folder and stopped by its pid files when the module ends, also when a test fails. Where the
+packages cannot be installed (not root, no apt, no network) every test here is skipped with the reason.
+docs/slurm.md says what this covers and what it cannot.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "scripts" / "slurm_local.sh"
+
+pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+
+# a small training: two replicas of a 2-agent team, no periodic evaluation
+SMALL = ["experiment=quick", "env.n_agents=2", "train.n_seeds=2", "train.eval_every_steps=0",
+         "train.final_eval_episodes=2", "train.progress=false", "train.log_every_steps=100"]
+# long enough (about 20-30 s of training here) to be interrupted; checkpoints only when stopped and at the
+# end, so a resume at a step after 0 proves that the signal's own checkpoint was written and used
+LONG = [*SMALL, "train.episodes=70", "train.checkpoint_every_steps=0"]
+SLURM = ["hydra/launcher=slurm", "hydra.launcher.partition=debug", "hydra.launcher.cpus_per_task=1",
+         "hydra.launcher.mem_gb=1"]
+
+
+class Cluster:
+    def __init__(self, folder: Path):
+        self.folder = folder
+        self.env = {**os.environ, "SLURM_CONF": str(folder / "slurm.conf"),
+                    "PATH": f"{folder / 'bin'}{os.pathsep}{os.environ.get('PATH', '')}", "HYDRA_FULL_ERROR": "1"}
+
+    def run(self, *cmd: str, check: bool = True) -> str:
+        proc = subprocess.run(list(cmd), env=self.env, capture_output=True, text=True, timeout=60)
+        if check and proc.returncode != 0:
+            raise AssertionError(f"{' '.join(cmd)} failed: {proc.stderr}")
+        return proc.stdout
+
+    def jobs(self) -> list[tuple[str, str, str]]:
+        """(job id, state, reason) of every job slurmctld knows, array tasks as 12_0."""
+        out = self.run("squeue", "-h", "-t", "all", "-o", "%i|%T|%r")
+        return [tuple(line.split("|")) for line in out.splitlines() if line.strip()]
+
+    def train(self, *args: str, sweep: Path | None = None, wait: bool = True, timeout: float = 240):
+        cmd = ["nice", "-n", "5", sys.executable, "train.py", *args]
+        if sweep is not None:
+            cmd.append(f"hydra.sweep.dir={sweep}")
+        log = open(sweep.parent / f"{sweep.name}.launcher.log" if sweep else self.folder / "launcher.log", "w")
+        proc = subprocess.Popen(cmd, cwd=ROOT, env=self.env, stdout=log, stderr=subprocess.STDOUT, text=True)
+        proc.log_path = log.name
+        if wait:
+            finish(proc, timeout)
+        return proc
+
+
+def finish(proc: subprocess.Popen, timeout: float) -> subprocess.Popen:
+    try:
+        proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        raise AssertionError(f"{proc.args} still running after {timeout} s:\n{tail(proc)}")
+    return proc
+
+
+def tail(proc: subprocess.Popen, n: int = 4000) -> str:
+    text = Path(proc.log_path).read_text(errors="replace")
+    return "\n".join(ln for ln in text.splitlines() if "sacct" not in ln and "accounting storage" not in ln)[-n:]
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("slurm")
+    t0 = time.perf_counter()
+    proc = subprocess.run(["bash", str(SCRIPT), "start", str(folder)], capture_output=True, text=True, timeout=1200)
+    if proc.returncode == 3:  # the packages are missing and cannot be installed here
+        reason = (proc.stderr.strip().splitlines() or ["slurm-wlm/munge missing"])[-1]
+        print(f"\ntests/test_slurm.py skipped: {reason}")
+        pytest.skip(f"no Slurm cluster: {reason}")
+    assert proc.returncode == 0, f"slurm_local.sh start failed:\n{proc.stderr}"
+    print(f"\n{proc.stderr.strip()} ({time.perf_counter() - t0:.1f} s, packages included)")
+    c = Cluster(folder)
+    try:
+        yield c
+    finally:
+        stop = subprocess.run(["bash", str(SCRIPT), "stop", str(folder)], capture_output=True, text=True, timeout=120)
+        print(stop.stderr.strip())
+
+
+def load_networks(path: Path) -> dict:
+    try:
+        return torch.load(path, weights_only=True)
+    except Exception:  # an older, pickled final_networks.pt
+        return torch.load(path, weights_only=False)
+
+
+def assert_same_run(job: Path, reference: Path) -> None:
+    a, b = load_networks(job / "final_networks.pt"), load_networks(reference / "final_networks.pt")
+    assert a["params"].keys() == b["params"].keys()
+    for name in a["params"]:
+        assert torch.equal(a["params"][name], b["params"][name]), f"{job}: {name} differs from the uninterrupted run"
+    assert (job / "episodes.csv").read_text() == (reference / "episodes.csv").read_text(), f"{job}: episodes.csv differs"
+    ra, rb = (json.loads((d / "result.json").read_text()) for d in (job, reference))
+    for key in ("final_score_mean", "final_score_se", "final_scores", "final_success_mean", "env_steps"):
+        assert ra[key] == rb[key], key
+
+
+def job_logs(sweep: Path) -> str:
+    """Every line the jobs printed, all attempts (submitit's logs are opened in append mode)."""
+    return "\n".join(p.read_text(errors="replace") for p in sorted(sweep.glob(".submitit/*/*_log.*")))
+
+
+@pytest.fixture(scope="module")
+def reference(cluster, tmp_path_factory):
+    """The uninterrupted run of LONG, started in the background at first use (beside a Slurm job)."""
+    folder = tmp_path_factory.mktemp("reference") / "run"
+    log = open(folder.parent / "train.log", "w")
+    proc = subprocess.Popen(["nice", "-n", "5", sys.executable, "train.py", *LONG, f"hydra.run.dir={folder}"], cwd=ROOT,
+                            stdout=log, stderr=subprocess.STDOUT, text=True)
+    proc.log_path = log.name
+
+    def wait() -> Path:
+        finish(proc, 300)
+        assert proc.returncode == 0, tail(proc)
+        return folder
+
+    yield wait
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
+
+
+def test_time_limit_signals_checkpoints_requeues_and_resumes_bit_for_bit(cluster, reference, tmp_path):
+    """timeout_min=1 with USR2 40 s before the limit: the job is signalled about 20 s in, saves, is requeued by
+    submitit (scontrol requeue from inside the job), starts again after Slurm's requeue delay and finishes.
+    Every attempt gets the same limit, so an attempt that runs longer than about 15 s is signalled again
+    (max_num_timeout counts down). The uninterrupted reference run runs meanwhile, beside it."""
+    sweep = tmp_path / "sweep"
+    t0 = time.perf_counter()
+    proc = cluster.train("-m", *SLURM, "hydra.launcher.timeout_min=1", "hydra.launcher.signal_delay_s=40", *LONG,
+                         sweep=sweep, timeout=240)
+    wall = time.perf_counter() - t0
+    assert proc.returncode == 0, tail(proc)
+    job = sweep / "n2_s0_full_j0"
+    logs = job_logs(sweep)
+    stops = re.findall(r"boxpush: stopped by SIGUSR2 at env step ([\d,]+)", logs)
+    resumes = re.findall(r"resumed from \S+ at env step ([\d,]+)", logs)
+    assert stops, f"the job was never signalled (ran {wall:.0f} s):\n{logs[-3000:]}"
+    assert "Job has timed out" in logs and "Requeued job" in logs, logs[-3000:]  # submitit's own lines
+    assert resumes == stops, (stops, resumes)  # each attempt resumed from the previous one's signal checkpoint
+    assert_same_run(job, reference())
+    stamp = r"submitit INFO \((\S+ \S+)\) - "
+    requeued = re.findall(stamp + "Requeued job", logs)
+    started = re.findall(stamp + "Starting with", logs)
+    t = lambda x: time.mktime(time.strptime(x.split(",")[0], "%Y-%m-%d %H:%M:%S")) + int(x.split(",")[1]) / 1000
+    delays = [f"{t(b) - t(a):.1f} s" for a, b in zip(requeued, started[1:])]
+    print(f"\ntime limit: {len(stops)} requeue(s) at env steps {stops}, started again after {delays}; "
+          f"launcher wall {wall:.1f} s")
+
+
+def test_preemption_by_scontrol_requeue_resumes_bit_for_bit(cluster, reference, sweep_with_a_bad_job, tmp_path):
+    """scontrol requeue (what pre-emption does): SIGTERM, the trainer saves and exits, Slurm starts the job
+    again and train.py resumes from the checkpoint in the job's folder."""
+    sweep = tmp_path / "sweep"
+    t0 = time.perf_counter()
+    proc = cluster.train("-m", *SLURM, "hydra.launcher.timeout_min=5", *LONG, sweep=sweep, wait=False)
+    try:
+        deadline = time.time() + 120
+        while "team size n=" not in job_logs(sweep):  # the training loop is about to start
+            assert proc.poll() is None and time.time() < deadline, tail(proc)
+            time.sleep(0.5)
+        time.sleep(4)
+        ours = next(p.name for p in (sweep / ".submitit").iterdir() if p.name.isdigit())  # its Slurm job id
+        running = [j for j, state, _ in cluster.jobs() if state == "RUNNING" and j.split("_")[0] == ours]
+        assert len(running) == 1, cluster.jobs()
+        cluster.run("scontrol", "requeue", running[0])
+        t_requeue = time.perf_counter()
+        restarted, seen = None, set()
+        while restarted is None:  # a requeued job waits in PENDING (BeginTime) for Slurm's requeue delay
+            state = {j: (s, r) for j, s, r in cluster.jobs()}.get(running[0], ("?", "?"))
+            seen.add(state)
+            if state[0] == "RUNNING" and any(s == "PENDING" for s, _ in seen):
+                restarted = time.perf_counter() - t_requeue
+            assert proc.poll() is None and time.time() < deadline + 60, (seen, tail(proc))
+            time.sleep(0.25)
+        sweep_with_a_bad_job.start()  # on the other core while this job finishes
+        finish(proc, 240)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    wall = time.perf_counter() - t0
+    assert proc.returncode == 0, tail(proc)
+    logs = job_logs(sweep)
+    stops = re.findall(r"boxpush: stopped by SIGTERM at env step ([\d,]+)", logs)
+    resumes = re.findall(r"resumed from \S+ at env step ([\d,]+)", logs)
+    assert len(stops) == 1 and resumes == stops, (stops, resumes, logs[-3000:])
+    assert_same_run(sweep / "n2_s0_full_j0", reference())
+    print(f"\npre-emption: stopped at env step {stops[0]}, states {sorted(seen)}, running again {restarted:.1f} s after "
+          f"scontrol requeue; "
+          f"launcher wall {wall:.1f} s")
+
+
+RESULT_FIELDS = ("status", "n_agents", "reward", "reward_rotation", "seed", "n_seeds", "episodes",
+                 "final_score_mean", "final_score_se", "final_scores", "final_success_mean", "env_steps")
+
+
+def test_four_job_sweep_through_slurm_equals_the_local_sweep(cluster, tmp_path):
+    args = [*SMALL, "train.episodes=6", "train.checkpoint_every_steps=50", "env.n_agents=1,2", "reward=full,no_rotation"]
+    t0 = time.perf_counter()  # both at once: the launchers mostly wait, and 2 + 2 jobs fill the 2 cores
+    procs = {"slurm": cluster.train("-m", *SLURM, "hydra.launcher.timeout_min=5", *args, sweep=tmp_path / "slurm", wait=False),
+             "local": cluster.train("-m", "hydra/launcher=local", *args, sweep=tmp_path / "local", wait=False)}
+    walls = {}
+    while len(walls) < 2:
+        for name, proc in procs.items():
+            if name not in walls and proc.poll() is not None:
+                walls[name] = time.perf_counter() - t0
+        if time.perf_counter() - t0 > 240:
+            for proc in procs.values():
+                proc.kill()
+            raise AssertionError(f"sweeps still running after 240 s:\n{tail(procs['slurm'])}\n{tail(procs['local'])}")
+        time.sleep(0.2)
+    for proc in procs.values():
+        assert proc.returncode == 0, tail(proc)
+    rows = {}
+    for name in ("slurm", "local"):
+        summary = json.loads((tmp_path / name / "summary.json").read_text())["jobs"]
+        assert len(summary) == 4 and all(r["status"] == "finished" for r in summary), summary
+        rows[name] = {r["job"]: r for r in summary}
+        for r in summary:  # the networks named are this sweep's own
+            assert Path(r["networks"]) == (tmp_path / name / r["job"] / "final_networks.pt").resolve()
+    assert rows["slurm"].keys() == rows["local"].keys() == {"n1_s0_full_j0", "n1_s0_no_rotation_j1", "n2_s0_full_j2",
+                                                             "n2_s0_no_rotation_j3"}
+    for job, r in rows["slurm"].items():
+        for key in RESULT_FIELDS:
+            assert r[key] == rows["local"][job][key], (job, key)
+    csvs = [(tmp_path / name / "summary.csv").read_text().splitlines() for name in ("slurm", "local")]
+    strip = lambda lines: [ln.rsplit(",", 1)[0] for ln in lines]  # the last column: the networks' path
+    assert strip(csvs[0]) == strip(csvs[1])
+    print(f"\n4-job sweeps side by side: slurm {walls['slurm']:.1f} s, local (joblib, 2 at once) {walls['local']:.1f} s")
+
+
+class BackgroundSweep:
+    """Three jobs, the middle one with a configuration that fails validation (batch larger than the memory).
+    The pre-emption test starts it once its own job runs again, so that this sweep's waits (submitit's
+    polling, 15 s for the failed job's missing result) overlap with that test; ``wait()`` starts it if
+    nothing did and returns (sweep folder, launcher process)."""
+
+    def __init__(self, cluster: Cluster, sweep: Path):
+        self.cluster, self.sweep, self.proc = cluster, sweep, None
+
+    def start(self) -> None:
+        if self.proc is None:
+            self.t0 = time.perf_counter()
+            self.proc = self.cluster.train("-m", *SLURM, "hydra.launcher.timeout_min=5", *SMALL, "train.episodes=6",
+                                           "algo.batch_size=16,5000,32", sweep=self.sweep, wait=False)
+
+    def wait(self):
+        self.start()
+        if not hasattr(self.proc, "wall"):
+            finish(self.proc, 240)
+            self.proc.wall = time.perf_counter() - self.t0
+            subprocess.run([sys.executable, "-m", "boxpush.training.sweep", str(self.sweep)], cwd=ROOT,
+                           capture_output=True, text=True, timeout=60)  # the summary, also where the multirun wrote none
+        return self.sweep, self.proc
+
+
+@pytest.fixture(scope="module")
+def sweep_with_a_bad_job(cluster, tmp_path_factory):
+    bg = BackgroundSweep(cluster, tmp_path_factory.mktemp("bad") / "sweep")
+    yield bg
+    if bg.proc is not None and bg.proc.poll() is None:
+        bg.proc.kill()
+        bg.proc.wait()
+
+
+def test_a_bad_job_fails_alone_and_the_others_finish(sweep_with_a_bad_job):
+    sweep, proc = sweep_with_a_bad_job.wait()
+    rows = {r["job"]: r for r in json.loads((sweep / "summary.json").read_text())["jobs"]}
+    assert {j: r["status"] for j, r in rows.items()} == {"n2_s0_full_j0": "finished", "n2_s0_full_j1": "failed",
+                                                         "n2_s0_full_j2": "finished"}, rows
+    message = "algo.batch_size (5000) must not exceed algo.buffer_size (1000)"
+    assert message in job_logs(sweep)  # the job's own one-line error, in its Slurm log
+    assert message in tail(proc, 100_000)  # and named by the launcher
+    print(f"\nsweep with a bad job: exit {proc.returncode} after {proc.wall:.1f} s")
+
+
+@pytest.mark.xfail(strict=True, reason="needs boxpush/training: a multirun job's config error recorded in its folder, "
+                   "a reason column in the sweep summary, and the summary written when a job failed")
+def test_the_sweep_summary_names_the_bad_job_and_its_reason(sweep_with_a_bad_job):
+    sweep, proc = sweep_with_a_bad_job.wait()
+    assert proc.returncode == 0, "the multirun fails as a whole (submitit raises for the failed job)"
+    rows = {r["job"]: r for r in json.loads((sweep / "summary.json").read_text())["jobs"]}
+    reason = rows["n2_s0_full_j1"].get("reason") or rows["n2_s0_full_j1"].get("error")
+    assert reason and "algo.batch_size (5000) must not exceed algo.buffer_size (1000)" in reason
+    assert "\n" not in reason
