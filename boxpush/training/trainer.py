@@ -115,7 +115,7 @@ MAY_CHANGE = {("train", "threads"), ("train", "progress"), ("train", "checkpoint
 RUN_FILE = "run.json"  # the run's own configuration, written by the trainer (Hydra's .hydra/ is rewritten by every start)
 RUN_FORMAT = "boxpush.run/1"
 STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGUSR2)  # SIGUSR2: what submitit asks Slurm to send before a time limit
-HYDRA_OWN = {".hydra", ".lock"}  # what Hydra and the lock put into a run folder before the trainer runs
+HYDRA_OWN = {".hydra", ".lock", ".boxpush-hydra"}  # what Hydra, the lock and the entry put into a run folder, not a run
 
 
 def config_diffs(saved: dict, current: dict) -> list[str]:
