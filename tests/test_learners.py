@@ -4,7 +4,6 @@ the target and ε schedules, and a network moved between team sizes."""
 import pytest
 import torch
 from torch import nn
-from torchrl.data import LazyTensorStorage
 
 from boxpush.env import BoxPushEnv
 from boxpush.learners.iql import AlgoConfig, IQLearners, greedy_actions
@@ -27,8 +26,7 @@ def filled_learners(cfg=None, steps=60, seed=0):
 
 def test_gradient_of_one_agent_touches_only_its_own_parameters():
     learners = filled_learners()
-    sample = learners.memory.sample()
-    per_agent = learners.loss(sample)["loss"].mean(0)  # [S, n]
+    per_agent = learners.autograd_loss(learners.sample())  # [S, n]
     r, k = 1, 2
     per_agent[r, k].backward()
     for name in PARAM_NAMES:
@@ -37,6 +35,27 @@ def test_gradient_of_one_agent_touches_only_its_own_parameters():
         mask = torch.ones(S, N, dtype=torch.bool)
         mask[r, k] = False
         assert g[mask].abs().sum() == 0, name
+
+
+def test_fused_gradient_of_each_agent_depends_on_its_own_minibatch_only():
+    """Changing one agent's minibatch changes that agent's gradient and no other's, bit for bit."""
+    learners = filled_learners()
+    sample = learners.sample()
+    G = S * N
+    args = lambda smp: (smp["observation"].reshape(G, 32, OBS), smp["action"].reshape(G, 32), smp["target"].reshape(G, 32))
+    learners.fused(*args(sample))
+    before = {k: getattr(learners.qnet, k).grad.clone() for k in PARAM_NAMES}
+    changed = sample.clone()
+    r, k = 2, 1
+    changed["observation"][r, k] += 0.5
+    changed["target"][r, k] -= 1.0
+    learners.fused(*args(changed))
+    for name in PARAM_NAMES:
+        g = getattr(learners.qnet, name).grad
+        assert not torch.equal(g[r, k], before[name][r, k]), name
+        mask = torch.ones(S, N, dtype=torch.bool)
+        mask[r, k] = False
+        assert torch.equal(g[mask], before[name][mask]), name
 
 
 class PlainDueling(nn.Module):
@@ -57,50 +76,118 @@ class PlainDueling(nn.Module):
         return self.v(h) + a - a.mean(-1, keepdim=True)
 
 
+def reference_target(cell, online, target, gamma, double_dqn):
+    """The textbook DQN target of one agent's minibatch ``cell`` ``[batch]``."""
+    with torch.no_grad():
+        nq = target(cell["next", "observation"])
+        if double_dqn:
+            nv = nq.gather(-1, online(cell["next", "observation"]).argmax(-1, keepdim=True)).squeeze(-1)
+        else:
+            nv = nq.max(-1).values
+        return cell["next", "reward"] + gamma * (1 - cell["next", "terminated"].float()) * nv
+
+
+@pytest.mark.parametrize("update", ["fused", "autograd"])
 @pytest.mark.parametrize("double_dqn", [False, True])
-def test_vectorized_update_equals_per_agent_reference(double_dqn):
-    learners = filled_learners(AlgoConfig(double_dqn=double_dqn, target_update_steps=1000))
+def test_vectorized_update_equals_per_agent_reference(update, double_dqn):
+    learners = filled_learners(AlgoConfig(double_dqn=double_dqn, target_update_steps=1000, update=update))
     learners.update()  # make online and target networks differ
     net, gamma = learners.qnet, learners.cfg.gamma
     target = {k.split(".")[-1]: v for k, v in learners.loss.target_value_network_params.flatten_keys().items()}
     before = {k: getattr(net, k).detach().clone() for k in PARAM_NAMES}
     adam_before = {k: v for k, v in learners.optimizer.state_dict()["state"].items()}
-    torch.manual_seed(7)
-    sample = learners.memory.sample()
-    torch.manual_seed(7)
-    losses = learners.update()
+    sample = learners.sample()
+    losses = learners.update(sample)
     for r in range(S):
         for k in range(N):
             online = PlainDueling({p: before[p][r, k] for p in PARAM_NAMES})
             tgt = PlainDueling({p: target[p][r, k] for p in PARAM_NAMES})
-            cell = sample[:, r, k]
+            cell = sample[r, k]
             q = online(cell["observation"]).gather(-1, cell["action"][:, None]).squeeze(-1)
-            with torch.no_grad():
-                nq = tgt(cell["next", "observation"])
-                if double_dqn:
-                    nv = nq.gather(-1, online(cell["next", "observation"]).argmax(-1, keepdim=True)).squeeze(-1)
-                else:
-                    nv = nq.max(-1).values
-                y = cell["next", "reward"].squeeze(-1) + gamma * (1 - cell["next", "terminated"].squeeze(-1).float()) * nv
-            loss = ((q - y) ** 2).mean()
+            loss = ((q - reference_target(cell, online, tgt, gamma, double_dqn)) ** 2).mean()
             assert losses[r, k].item() == pytest.approx(loss.item(), rel=1e-5, abs=1e-6)
             loss.backward()
-            assert torch.allclose(online.l1.weight.grad.T, net.w1.grad[r, k], rtol=1e-4, atol=1e-6)
-            assert torch.allclose(online.a.bias.grad, net.ba.grad[r, k, 0], rtol=1e-4, atol=1e-6)
+            for layer, tag in ((online.l1, "1"), (online.l2, "2"), (online.v, "v"), (online.a, "a")):
+                assert torch.allclose(layer.weight.grad.T, getattr(net, f"w{tag}").grad[r, k], rtol=1e-4, atol=1e-6), tag
+                assert torch.allclose(layer.bias.grad, getattr(net, f"b{tag}").grad[r, k, 0], rtol=1e-4, atol=1e-6), tag
     assert adam_before  # Adam had state, i.e. this was a genuine second step
 
 
+def test_25_consecutive_fused_updates_equal_per_agent_torch_learners():
+    """The whole learning rule against the obvious implementation: one ``nn.Linear`` dueling net, one target
+    copy and one Adam per agent, fed the same minibatches, over 25 updates spanning three target copies
+    and terminal transitions: the parameters agree to float32 rounding after every update."""
+    cfg = AlgoConfig(target_update_steps=10, buffer_size=80)
+    learners = filled_learners(cfg, steps=75)  # the memory wraps around during the updates
+    net = learners.qnet
+    cells = [(r, k) for r in range(S) for k in range(N)]
+    params = lambda r, k: {p: getattr(net, p).detach()[r, k] for p in PARAM_NAMES}
+    target = {k.split(".")[-1]: v for k, v in learners.loss.target_value_network_params.flatten_keys().items()}
+    online = {c: PlainDueling(params(*c)) for c in cells}
+    targets = {c: PlainDueling({p: target[p][c] for p in PARAM_NAMES}) for c in cells}
+    adams = {c: torch.optim.Adam(online[c].parameters(), lr=cfg.lr) for c in cells}
+    env = BoxPushEnv(batch_size=S, n_agents=N, seed=5)
+    td, terminal, copies = env.reset(), 0, 0
+    for _ in range(25):
+        learners.act(td)
+        out, td = env.step_and_maybe_reset(td)
+        learners.observe(out)
+        if learners.env_steps % cfg.target_update_steps == 0:  # HardUpdate copies in observe, as here
+            copies += 1
+            for c in cells:
+                targets[c].load_state_dict(online[c].state_dict())
+        sample = learners.sample()
+        terminal += int(sample["next", "terminated"].sum())
+        learners.update(sample)
+        for c in cells:
+            cell = sample[c]
+            q = online[c](cell["observation"]).gather(-1, cell["action"][:, None]).squeeze(-1)
+            loss = ((q - reference_target(cell, online[c], targets[c], cfg.gamma, False)) ** 2).mean()
+            adams[c].zero_grad()
+            loss.backward()
+            adams[c].step()
+            ref = online[c]
+            for layer, tag in ((ref.l1, "1"), (ref.l2, "2"), (ref.v, "v"), (ref.a, "a")):
+                assert torch.allclose(layer.weight.T, getattr(net, f"w{tag}").detach()[c], rtol=1e-4, atol=1e-5), (c, tag)
+                assert torch.allclose(layer.bias, getattr(net, f"b{tag}").detach()[c][0], rtol=1e-4, atol=1e-5), (c, tag)
+    assert copies >= 2 and terminal > 0
+
+
 @pytest.mark.parametrize("steps", [40, 130])  # storage partly filled, and wrapped around
-def test_per_agent_storage_gathers_what_torchrl_advanced_indexing_gathers(steps):
+def test_stored_targets_equal_targets_computed_from_the_sample(steps):
+    learners = filled_learners(AlgoConfig(buffer_size=100, target_update_steps=50), steps=steps)
+    learners.update()  # online and target differ
+    sample = learners.sample()
+    G = S * N
+    nxt = sample["next"]
+    fresh = learners.fused.targets(nxt["observation"].reshape(G, 32, OBS), nxt["reward"].reshape(G, 32),
+                                   nxt["terminated"].reshape(G, 32))
+    assert not sample["target"].isnan().any()
+    assert torch.allclose(sample["target"].reshape(G, 32), fresh, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("steps", [40, 130])  # storage partly filled, and wrapped around
+def test_memory_stores_each_step_once_and_serves_every_agent_its_own_draws(steps):
     learners = filled_learners(AlgoConfig(buffer_size=100), steps=steps)
-    storage = learners.memory._storage
-    index, _ = learners.memory._sampler.sample(storage, 32)
-    fast, reference = storage.get(index), LazyTensorStorage.get(storage, index)
-    assert fast.batch_size == reference.batch_size == (32, S, N)
-    assert set(fast.keys(True, True)) == set(reference.keys(True, True))
-    for key in reference.keys(True, True):
-        assert torch.equal(fast[key], reference[key]), key
-    assert storage.get(slice(0, 5)).batch_size == (5, S, N)  # any other index goes to the base class
+    storage = learners.memory.storage
+    stored = storage._storage  # [steps, S]: one copy of the shared observation per replica
+    assert stored.batch_size == (100, S) and len(storage) == min(steps, 100) and stored["observation"].shape[-1] == OBS
+    torch.manual_seed(3)
+    index, _ = learners.memory.sampler.sample(storage, 32)
+    torch.manual_seed(3)
+    draws = torch.randint(len(storage), (32, S, N))  # the draw order of the per-agent memory before
+    assert torch.equal(index, draws.permute(1, 2, 0))
+    sample = storage.get(index)
+    assert sample.batch_size == (S, N, 32)
+    for r in range(S):
+        for k in range(N):
+            t = index[r, k]
+            assert torch.equal(sample["observation"][r, k], stored["observation"][t, r])
+            assert torch.equal(sample["next", "observation"][r, k], stored["next", "observation"][t, r])
+            assert torch.equal(sample["action"][r, k], stored["action"][t, r, k])
+            assert torch.equal(sample["next", "terminated"][r, k], stored["next", "terminated"][t, r])
+            assert torch.equal(sample["target"][r, k], stored["target"][t, r, k])
+    assert storage.get(slice(0, 5)).batch_size == (5, S)  # any other index goes to the base class
 
 
 def test_target_network_is_copied_exactly_every_200_env_steps():

@@ -4,12 +4,16 @@ Pipeline of one learner group (all agents of all replicas at once, no loop over 
 
 * acting:  ``TensorDictModule(qnet)`` → ``QValueModule`` (greedy) → ``EGreedyModule`` (ε 1.0 → 0.01 linear
   over ``eps_steps`` env steps; its coin is drawn per agent and per world, so every agent explores alone);
-* memory:  a ``TensorDictReplayBuffer`` over a ``LazyTensorStorage`` of ``buffer_size`` items, one item per
-  env step holding the transition of every agent of every replica (``[S, n]``); :class:`PerAgentSampler`
-  draws the 32 time indices of each agent of each replica independently and uniformly, so every agent
-  learns from its own uniformly sampled replay memory, exactly as if it were alone;
-* learning: ``DQNLoss`` (squared TD error, γ, target network, optional double DQN) with a TD(0) target,
-  Adam, and ``HardUpdate`` copying the online into the target network every ``target_update_steps`` env steps.
+* memory:  a ``TensorDictReplayBuffer`` of ``buffer_size`` env steps, each stored once per replica (the
+  agents of a replica share observation and reward; ``replay.py``); ``PerAgentSampler`` draws the 32 time
+  indices of each agent of each replica independently and uniformly, so every agent learns from its own
+  uniformly sampled replay memory, exactly as if it were alone;
+* learning: the squared TD(0) error against a target network (γ, optional double DQN), Adam, and
+  ``HardUpdate`` copying the online into the target network every ``target_update_steps`` env steps. The
+  loss and its gradients come from :class:`FusedDQNUpdate` (forward and backward written out for the
+  stacked networks, ``algo.update=fused``) or from TorchRL's ``DQNLoss`` and autograd
+  (``algo.update=autograd``, the reference it is tested against); both give the same numbers up to float
+  rounding.
 """
 
 from __future__ import annotations
@@ -20,13 +24,17 @@ from dataclasses import dataclass, field
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
-from torchrl.data import Categorical, LazyTensorStorage, RandomSampler, TensorDictReplayBuffer
+from torchrl.data import Categorical, TensorDictReplayBuffer
 from torchrl.modules import EGreedyModule, QValueModule
 from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 
 from ..env.geometry import N_ACTIONS
 from ..env.schema import require
-from .qnet import StackedDuelingQNet
+from .dqn_update import FusedDQNUpdate
+from .qnet import PARAM_NAMES, StackedDuelingQNet
+from .replay import PerAgentSampler, SharedObservationStorage, transition
+
+UPDATES = ("fused", "autograd")
 
 
 @dataclass
@@ -42,6 +50,7 @@ class AlgoConfig:
     eps_steps: int = 250_000
     target_update_steps: int = 200
     double_dqn: bool = False
+    update: str = "fused"
 
     def __post_init__(self) -> None:
         require(len(self.hidden) == 2 and all(int(h) >= 1 for h in self.hidden),
@@ -59,75 +68,12 @@ class AlgoConfig:
             require(0 <= getattr(self, key) <= 1, f"algo.{key} must be in [0, 1], got {getattr(self, key)}")
         require(self.eps_end <= self.eps_init, f"algo.eps_end ({self.eps_end}) must not exceed algo.eps_init ({self.eps_init})")
         require(self.eps_steps >= 1, f"algo.eps_steps must be >= 1, got {self.eps_steps}")
+        require(self.update in UPDATES, f"algo.update must be one of {', '.join(UPDATES)}, got {self.update!r}")
         require(self.target_update_steps >= 1, f"algo.target_update_steps must be >= 1, got {self.target_update_steps}")
 
 
 class NumericalError(RuntimeError):
     """A loss or Q-value became NaN or infinite."""
-
-
-class PerAgentSampler(RandomSampler):
-    """Uniform sampling with an independent time index for every ``[replica, agent]`` cell.
-
-    The storage holds items of batch shape ``group_shape``; a sample of ``batch_size`` is
-    ``[batch_size, *group_shape]``, cell ``[:, r, k]`` drawn uniformly from the stored steps, independently
-    of every other cell (torchrl's RandomSampler would draw one time index shared by all cells).
-    """
-
-    def __init__(self, group_shape: tuple[int, ...]):
-        super().__init__()
-        self.group_shape = tuple(group_shape)
-        self._cells = torch.meshgrid(*(torch.arange(g) for g in self.group_shape), indexing="ij")
-
-    def sample(self, storage, batch_size: int):
-        if len(storage) == 0:
-            raise RuntimeError("cannot sample from an empty replay memory")
-        t = torch.randint(len(storage), (batch_size, *self.group_shape))
-        return (t, *(c.expand_as(t) for c in self._cells)), {}
-
-
-class PerAgentStorage(LazyTensorStorage):
-    """A ``LazyTensorStorage`` that serves :class:`PerAgentSampler`'s index ``(t, r, k)`` with one
-    ``index_select`` per leaf over the flattened ``[steps · S · n]`` rows.
-
-    The base class indexes ``x[t, r, k]`` (advanced indexing, ``aten::index``), about 5× slower at this
-    size: 3.4 vs 0.7 ms per leaf for a 32 × 8 group on one core. The values are the same (tested).
-    """
-
-    def get(self, index):
-        if not (isinstance(index, tuple) and self.initialized and len(index) == self._storage.batch_dims
-                and all(isinstance(i, torch.Tensor) and i.shape == index[0].shape for i in index)):
-            return super().get(index)  # any index but PerAgentSampler's
-        t, *cells = index
-        group = self._storage.batch_size[1:]
-        flat = t * group.numel()
-        for c, stride in zip(cells, torch.empty(group).stride()):
-            flat = flat + c * stride
-        flat = flat.reshape(-1)
-        rows = self._storage.batch_size.numel()
-        return self._storage.apply(
-            lambda x: x.reshape(rows, *x.shape[1 + len(group):]).index_select(0, flat).reshape(*t.shape, *x.shape[1 + len(group):]),
-            batch_size=t.shape,
-        )
-
-
-def transition(step: TensorDictBase) -> TensorDict:
-    """The replay item of one env step: flat per-agent keys, batch ``[B, n]``."""
-    nxt = step.get("next")
-    agents, next_agents = step.get("agents"), nxt.get("agents")
-    return TensorDict(
-        {
-            "observation": agents.get("observation"),
-            "action": agents.get("action"),
-            "next": {
-                "observation": next_agents.get("observation"),
-                "reward": next_agents.get("reward"),
-                "done": next_agents.get("done"),
-                "terminated": next_agents.get("terminated"),
-            },
-        },
-        batch_size=agents.batch_size,
-    )
 
 
 class IQLearners:
@@ -165,11 +111,18 @@ class IQLearners:
         self.target_sync = HardUpdate(self.loss, value_network_update_interval=cfg.target_update_steps - 1)
         self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=cfg.lr, fused=True)
         self.memory = TensorDictReplayBuffer(
-            storage=PerAgentStorage(cfg.buffer_size), sampler=PerAgentSampler(self.group_shape),
+            storage=SharedObservationStorage(cfg.buffer_size), sampler=PerAgentSampler(self.group_shape),
             batch_size=cfg.batch_size,
         )
+        self.fused = FusedDQNUpdate(self.qnet, self._target_params, cfg.gamma, cfg.double_dqn)
+        # the fused update reads each stored step's TD targets from the memory (FusedDQNUpdate.stored_targets)
+        self.stores_targets = cfg.update == "fused" and not cfg.double_dqn
 
         self.env_steps = 0
+
+    def _target_params(self) -> dict[str, torch.Tensor]:
+        target = self.loss.target_value_network_params  # HardUpdate copies into these in place
+        return {k: target.get(("module", "0", "module", k)) for k in PARAM_NAMES}
 
     @property
     def epsilon(self) -> float:
@@ -187,27 +140,64 @@ class IQLearners:
 
     def observe(self, step: TensorDictBase) -> None:
         """Store one env step (``env.step`` output with ``next``), advance ε and the target counter."""
-        self.memory.extend(transition(step).unsqueeze(0))
+        slot = self.memory.extend(transition(step).unsqueeze(0))  # one item: this step of every replica
         self.env_steps += 1
         # EGreedyModule.step() subtracts a float32 decrement each call, which drifts (ε = 0.508 instead of
         # 0.505 after 125k steps) and misses the floor's step; setting ε from the step count is exact.
         self.explore.eps.fill_(self.epsilon_at(self.env_steps))
         self.target_sync.step()
+        if self.stores_targets:
+            # HardUpdate's counter restarts at 0 on the step it copies: then every stored target is stale
+            self.store_targets(slice(None) if self.target_sync.counter == 0 else slot)
+
+    def store_targets(self, slots) -> None:
+        """(Re)compute the TD targets of the stored steps ``slots`` with the current target networks."""
+        store = self.memory.storage._storage  # [steps, S]
+        if isinstance(slots, slice):
+            slots = torch.arange(len(self.memory))
+        nxt = store.get("next")
+        y = self.fused.stored_targets(nxt.get("observation")[slots], nxt.get("reward")[slots], nxt.get("terminated")[slots])
+        store.get("target")[slots] = y
 
     def ready(self) -> bool:
         return len(self.memory) >= self.cfg.learning_starts
 
-    def update(self) -> torch.Tensor:
-        """One gradient step of every agent; returns the per-agent loss ``[S, n]`` (detached)."""
-        sample = self.memory.sample()
-        per_sample = self.loss(sample)["loss"]  # [batch, S, n]
-        per_agent = per_sample.mean(0)
-        # Sum (not mean) over agents and replicas: agent k's parameters only enter its own term, so its
-        # gradient is exactly that of its own minibatch-mean loss, whatever S and n are.
-        self.optimizer.zero_grad(set_to_none=True)
-        per_agent.sum().backward()
+    def sample(self) -> TensorDictBase:
+        """A minibatch of every agent, ``[S, n, batch]`` (each cell drawn independently)."""
+        storage = self.memory.storage
+        index, _ = self.memory.sampler.sample(storage, self.cfg.batch_size)
+        return storage.get(index)
+
+    def update(self, sample: TensorDictBase | None = None) -> torch.Tensor:
+        """One gradient step of every agent (on ``sample``, default a fresh draw); returns the per-agent loss
+        ``[S, n]`` (detached)."""
+        sample = self.sample() if sample is None else sample
+        if self.cfg.update == "fused":
+            G, B = self.qnet.n_groups, sample.batch_size[-1]
+            x, action = sample.get("observation").view(G, B, -1), sample.get("action").view(G, B)
+            if self.stores_targets:
+                per_agent = self.fused(x, action, y=sample.get("target").view(G, B))
+            else:
+                nxt = sample.get("next")
+                per_agent = self.fused(x, action, next_x=nxt.get("observation").view(G, B, -1),
+                                       reward=nxt.get("reward").view(G, B), terminated=nxt.get("terminated").view(G, B))
+            per_agent = per_agent.view(self.group_shape)
+        else:
+            per_agent = self.autograd_loss(sample)
+            self.optimizer.zero_grad(set_to_none=True)
+            # Sum (not mean) over agents and replicas: agent k's parameters only enter its own term, so its
+            # gradient is exactly that of its own minibatch-mean loss, whatever S and n are.
+            per_agent.sum().backward()
         self.optimizer.step()
         return per_agent.detach()
+
+    def autograd_loss(self, sample: TensorDictBase) -> torch.Tensor:
+        """Per-agent mean loss ``[S, n]`` from TorchRL's ``DQNLoss``, with its autograd graph."""
+        td = sample.permute(2, 0, 1).contiguous()  # DQNLoss reads [batch, S, n], rewards and flags [..., 1]
+        nxt = td.get("next")
+        for key in ("reward", "done", "terminated"):
+            nxt.set(key, nxt.get(key).unsqueeze(-1))
+        return self.loss(td)["loss"].mean(0)
 
     # ------------------------------------------------------------------ checkpointing
     def state_dict(self) -> dict:
@@ -240,7 +230,7 @@ class IQLearners:
 
         state = self.state_dict()
         state["loss"], state["optimizer"] = cut(state["loss"]), cut(state["optimizer"])  # parameters [S, n, ...]
-        storage = state["memory"]["_storage"]  # a tensordict [steps, S, n]: its state dict records the batch size
+        storage = state["memory"]["_storage"]  # a tensordict [steps, S]: its state dict records the batch size
         if storage["initialized"]:
             storage["_storage"] = TensorDict().load_state_dict(storage["_storage"], strict=False)[:, replicas].state_dict()
         # a private generator: initialising the throwaway parameters must not advance the global RNG

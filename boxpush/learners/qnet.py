@@ -5,11 +5,13 @@ V(1) and an advantage head A(6), Q = V + A − mean(A) (Wang et al. 2016). The p
 all replicas are stacked along a *group* shape, e.g. ``[S, n]``: parameter ``w1`` has shape
 ``[S, n, obs, 64]``, so agent k of replica r is ``w1[r, k]`` and nothing else.
 
-Why not ``MultiAgentNetBase`` + ``torch.vmap``: the forward here is three batched matmuls
-(``torch.baddbmm`` over the flattened group), which is what vmap lowers ``nn.Linear`` to anyway, without
-vmap's per-call tracing overhead and without the meta-device copies of ``MultiAgentNetBase``; the benchmark
-``benchmarks/train_throughput.py`` measures it. Eight parameter tensors serve any number of agents and
-replicas, which also keeps Adam's per-tensor overhead constant.
+Why not ``MultiAgentNetBase`` + ``torch.vmap``: the forward here is three batched matmuls over the
+flattened group (``torch.baddbmm``; the V and A heads side by side in one), which is what vmap lowers
+``nn.Linear`` to anyway, without vmap's per-call tracing overhead and without the meta-device copies of
+``MultiAgentNetBase``; ``benchmarks/train_throughput.py`` measures TorchRL's ``MultiAgentMLP`` beside it.
+Eight parameter tensors serve any number of agents and replicas, which also keeps Adam's per-tensor
+overhead constant. :func:`dueling_forward` is the one definition of the forward, shared with the training
+update (``dqn_update.py``).
 
 Input ``[..., *group, obs]`` → output ``[..., *group, 6]``: every leading dim is a batch dim shared by all
 groups (a minibatch, or several test worlds per replica).
@@ -23,6 +25,34 @@ import torch
 from torch import nn
 
 PARAM_NAMES = ("w1", "b1", "w2", "b2", "wv", "bv", "wa", "ba")
+
+
+def flat(params: dict[str, torch.Tensor], group_dims: int) -> dict[str, torch.Tensor]:
+    """Parameters ``[*group, in, out]`` viewed as ``[G, in, out]`` (biases ``[G, 1, out]``)."""
+    return {k: v.reshape(-1, *v.shape[group_dims:]) for k, v in params.items()}
+
+
+def dueling_forward(p: dict[str, torch.Tensor], x: torch.Tensor, out: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
+    """``[V | A]`` ``[G, N, 1 + actions]`` of observations ``x`` ``[G, N, obs]`` under flat parameters ``p``.
+
+    ``out`` optionally holds preallocated ``h1``, ``h2``, ``va``, ``w_head``, ``b_head`` to write into (the
+    training update keeps the post-ReLU activations ``h1``, ``h2`` for its backward pass). Differentiable
+    when ``out`` is None.
+    """
+    o = out or {}
+    # in-place ReLU on the fresh matmul outputs: autograd keeps only the result, one pass less over memory
+    h1 = torch.relu_(torch.baddbmm(p["b1"], x, p["w1"], out=o.get("h1")))
+    h2 = torch.relu_(torch.baddbmm(p["b2"], h1, p["w2"], out=o.get("h2")))
+    # V and A side by side: one product with a 7-wide output instead of a 1-wide and a 6-wide one
+    w_head = torch.cat((p["wv"], p["wa"]), -1, out=o.get("w_head"))
+    b_head = torch.cat((p["bv"], p["ba"]), -1, out=o.get("b_head"))
+    return torch.baddbmm(b_head, h2, w_head, out=o.get("va"))
+
+
+def q_from_heads(va: torch.Tensor) -> torch.Tensor:
+    """Q = V + A − mean(A) (Wang et al. 2016) from ``[V | A]``."""
+    a = va[..., 1:]
+    return va[..., :1] + a - a.mean(-1, keepdim=True)
 
 
 class StackedDuelingQNet(nn.Module):
@@ -51,16 +81,14 @@ class StackedDuelingQNet(nn.Module):
                 f"expected observations [..., {', '.join(map(str, self.group_shape))}, {self.obs_size}], got {tuple(obs.shape)}"
             )
         lead = obs.shape[: -1 - g]
-        G = self.n_groups
-        x = obs.reshape(-1, G, self.obs_size).transpose(0, 1)  # [G, N, obs]
-        flat = lambda p: p.reshape(G, *p.shape[g:])
-        # in-place ReLU on the fresh matmul outputs: autograd keeps only the result, one pass less over memory
-        h = torch.relu_(torch.baddbmm(flat(self.b1), x, flat(self.w1)))
-        h = torch.relu_(torch.baddbmm(flat(self.b2), h, flat(self.w2)))
-        v = torch.baddbmm(flat(self.bv), h, flat(self.wv))
-        a = torch.baddbmm(flat(self.ba), h, flat(self.wa))
-        q = v + a - a.mean(-1, keepdim=True)
+        x = obs.reshape(-1, self.n_groups, self.obs_size).transpose(0, 1)  # [G, N, obs]
+        if x.shape[1] > 1:
+            x = x.contiguous()  # the products run faster on a contiguous operand than on a transposed view
+        q = q_from_heads(dueling_forward(flat(self.params(), g), x))
         return q.transpose(0, 1).reshape(*lead, *self.group_shape, self.n_actions)
+
+    def params(self) -> dict[str, torch.Tensor]:
+        return {k: getattr(self, k) for k in PARAM_NAMES}
 
     def select(self, index: tuple[torch.Tensor, ...], group_shape: tuple[int, ...]) -> "StackedDuelingQNet":
         """A new network whose group ``[*group_shape]`` copies the agents at ``index`` (advanced indexing into

@@ -1,0 +1,94 @@
+"""Replay memory of S replicas × n agents, stored once per replica and sampled independently per agent.
+
+Every agent of a replica sees the same observation and receives the same reward (the env's contract), so
+one env step of a replica is stored once: its observation and next observation ``[obs]``, reward,
+terminated and done flags, and the n agents' actions ``[n]``. That is n times less memory and memory
+traffic than one copy per agent (at S = 32, n = 8: 20 MB instead of 156 MB), and nothing is lost: what
+agent k replays at time t is exactly the transition it experienced.
+
+Sampling: :class:`PerAgentSampler` draws the ``batch`` time indices of every ``[replica, agent]`` cell
+independently and uniformly (TorchRL's ``RandomSampler`` would draw one index shared by all cells), so each
+agent learns from its own uniformly sampled memory, as if alone. :class:`SharedObservationStorage` (a
+TorchRL ``LazyTensorStorage``: same extend, cursor, state dict) gathers them with one ``index_select`` per
+key into the layout the update reads: ``[S, n, batch, ...]``, contiguous, so ``[S·n, batch, obs]`` is a
+free view.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import LazyTensorStorage, RandomSampler
+
+
+def transition(step: TensorDictBase) -> TensorDict:
+    """The replay item of one env step (``env.step`` output with ``next``): one entry per world ``[B]``.
+
+    The observation, reward and flags are those of agent 0, which every agent shares. ``target`` holds
+    each agent's TD target once the learners have computed it (NaN until then).
+    """
+    nxt = step.get("next")
+    agents, next_agents = step.get("agents"), nxt.get("agents")
+    action = agents.get("action")
+    B = action.shape[0]
+    return TensorDict(
+        {
+            "observation": agents.get("observation")[:, 0],
+            "action": action,
+            "target": torch.full(action.shape, float("nan")),
+            "next": {
+                "observation": next_agents.get("observation")[:, 0],
+                "reward": next_agents.get("reward")[:, 0, 0],
+                "done": next_agents.get("done")[:, 0, 0],
+                "terminated": next_agents.get("terminated")[:, 0, 0],
+            },
+        },
+        batch_size=[B],
+    )
+
+
+class PerAgentSampler(RandomSampler):
+    """Uniform sampling with an independent time index for every ``[replica, agent]`` cell.
+
+    Returns the index ``t`` ``[S, n, batch]``: cell ``[r, k]`` draws its ``batch`` indices uniformly from
+    the stored steps, independently of every other cell. (The draw is made as ``[batch, S, n]`` and
+    transposed, the order the earlier per-agent memory drew in, so a seed gives the same minibatches.)
+    """
+
+    def __init__(self, group_shape: tuple[int, int]):
+        super().__init__()
+        self.group_shape = tuple(group_shape)
+
+    def sample(self, storage, batch_size: int):
+        if len(storage) == 0:
+            raise RuntimeError("cannot sample from an empty replay memory")
+        t = torch.randint(len(storage), (batch_size, *self.group_shape))
+        return t.permute(1, 2, 0).contiguous(), {}
+
+
+class SharedObservationStorage(LazyTensorStorage):
+    """A ``LazyTensorStorage`` of per-replica items ``[steps, S]`` that serves :class:`PerAgentSampler`'s
+    index ``t`` ``[S, n, batch]`` as a tensordict ``[S, n, batch]``: ``observation`` and
+    ``("next", "observation")`` ``[S, n, batch, obs]``, ``action`` and ``target`` ``[S, n, batch]``, reward and flags
+    ``[S, n, batch]``. Any other index goes to the base class (items ``[..., S]``)."""
+
+    def get(self, index):
+        if not (isinstance(index, torch.Tensor) and index.ndim == 3 and self.initialized):
+            return super().get(index)
+        store = self._storage  # [steps, S]
+        steps, S = store.batch_size
+        _, n, batch = index.shape
+        rows = (index * S + torch.arange(S).view(S, 1, 1)).reshape(-1)  # into [steps · S]
+        cells = rows * n + torch.arange(n).view(1, n, 1).expand(S, n, batch).reshape(-1)  # into [steps · S · n]
+        per_row = lambda x: x.reshape(steps * S, *x.shape[2:]).index_select(0, rows).reshape(S, n, batch, *x.shape[2:])
+        per_cell = lambda x: x.reshape(-1).index_select(0, cells).reshape(S, n, batch)
+        nxt = store.get("next")
+        return TensorDict(
+            {
+                "observation": per_row(store.get("observation")),
+                "action": per_cell(store.get("action")),
+                "target": per_cell(store.get("target")),
+                "next": {key: per_row(nxt.get(key)) for key in ("observation", "reward", "done", "terminated")},
+            },
+            batch_size=[S, n, batch],
+        )
