@@ -156,6 +156,8 @@ JobAcctGatherType=jobacct_gather/none
 AccountingStorageType=accounting_storage/none
 JobCompType=jobcomp/none
 KillWait=30
+# jobs are not requeueable unless they ask (sbatch --requeue), the stricter of the two usual site defaults
+JobRequeue=0
 MinJobAge=3600
 NodeName=$H NodeAddr=127.0.0.1 CPUs=$CPUS RealMemory=$MEM State=UNKNOWN
 PartitionName=debug Nodes=$H Default=YES MaxTime=INFINITE State=UP
