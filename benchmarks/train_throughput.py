@@ -1,20 +1,28 @@
-"""Training throughput of the vectorized learners beside the obvious per-agent loop, in the same run.
+"""Training throughput of the vectorized learners beside the obvious per-agent loop and TorchRL's own
+multi-agent network, in the same run.
 
-For each (n agents, S replicas):
+For each (n agents, S replicas), one thread:
 
-* boxpush:  the real training step (``IQLearners`` + ``BoxPushEnv``): act, env step, store, one update
-            of all S × n agents (stacked networks, one batched forward/backward, fused Adam).
-* naive:    the obvious implementation: one ``nn.Module`` dueling DQN, one Adam and one target network
-            per agent, a Python loop over the S × n agents for acting and for the update; the same env.
+* fused:     the real training step (``IQLearners`` + ``BoxPushEnv``, ``algo.update=fused``, the default):
+             act, env step, store (with the step's TD targets), one update of all S × n agents.
+* autograd:  the same step with ``algo.update=autograd``: TorchRL's ``DQNLoss`` and autograd on the same
+             stacked networks and memory (the reference the fused update is tested against).
+* naive:     the obvious implementation: one ``nn.Module`` dueling DQN, one Adam and one target network
+             per agent, a Python loop over the S × n agents for acting and for the update; the same env.
+* peer:      the bare update (online and target forward, squared TD error, backward, fused Adam; no env or
+             replay) of TorchRL's ``MultiAgentMLP`` (vmap over the S × n agents, ``share_params=False``) with
+             the same layers (76-64-128-7, the 7 outputs combined as V + A − mean(A)).
+* bare:      the bare fused update (forward, backward, fused Adam on a fixed minibatch with stored targets;
+             no env, no replay, no TorchRL): what the fused loop would reach if acting, stepping the worlds
+             and storing cost nothing.
 
-It prints agent-updates/s and env-steps/s (both counted over all replicas), the speed-up, and the share of
-this machine's float32 matmul peak (a 2048² matmul, measured here with the same thread count) that the
-training loop reaches, counting 2.7 MFLOP per agent-update (forward + backward of (76, 64, 128, 6) at
-batch 32; the target network's forward is not counted). The last column is the ceiling: the same share
-for the bare arithmetic of the update alone (``floor``: forward, target forward, backward, fused Adam on a
-fixed batch; no env, replay or TorchRL), which a loop built on these stacked networks cannot beat here.
+It prints agent-updates/s (counted over all replicas), replica-steps/s, the speed-ups over the naive loop,
+and the share of this machine's float32 matmul peak (a 2048² matmul, measured here with the same thread
+count) that a column reaches, counting 2.68 MFLOP per agent-update (forward + backward of (76, 64, 128, 6)
+at batch 32; the target network's forward is not counted): at the peak, one core would do about
+peak / 2.68 MFLOP agent-updates per second.
 
-Usage: ``python benchmarks/train_throughput.py [--configs 8x1 8x32] [--seconds 3] [--threads 1]``
+Usage: ``python benchmarks/train_throughput.py [--configs 8x16 8x32] [--seconds 3] [--threads 1]``
 """
 
 from __future__ import annotations
@@ -121,37 +129,56 @@ def calls_per_second(fn, seconds: float, warmup: int) -> float:
     return count / (time.perf_counter() - t0)
 
 
-def floor(S: int, n: int, seconds: float) -> float:
-    """Updates per second of the bare arithmetic of one DQN update of all S × n agents: online forward,
-    target forward, squared TD error, backward, fused Adam, on a fixed random minibatch. No env, no replay
-    sampling, no TorchRL, inputs hot in cache: a training loop built on this stacked float32 formulation
-    cannot be faster here, so its share of the matmul peak is the ceiling for the loop's."""
-    from boxpush.learners.qnet import StackedDuelingQNet
-
+def bare_fused(S: int, n: int, seconds: float) -> float:
+    """Updates per second of the fused update alone (forward, backward, fused Adam) on a fixed minibatch."""
     cfg = AlgoConfig()
-    net, target = StackedDuelingQNet((S, n), OBS), StackedDuelingQNet((S, n), OBS)
+    learners = IQLearners(cfg, (S, n), OBS)
+    G, B = S * n, cfg.batch_size
+    x, action, y = torch.randn(G, B, OBS), torch.randint(0, ACTIONS, (G, B)), torch.randn(G, B)
+
+    def one_update():
+        learners.fused(x, action, y=y)
+        learners.optimizer.step()
+
+    return calls_per_second(one_update, seconds, warmup=3)
+
+
+def peer(S: int, n: int, seconds: float) -> float:
+    """Updates per second of the bare update of TorchRL's ``MultiAgentMLP`` with the same layers."""
+    from torchrl.modules import MultiAgentMLP
+
+    cfg, G = AlgoConfig(), S * n
+    make = lambda: MultiAgentMLP(n_agent_inputs=OBS, n_agent_outputs=1 + ACTIONS, n_agents=G, centralized=False,
+                                 share_params=False, depth=2, num_cells=cfg.hidden, activation_class=nn.ReLU)
+    net, target = make(), make()
+    target.load_state_dict(net.state_dict())
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, fused=True)
     B = cfg.batch_size
-    obs, next_obs = torch.randn(B, S, n, OBS), torch.randn(B, S, n, OBS)
-    action, reward = torch.randint(0, ACTIONS, (B, S, n, 1)), torch.randn(B, S, n)
+    obs, next_obs = torch.randn(B, G, OBS), torch.randn(B, G, OBS)
+    action, reward = torch.randint(0, ACTIONS, (B, G, 1)), torch.randn(B, G)
+
+    def q(module, x):
+        va = module(x)
+        a = va[..., 1:]
+        return va[..., :1] + a - a.mean(-1, keepdim=True)
 
     def one_update():
         with torch.no_grad():
-            y = reward + cfg.gamma * target(next_obs).max(-1).values
-        q = net(obs).gather(-1, action).squeeze(-1)
+            y = reward + cfg.gamma * q(target, next_obs).max(-1).values
+        loss = ((q(net, obs).gather(-1, action).squeeze(-1) - y) ** 2).mean(0).sum()
         opt.zero_grad(set_to_none=True)
-        ((q - y) ** 2).mean(0).sum().backward()
+        loss.backward()
         opt.step()
 
     return calls_per_second(one_update, seconds, warmup=3)
 
 
-def measure(S: int, n: int, seconds: float, naive: bool) -> float:
+def measure(S: int, n: int, seconds: float, kind: str) -> float:
     """Env steps per second of the full training step (act, env, store, update)."""
-    cfg = AlgoConfig()
+    cfg = AlgoConfig(update="autograd" if kind == "autograd" else "fused")
     env = BoxPushEnv(batch_size=S, n_agents=n, seed=0)
     td = env.reset()
-    if naive:
+    if kind == "naive":
         learners = NaiveLearners(S, n, cfg)
 
         def one_step():
@@ -177,7 +204,7 @@ def measure(S: int, n: int, seconds: float, naive: bool) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--configs", nargs="+", default=["8x1", "8x32"], help="n_agents x n_seeds")
+    ap.add_argument("--configs", nargs="+", default=["8x8", "8x16", "8x32", "1x100"], help="n_agents x n_seeds")
     ap.add_argument("--seconds", type=float, default=3.0)
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
@@ -185,17 +212,22 @@ def main() -> None:
     torch.manual_seed(0)
     peak = matmul_peak(2.0)
     flop = agent_update_flop()
-    print(f"torch threads={args.threads}; float32 matmul peak {peak / 1e9:.1f} GFLOP/s; {flop / 1e6:.2f} MFLOP per agent-update")
-    print("| n | S | boxpush agent-updates/s | boxpush env-steps/s | naive agent-updates/s | naive env-steps/s | speed-up | share of matmul peak | ceiling: bare update's share |")
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print(f"torch threads={args.threads}; float32 matmul peak {peak / 1e9:.1f} GFLOP/s; {flop / 1e6:.2f} MFLOP per agent-update "
+          f"(at the peak: {peak / flop:,.0f} agent-updates/s)")
+    print("agent-updates/s (replica-steps/s); × naive: speed-up over the naive loop; % peak: share of the matmul peak")
+    print("| n | S | fused loop | autograd loop | naive loop | fused × naive | autograd × naive | fused % peak "
+          "| peer: MultiAgentMLP bare update | bare fused update | bare fused % peak |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for spec in args.configs:
         n, S = (int(x) for x in spec.split("x"))
-        fast = measure(S, n, args.seconds, naive=False)
-        slow = measure(S, n, max(args.seconds, 1.0), naive=True)
-        bare = floor(S, n, args.seconds)
-        share = fast * S * n * flop / peak
-        print(f"| {n} | {S} | {fast * S * n:,.0f} | {fast * S:,.0f} | {slow * S * n:,.0f} | {slow * S:,.0f} | "
-              f"{fast / slow:.1f}x | {share:.0%} | {bare * S * n * flop / peak:.0%} |", flush=True)
+        rate = {kind: measure(S, n, args.seconds, kind) for kind in ("fused", "autograd", "naive")}
+        rate["peer"], rate["bare"] = peer(S, n, args.seconds), bare_fused(S, n, args.seconds)
+        updates = {k: v * S * n for k, v in rate.items()}
+        cell = lambda k: f"{updates[k]:,.0f} ({rate[k] * S:,.0f})"
+        pct = lambda k: f"{updates[k] * flop / peak:.0%}"
+        print(f"| {n} | {S} | {cell('fused')} | {cell('autograd')} | {cell('naive')} | "
+              f"{rate['fused'] / rate['naive']:.1f}x | {rate['autograd'] / rate['naive']:.1f}x | {pct('fused')} | "
+              f"{updates['peer']:,.0f} | {updates['bare']:,.0f} | {pct('bare')} |", flush=True)
 
 
 if __name__ == "__main__":

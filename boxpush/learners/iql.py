@@ -244,7 +244,30 @@ class IQLearners:
         self.explore.load_state_dict(state["explore"])
         self.env_steps = state["env_steps"]
         self.target_sync.load_state_dict(state["target_sync"])
+        storage = state["memory"]["_storage"]
+        per_agent = storage["initialized"] and storage["_storage"]["observation"].ndim == 4
+        if per_agent:  # a checkpoint from before the memory stored one copy per replica
+            state = {**state, "memory": {**state["memory"], "_storage": {**storage, "_storage": _per_replica(storage["_storage"])}}}
         self.memory.load_state_dict(state["memory"])
+        if per_agent and self.stores_targets:
+            self.store_targets(slice(None))
+
+
+def _per_replica(per_agent_storage: dict) -> dict:
+    """The state of a replay storage ``[steps, S, n]`` written when every agent kept its own copy of the
+    shared observation, reward and flags (before ``replay.py``), as the per-replica storage ``[steps, S]``;
+    the TD targets are left NaN for the learners to compute."""
+    old = TensorDict().load_state_dict(per_agent_storage, strict=False)
+    first = lambda key: old.get(key)[:, :, 0]
+    nxt = {key: first(("next", key)) for key in ("observation", "reward", "done", "terminated")}
+    for key in ("reward", "done", "terminated"):
+        nxt[key] = nxt[key].squeeze(-1)
+    action = old.get("action")
+    new = TensorDict({"observation": first("observation"), "action": action,
+                      "target": torch.full(action.shape, float("nan")), "next": nxt}, batch_size=action.shape[:2])
+    if "index" in old.keys():
+        new.set("index", first("index"))
+    return new.state_dict()
 
 
 def greedy_actions(qnet: StackedDuelingQNet, obs: torch.Tensor) -> torch.Tensor:
