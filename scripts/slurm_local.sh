@@ -106,6 +106,9 @@ PY
 
 start() {
     install
+    # the daemons run as root here (SlurmUser=root, jobs run as their submitter); a user cluster would need
+    # another SlurmUser and writable spool/state folders, which this script does not set up
+    if [ "$(id -u)" != 0 ]; then log "a local Slurm cluster needs root (slurmctld/slurmd run as SlurmUser=root)"; return 3; fi
     local D=${1:-}
     if [ -z "$D" ]; then D=$(mktemp -d /tmp/slurm_local.XXXXXX); fi
     D=$(cd "$D" && pwd)
