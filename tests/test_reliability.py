@@ -8,6 +8,7 @@ subprocesses only where the exit code and the one-line message are what is teste
 import csv
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -451,16 +452,20 @@ def test_a_full_disk_is_named_and_the_previous_checkpoint_kept(tmp_path, monkeyp
     assert torch.load(tmp_path / "cli" / ckpt.CHECKPOINT, weights_only=True)["state"]["step"] == 20
 
 
-def test_the_nan_guard_says_when_there_is_no_checkpoint(tmp_path):
-    trainer = Trainer(config(checkpoint_every=0), tmp_path / "run", log=lambda *_: None)
+@pytest.mark.parametrize("every, message", [(0, "no checkpoint was written before it"),
+                                             (20, "the last good checkpoint is {run}/checkpoint.pt (env step 40)")])
+def test_the_nan_guard_names_the_checkpoint_kept_or_says_there_is_none(tmp_path, every, message):
+    run = tmp_path / "run"
+    trainer = Trainer(config(checkpoint_every=every), run, log=lambda *_: None)
     real = trainer.learners.update
 
     def update():
         loss = real()
-        loss[0, 0] = float("nan")
+        if trainer.step >= 45:
+            loss[0, 0] = float("nan")
         return loss
     trainer.learners.update = update
-    with pytest.raises(NumericalError, match="no checkpoint was written before it"):
+    with pytest.raises(NumericalError, match=re.escape(message.format(run=run))):
         trainer.run()
 
 

@@ -216,6 +216,7 @@ class Trainer:
         self.scalars = Scalars(self.writer, S, EPISODE_KEYS)
         self.resumed = resumed is not None
         self._saved_at = self.step if self.resumed else None
+        self._last_checkpoint = self.resumed_from  # the newest readable one
 
     def _check_folder_without_checkpoint(self) -> dict | None:
         """A folder with no checkpoint: new (only what Hydra put there), this run's own (its run.json),
@@ -295,7 +296,7 @@ class Trainer:
 
     def save(self) -> Path:
         path = ckpt.save_checkpoint(self._state(), self.run_dir, current_readable=self._current_readable)
-        self._current_readable, self._saved_at = True, self.step  # we just wrote and fsynced it
+        self._current_readable, self._saved_at, self._last_checkpoint = True, self.step, path  # just written and fsynced
         return path
 
     # ------------------------------------------------------------------ loop
@@ -416,8 +417,8 @@ class Trainer:
                 training = ~self.frozen[self.live, None]  # a frozen replica's snapshot is safe: only the others must stay finite
                 if not bool((torch.isfinite(per_agent) | ~training).all()):
                     row, agent = (~torch.isfinite(per_agent) & training).nonzero()[0].tolist()
-                    kept = (f"the last good checkpoint is {self.run_dir / ckpt.CHECKPOINT} (env step {self._saved_at:,})"
-                            if self._saved_at is not None else "no checkpoint was written before it")
+                    kept = (f"the last good checkpoint is {self._last_checkpoint} (env step {self._saved_at:,})"
+                            if self._last_checkpoint is not None else "no checkpoint was written before it")
                     raise NumericalError(f"non-finite loss at env step {self.step} in replica {int(self.live[row])}, agent {agent}; "
                                          f"{kept}")
             info = out["next", "info"]
