@@ -387,8 +387,7 @@ def test_ctrl_c_of_train_py_checkpoints_and_exits_with_one_line(tmp_path):
 
 # ---------------------------------------------------------------------------------------------------------- 8
 @pytest.mark.parametrize("override, message", [
-    ("seed=18446744073709551616", "seed must be in [0, 18446744073708551612]"),  # 2**64: torch refuses it
-    ("seed=18446744073709551615", "seed must be in [0, "),  # 2**64 - 1: the test worlds' seed adds an offset
+    ("seed=18446744073709551615", "seed must be in [0, 18446744073708551612]"),  # 2**64 - 1: the test worlds add an offset
     ("algo.lr=inf", "every number must be finite: algo.lr (inf)"),
     ("train.n_seeds=1000000", "this run needs about"),  # terabytes: refused before any world is built
 ])
@@ -402,8 +401,9 @@ def test_bad_input_stops_at_start_up_with_one_line_and_leaves_no_folder(tmp_path
 
 def test_every_seed_accepted_reaches_the_end(tmp_path):
     cfg = config(episodes=1, checkpoint_every=0, seeds=1)
-    with pytest.raises(ConfigError, match="seed must be in"):
-        RunConfig(cfg.env, cfg.reward, cfg.algo, cfg.train, seed=2**64 - EVAL_SEED_OFFSET)
+    for seed in (2**64, 2**64 - EVAL_SEED_OFFSET, -1):  # torch refuses 2**64; the test worlds add the offset
+        with pytest.raises(ConfigError, match="seed must be in"):
+            RunConfig(cfg.env, cfg.reward, cfg.algo, cfg.train, seed=seed)
     top = RunConfig(cfg.env, cfg.reward, cfg.algo, cfg.train, seed=2**64 - 1 - EVAL_SEED_OFFSET)
     assert Trainer(top, tmp_path / "run", log=lambda *_: None).run()["seed"] == top.seed  # final evaluation included
 
