@@ -9,7 +9,7 @@ from tensordict import TensorDict
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import check_env_specs
 
-from boxpush.env import BoxPushEnv, ConfigError, RewardConfig, reward_preset
+from boxpush.env import BoxPushEnv, ConfigError, EnvConfig, RewardConfig, reward_preset
 from boxpush.env import geometry
 from boxpush.env.rewards import reward_terms
 from boxpush.env.episodes import run_episodes
@@ -212,7 +212,7 @@ def test_env_reward_is_the_sum_of_its_terms_and_closer_is_positive():
 
 
 def test_partial_reset_only_resets_finished_worlds():
-    env = BoxPushEnv(batch_size=3, n_agents=1, max_steps=3)
+    env = BoxPushEnv(batch_size=3, n_agents=1, max_steps=3, start_jitter_px=0.0, start_jitter_deg=0.0)  # the exact start pose
     td = env.reset()
     place(env, 400, 400, 0, index=1)
     env.steps[1] = 1  # world 1 is one step behind: it truncates first, alone
@@ -344,3 +344,22 @@ def test_render_shows_box_target_and_agents():
     assert {render.BOX, render.TARGET, render.AGENT, render.WALL} <= colours
     place(env, 300, 300, 45)
     assert not np.array_equal(img, env.render(0))
+
+
+def test_a_seed_set_after_an_episode_ended_decides_the_next_start():
+    """A finishing step draws the next starts ahead; reseeding must drop them, so that set_seed(s) then
+    reset() starts where a fresh env with seed s starts (found by the PettingZoo adapter's seed test)."""
+    cfg = EnvConfig(start_jitter_px=20.0, start_jitter_deg=10.0)
+    env = BoxPushEnv(cfg, batch_size=1, n_agents=2, seed=0)
+    td = env.reset()
+    for _ in range(200):
+        td["agents", "action"] = torch.zeros(1, 2, dtype=torch.int64)  # push one side until a wall ends it
+        out = env.step(td)
+        if bool(out["next", "done"].all()):
+            break
+        td = out["next"]
+    assert bool(out["next", "done"].all())
+    env.set_seed(5)
+    again = env.reset()["agents", "observation"]
+    fresh = BoxPushEnv(cfg, batch_size=1, n_agents=2, seed=5).reset()["agents", "observation"]
+    assert torch.equal(again, fresh)

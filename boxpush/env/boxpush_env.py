@@ -172,6 +172,8 @@ class BoxPushEnv(EnvBase):
     # ---------------------------------------------------------------- EnvBase API
     def _set_seed(self, seed: int | None) -> None:
         self.rng = torch.Generator().manual_seed(int(seed) if seed is not None else 0)
+        if hasattr(self, "_now"):  # starts drawn ahead by a finishing step came from the old seed's generator
+            self._now.pending_restart = None
 
     def start_poses(self, count: int) -> tuple[np.ndarray, np.ndarray]:
         """``count`` start poses: the configured one, jittered uniformly if jitter is set."""

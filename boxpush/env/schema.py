@@ -2,7 +2,8 @@
 
 Hydra merges each YAML onto these dataclasses, so an unknown key or a wrong type fails at composition;
 ``__post_init__`` checks ranges, so a bad value fails at start-up with one line naming the key.
-The defaults are paper-facts §9 (what the paper leaves open), each documented in ``conf/env/default.yaml``.
+The defaults equal the YAML files' (tests/test_config.py), where each is documented; the choices the paper
+leaves open are explained in docs/choices.md.
 """
 
 from __future__ import annotations
@@ -36,8 +37,8 @@ class EnvConfig:
     target_angle_deg: float = 0.0
     start_position: list = field(default_factory=lambda: [200.0, 200.0])
     start_angle_deg: float = 0.0
-    start_jitter_px: float = 0.0
-    start_jitter_deg: float = 0.0
+    start_jitter_px: float = 20.0
+    start_jitter_deg: float = 10.0
     impulse: float = 1.0
     step_seconds: float = 1.0
     substeps: int = 10
@@ -104,7 +105,7 @@ class RewardConfig:
         require(self.goal >= 0, f"reward.goal must be >= 0, got {self.goal}")
 
 
-# Named reward presets for the Python API (the YAML files in conf/reward/ are the same values).
+# Named reward presets for the Python API: the YAML files in conf/reward/ (tests/test_config.py checks them equal).
 REWARD_PRESETS = {
     "full": RewardConfig(),
     "no_rotation": RewardConfig(rotation=0.0),

@@ -1,0 +1,39 @@
+"""Each default is defined once: the YAML files of conf/ (what users read and override) and the dataclasses
+behind them (what the Python API uses) must agree, value for value."""
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+from omegaconf import OmegaConf
+
+from boxpush.env import EnvConfig, RewardConfig
+from boxpush.env.schema import REWARD_PRESETS
+from boxpush.learners.iql import AlgoConfig
+from boxpush.training.trainer import TrainConfig
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+
+
+def defaults(schema) -> dict:
+    return {f.name: getattr(schema(), f.name) for f in dataclasses.fields(schema)}
+
+
+@pytest.mark.parametrize("schema, file", [
+    (EnvConfig, "env/default.yaml"),
+    (AlgoConfig, "algo/iql.yaml"),
+    (TrainConfig, "train/default.yaml"),
+    (RewardConfig, "reward/full.yaml"),
+])
+def test_yaml_defaults_equal_the_dataclass_defaults(schema, file):
+    yaml = OmegaConf.to_container(OmegaConf.load(CONF / file))
+    assert yaml == defaults(schema), {k: (yaml.get(k), v) for k, v in defaults(schema).items() if yaml.get(k) != v}
+
+
+def test_reward_presets_of_the_python_api_are_the_yaml_presets():
+    files = {p.stem: p for p in (CONF / "reward").glob("*.yaml")}
+    assert set(files) == set(REWARD_PRESETS)
+    full = OmegaConf.load(files["full"])
+    for name, path in files.items():
+        preset = OmegaConf.merge(full, {k: v for k, v in OmegaConf.load(path).items() if k != "defaults"})
+        assert OmegaConf.to_container(preset) == dataclasses.asdict(REWARD_PRESETS[name]), name
