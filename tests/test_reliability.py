@@ -231,6 +231,17 @@ def test_a_finished_run_without_checkpoints_is_reported_not_retrained(tmp_path, 
     assert {p: (run / p).read_bytes() for p in kept} == kept
 
 
+def test_an_older_finished_run_without_checkpoints_or_run_json_is_refused(tmp_path, whole):
+    run = tmp_path / "run"
+    shutil.copytree(whole, run)
+    for name in (ckpt.CHECKPOINT, ckpt.PREVIOUS, "run.json"):
+        (run / name).unlink(missing_ok=True)
+    kept = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file() and p.name != ckpt.LOCK}
+    with pytest.raises(ckpt.CheckpointError, match="holds a finished run from before run.json existed"):
+        Trainer(config(), run, log=lambda *_: None)
+    assert {p: (run / p).read_bytes() for p in kept} == kept
+
+
 # ---------------------------------------------------------------------------------------------------------- 5
 def test_one_process_per_run_folder(tmp_path):
     run = tmp_path / "run"

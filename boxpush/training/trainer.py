@@ -222,6 +222,10 @@ class Trainer:
         """A folder with no checkpoint: new (only what Hydra put there), this run's own (its run.json),
         finished (result and networks kept, checkpoints deleted: returns its result), or refused."""
         run = read_run_file(self.run_dir)
+        if run is None and _readable_json(self.run_dir / "result.json") and (self.run_dir / ckpt.FINAL).exists():
+            raise ckpt.CheckpointError(f"{self.run_dir} holds a finished run from before run.json existed, and no "
+                                       "checkpoint to check its settings against; its results stay as they are; "
+                                       "choose a new run folder")
         if run is None:
             foreign = sorted(p.name + ("/" if p.is_dir() else "") for p in self.run_dir.iterdir()
                              if p.name not in HYDRA_OWN and not (p.is_file() and p.suffix == ".log"))
