@@ -197,11 +197,13 @@ def _numpy_globals() -> list:
 def _why(exc: BaseException) -> str:
     """One line for a load failure; torch's weights-only message spans a screen."""
     text = str(exc)
-    found = re.search(r"Unsupported global: GLOBAL (\S+)", text) or re.search(r"Unsupported operand (\S+)", text)
+    found = re.search(r"Unsupported global: GLOBAL (\S+)", text)
     if found:
         return f"it holds code or objects other than tensors and plain data ({found.group(1)}); refused to run it"
+    if re.search(r"Unsupported operand (\S+)", text):
+        return "it is not a file written by torch.save"
     first = text.strip().splitlines()[0] if text.strip() else ""
-    return f"{type(exc).__name__}: {first[:200]}"
+    return f"{type(exc).__name__}: {first.split('. ')[0][:200]}"
 
 
 def _load(path: Path) -> dict:
