@@ -72,11 +72,6 @@ class OneWorld:
         if seed is None and not self._seeded:
             seed = int(np.random.SeedSequence().entropy % 2**63)
         if seed is not None:
-            if self._ended and self._seeded:
-                # The step that ended the last episode already drew the next start from the old stream
-                # (BoxPushEnv keeps it for the reset that follows). Consume it, so the start below is
-                # drawn from the new seed: otherwise reset(seed=s) would not depend on s here.
-                self.env.reset()
             self.env.set_seed(int(seed))
             self._seeded = True
         td = self.env.reset()

@@ -4,7 +4,7 @@ Importing this module registers ``"boxpush/BoxPush-v0"``::
 
     import gymnasium
     import boxpush.adapters.gymnasium_env  # registers boxpush/BoxPush-v0
-    env = gymnasium.make("boxpush/BoxPush-v0", start_jitter_px=20, render_mode="rgb_array")
+    env = gymnasium.make("boxpush/BoxPush-v0", render_mode="rgb_array")
     obs, info = env.reset(seed=0)
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
 

@@ -5,7 +5,7 @@
 form, made by PettingZoo's own ``parallel_to_aec`` conversion::
 
     from boxpush.adapters.pettingzoo_env import parallel_env
-    env = parallel_env(n_agents=4, start_jitter_px=20, start_jitter_deg=10, render_mode="rgb_array")
+    env = parallel_env(n_agents=4, render_mode="rgb_array")
     obs, infos = env.reset(seed=0)
     while env.agents:
         obs, rewards, terminations, truncations, infos = env.step(
@@ -30,9 +30,8 @@ What PettingZoo sees:
   drawn at the region it pushed in the last step. No ``"human"`` mode (no window).
 
 World options are :class:`BoxPushEnv`'s keywords: ``reward`` (a preset name or a ``RewardConfig``) and any
-:class:`~boxpush.env.EnvConfig` field, validated by it. Left out, they are ``EnvConfig``'s defaults, which
-start every episode at the same pose; ``train.py``'s world (``conf/env/default.yaml``) jitters the start:
-pass ``start_jitter_px=20, start_jitter_deg=10`` for that one. Not supported: batched worlds (use the TorchRL env),
+:class:`~boxpush.env.EnvConfig` field, validated by it. Left out, they are ``EnvConfig``'s defaults, the
+world ``train.py`` trains on (``conf/env/default.yaml``). Not supported: batched worlds (use the TorchRL env),
 ``seed=`` in the constructor (seed through ``reset``).
 """
 
