@@ -11,7 +11,8 @@
 # whose pid files are in D (after checking that each one's command line names D), never by name.
 # The daemons run as root (Debian's slurm-wlm 22.05 as packaged), one partition `debug` with this machine's
 # cores. Requeued jobs may start again after 5 s (AuthInfo cred_expire=5, Slurm's minimum; default 120 s)
-# and the schedulers run every second, so a requeue takes seconds instead of the default 2-3 minutes.
+# and the schedulers run every second, so a requeue takes seconds instead of minutes
+# (SLURM_LOCAL_FAST_REQUEUE=0 start: Slurm's defaults for both).
 # `start` prints D on stdout (progress on stderr) and exits non-zero if the cluster does not come up.
 set -euo pipefail
 
@@ -118,6 +119,8 @@ start() {
     CPUS=${SLURM_LOCAL_CPUS:-$(nproc)}
     MEM=$(awk '/MemTotal/ {print int($2 / 1024 * 0.8)}' /proc/meminfo)
     CTLD_PORT=$(free_port); SLURMD_PORT=$(free_port)
+    local FAST_AUTH=",cred_expire=5" FAST_SCHED="SchedulerParameters=sched_interval=1,bf_interval=1"
+    if [ "${SLURM_LOCAL_FAST_REQUEUE:-1}" = 0 ]; then FAST_AUTH=""; FAST_SCHED="# Slurm's default scheduler intervals"; fi
     [ "$CTLD_PORT" != "$SLURMD_PORT" ] || SLURMD_PORT=$((CTLD_PORT + 1))
 
     # munge: a private key, socket, pid and log in D (the daemon runs as root; --force accepts that)
@@ -139,7 +142,7 @@ SlurmdUser=root
 AuthType=auth/munge
 CredType=cred/munge
 # the private munge socket; cred_expire is also how long a requeued job waits before it may start again
-AuthInfo=socket=$D/munge/munge.socket,cred_expire=5
+AuthInfo=socket=$D/munge/munge.socket$FAST_AUTH
 StateSaveLocation=$D/state
 SlurmdSpoolDir=$D/spool
 SlurmctldPidFile=$D/slurmctld.pid
@@ -151,7 +154,7 @@ TaskPlugin=task/none
 SelectType=select/cons_tres
 SelectTypeParameters=CR_Core
 SchedulerType=sched/backfill
-SchedulerParameters=sched_interval=1,bf_interval=1
+$FAST_SCHED
 ReturnToService=2
 MpiDefault=none
 MailProg=/bin/true

@@ -29,9 +29,9 @@ pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
 # a small training: two replicas of a 2-agent team, no periodic evaluation
 SMALL = ["experiment=quick", "env.n_agents=2", "train.n_seeds=2", "train.eval_every_steps=0",
          "train.final_eval_episodes=2", "train.progress=false", "train.log_every_steps=100"]
-# long enough (about 20-30 s of training here) to be interrupted; checkpoints only when stopped and at the
-# end, so a resume at a step after 0 proves that the signal's own checkpoint was written and used
-LONG = [*SMALL, "train.episodes=70", "train.checkpoint_every_steps=0"]
+# long enough (about 6,000 env steps, 25-60 s of training here) to be interrupted; checkpoints only when
+# stopped and at the end, so a resume at a step after 0 proves that the signal's own checkpoint was used
+LONG = [*SMALL, "train.episodes=100", "train.checkpoint_every_steps=0"]
 SLURM = ["hydra/launcher=slurm", "hydra.launcher.partition=debug", "hydra.launcher.cpus_per_task=1",
          "hydra.launcher.mem_gb=1"]
 
@@ -147,14 +147,25 @@ def reference(cluster, tmp_path_factory):
 
 
 def test_time_limit_signals_checkpoints_requeues_and_resumes_bit_for_bit(cluster, reference, tmp_path):
-    """timeout_min=1 with USR2 40 s before the limit: the job is signalled about 20 s in, saves, is requeued by
+    """timeout_min=1 with USR2 40 s before the limit: the job is signalled about 15 s in, saves, is requeued by
     submitit (scontrol requeue from inside the job), starts again after Slurm's requeue delay and finishes.
-    Every attempt gets the same limit, so an attempt that runs longer than about 15 s is signalled again
-    (max_num_timeout counts down). The uninterrupted reference run runs meanwhile, beside it."""
+    Once requeued, its limit is raised to 5 minutes, so that the next attempt runs to the end instead of
+    being signalled again at 15 s (which works too, but makes the test's length depend on the machine's
+    speed). The uninterrupted reference run runs meanwhile, beside it."""
     sweep = tmp_path / "sweep"
     t0 = time.perf_counter()
     proc = cluster.train("-m", *SLURM, "hydra.launcher.timeout_min=1", "hydra.launcher.signal_delay_s=40", *LONG,
-                         sweep=sweep, timeout=240)
+                         sweep=sweep, wait=False)
+    try:
+        while "Requeued job" not in job_logs(sweep):
+            assert proc.poll() is None and time.perf_counter() - t0 < 150, f"never requeued:\n{job_logs(sweep)[-3000:]}"
+            time.sleep(0.5)
+        ours = next(p.name for p in (sweep / ".submitit").iterdir() if p.name.isdigit())
+        cluster.run("scontrol", "update", f"jobid={ours}", "TimeLimit=5")
+        finish(proc, 180)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
     wall = time.perf_counter() - t0
     assert proc.returncode == 0, tail(proc)
     job = sweep / "n2_s0_full_j0"
@@ -163,7 +174,7 @@ def test_time_limit_signals_checkpoints_requeues_and_resumes_bit_for_bit(cluster
     resumes = re.findall(r"resumed from \S+ at env step ([\d,]+)", logs)
     assert stops, f"the job was never signalled (ran {wall:.0f} s):\n{logs[-3000:]}"
     assert "Job has timed out" in logs and "Requeued job" in logs, logs[-3000:]  # submitit's own lines
-    assert resumes == stops, (stops, resumes)  # each attempt resumed from the previous one's signal checkpoint
+    assert len(stops) == 1 and resumes == stops, (stops, resumes)  # resumed from the signal's checkpoint
     assert_same_run(job, reference())
     stamp = r"submitit INFO \((\S+ \S+)\) - "
     requeued = re.findall(stamp + "Requeued job", logs)
