@@ -428,7 +428,7 @@ def test_memory_estimate_matches_the_replay_memory_and_refuses_what_does_not_fit
     storage = trainer.learners.memory._storage._storage
     stored = sum(v.numel() * v.element_size() for v in storage.values(include_nested=True, leaves_only=True))
     # an upper bound (so what it admits fits) that is not far off: the learners' storage layout may change
-    assert stored <= training_memory(cfg)["replay memories"] <= 2.5 * stored
+    assert stored <= training_memory(cfg)["replay memories"] <= 1.5 * stored
     from boxpush.training.resources import require_memory
 
     with pytest.raises(ResourceError, match=r"needs about .* but only 1 MB is available"):

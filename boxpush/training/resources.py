@@ -51,9 +51,10 @@ def training_memory(cfg) -> dict[str, int]:
     """Bytes a training run allocates, by part (``cfg``: a RunConfig)."""
     S, n, obs = cfg.train.n_seeds, cfg.env.n_agents, cfg.env.obs_size
     agents = S * n
-    # per stored transition and agent: observation and next observation (float32), action and index
-    # (int64), reward (float32), done and terminated (bool): 630 bytes at 76 inputs, as measured
-    replay = cfg.algo.buffer_size * agents * (2 * obs * 4 + 8 + 8 + 4 + 2)
+    # per stored step of a replica (the learners store it once per replica): observation and next observation
+    # (float32), reward, done and terminated; per agent its action (int64) and TD target (float32). Measured:
+    # 638 bytes at 76 inputs and 2 agents; this bound says 664
+    replay = cfg.algo.buffer_size * S * (2 * obs * 4 + 16 + 20 * n)
     # online, target, gradient, Adam's two moments, the frozen final snapshot; plus a minibatch (observation
     # and next observation) and its activations (online forward and backward, target forward)
     nets = agents * qnet_params(obs, cfg.algo.hidden) * 4 * 6
