@@ -61,7 +61,10 @@ def training_memory(cfg) -> dict[str, int]:
     nets += agents * cfg.algo.batch_size * (2 * obs + 3 * sum(int(h) for h in cfg.algo.hidden)) * 4
     test_worlds = S * max(cfg.train.eval_episodes, cfg.train.final_eval_episodes)
     worlds = (S + test_worlds) * WORLD_BYTES + test_worlds * n * obs * 4 * 4
-    return {"replay memories": replay, "networks": nets, "worlds": worlds}
+    # allocator slack, episode buffers of the evaluations, TensorBoard: measured at S = 24, n = 4, the peak
+    # resident growth of a run was 1.29x the three parts above
+    working = (replay + nets + worlds) * 3 // 10
+    return {"replay memories": replay, "networks": nets, "worlds": worlds, "working memory": working}
 
 
 def require_memory(parts: dict[str, int], what: str, advice: str, available: int | None = None) -> None:
