@@ -162,16 +162,17 @@ class IQLearners:
     def ready(self) -> bool:
         return len(self.memory) >= self.cfg.learning_starts
 
-    def sample(self) -> TensorDictBase:
-        """A minibatch of every agent, ``[S, n, batch]`` (each cell drawn independently)."""
+    def sample(self, keys=SharedObservationStorage.KEYS) -> TensorDictBase:
+        """A minibatch of every agent, ``[S, n, batch]`` (each cell drawn independently), holding ``keys``."""
         storage = self.memory.storage
         index, _ = self.memory.sampler.sample(storage, self.cfg.batch_size)
-        return storage.get(index)
+        return storage.gather(index, keys)
 
     def update(self, sample: TensorDictBase | None = None) -> torch.Tensor:
         """One gradient step of every agent (on ``sample``, default a fresh draw); returns the per-agent loss
         ``[S, n]`` (detached)."""
-        sample = self.sample() if sample is None else sample
+        if sample is None:
+            sample = self.sample(("observation", "action", "target") if self.stores_targets else SharedObservationStorage.KEYS)
         if self.cfg.update == "fused":
             G, B = self.qnet.n_groups, sample.batch_size[-1]
             x, action = sample.get("observation").view(G, B, -1), sample.get("action").view(G, B)

@@ -72,23 +72,28 @@ class SharedObservationStorage(LazyTensorStorage):
     ``("next", "observation")`` ``[S, n, batch, obs]``, ``action`` and ``target`` ``[S, n, batch]``, reward and flags
     ``[S, n, batch]``. Any other index goes to the base class (items ``[..., S]``)."""
 
+    KEYS = ("observation", "action", "target", ("next", "observation"), ("next", "reward"), ("next", "done"),
+            ("next", "terminated"))
+    PER_AGENT = ("action", "target")  # stored [steps, S, n]; the other keys once per replica, [steps, S, ...]
+
     def get(self, index):
         if not (isinstance(index, torch.Tensor) and index.ndim == 3 and self.initialized):
             return super().get(index)
+        return self.gather(index)
+
+    def gather(self, index: torch.Tensor, keys=KEYS) -> TensorDict:
+        """The minibatch ``[S, n, batch]`` of :class:`PerAgentSampler`'s index, holding only ``keys`` (an update
+        with stored targets reads three of the seven)."""
         store = self._storage  # [steps, S]
         steps, S = store.batch_size
         _, n, batch = index.shape
         rows = (index * S + torch.arange(S).view(S, 1, 1)).reshape(-1)  # into [steps · S]
         cells = rows * n + torch.arange(n).view(1, n, 1).expand(S, n, batch).reshape(-1)  # into [steps · S · n]
-        per_row = lambda x: x.reshape(steps * S, *x.shape[2:]).index_select(0, rows).reshape(S, n, batch, *x.shape[2:])
-        per_cell = lambda x: x.reshape(-1).index_select(0, cells).reshape(S, n, batch)
-        nxt = store.get("next")
-        return TensorDict(
-            {
-                "observation": per_row(store.get("observation")),
-                "action": per_cell(store.get("action")),
-                "target": per_cell(store.get("target")),
-                "next": {key: per_row(nxt.get(key)) for key in ("observation", "reward", "done", "terminated")},
-            },
-            batch_size=[S, n, batch],
-        )
+        out = TensorDict(batch_size=[S, n, batch])
+        for key in keys:
+            x = store.get(key)
+            if key in self.PER_AGENT:
+                out.set(key, x.reshape(-1).index_select(0, cells).reshape(S, n, batch))
+            else:
+                out.set(key, x.reshape(steps * S, *x.shape[2:]).index_select(0, rows).reshape(S, n, batch, *x.shape[2:]))
+        return out
