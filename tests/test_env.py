@@ -363,3 +363,30 @@ def test_a_seed_set_after_an_episode_ended_decides_the_next_start():
     again = env.reset()["agents", "observation"]
     fresh = BoxPushEnv(cfg, batch_size=1, n_agents=2, seed=5).reset()["agents", "observation"]
     assert torch.equal(again, fresh)
+
+
+def test_a_world_loaded_right_after_a_wall_ended_its_episode_steps_like_the_original():
+    """A box that touched a wall and was placed back at the start must keep no contact from the old
+    episode: a resume right after such a step (a fresh space, no cached contacts) continues bit for bit."""
+    torch.manual_seed(0)
+    env = BoxPushEnv(batch_size=8, n_agents=3, seed=0)
+    td = env.reset()
+    actions = lambda: torch.randint(0, 6, (8, 3))
+    ended = 0
+    for _ in range(400):
+        td["agents", "action"] = actions()
+        out, td = env.step_and_maybe_reset(td)
+        ended = int((out["next", "done"].squeeze(-1) & (out["next", "info", "collision"].squeeze(-1) < 0)).sum())
+        if ended:
+            break
+    assert ended  # this step ended an episode at a wall; its world was just placed back at the start
+    copy = BoxPushEnv(batch_size=8, n_agents=3, seed=0)
+    copy.load_world_state(env.world_state())
+    td_copy = copy.observe()
+    for _ in range(30):
+        a = actions()
+        td["agents", "action"], td_copy["agents", "action"] = a, a.clone()
+        out, td = env.step_and_maybe_reset(td)
+        out_copy, td_copy = copy.step_and_maybe_reset(td_copy)
+        assert np.array_equal(env.physics.position, copy.physics.position)
+        assert torch.equal(out["next", "agents", "observation"], out_copy["next", "agents", "observation"])

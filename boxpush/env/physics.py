@@ -41,6 +41,7 @@ class PhysicsWorlds:
             [np.arange(batch, dtype=np.float64) * spacing, np.zeros(batch)], axis=1
         )
         self.bodies: list[pymunk.Body] = []
+        self.boxes: list[pymunk.Poly] = []
         w, l = cfg.box_size
         moment = pymunk.moment_for_box(cfg.box_mass, (w, l))
         s = cfg.arena_size
@@ -66,6 +67,7 @@ class PhysicsWorlds:
             body.position = (ox + cfg.start_position[0], cfg.start_position[1])
             self.space.add(*shapes, body, box)
             self.bodies.append(body)
+            self.boxes.append(box)
         self._ptrs = [b._body for b in self.bodies]  # chipmunk handles for the fast accessors
         self.wall_contact = np.zeros(batch, dtype=bool)
         self.target_contact = np.zeros(batch, dtype=bool)
@@ -115,8 +117,26 @@ class PhysicsWorlds:
         for k, i in enumerate(index.tolist()):
             b = self.bodies[i]
             b.position, b.angle, b.velocity, b.angular_velocity = xy[k], ang[k], vel[k], w[k]
-            self.space.reindex_shapes_for_body(b)
+            self._new_box(i)
         self._read_state(index)
+
+    def _new_box(self, i: int) -> None:
+        """Give world i a fresh box body in the pose, and with the velocities, of the old one.
+
+        A contact leaves state in the body that pymunk neither exposes nor resets when the body is moved:
+        the bias velocity with which the solver pushed it out of the wall, applied in the next step's
+        position update (measured: a box placed back at the start after a wall touch moved 0.007 px
+        differently from the same box in a fresh space). A box placed anew, or restored from a checkpoint,
+        must move as in a fresh space, where a resumed run's boxes are; a fresh body has no such state."""
+        old_body, old_box = self.bodies[i], self.boxes[i]
+        body = pymunk.Body(old_body.mass, old_body.moment)
+        body.position, body.angle = old_body.position, old_body.angle
+        body.velocity, body.angular_velocity = old_body.velocity, old_body.angular_velocity
+        box = pymunk.Poly(body, old_box.get_vertices())
+        box.collision_type, box.world_index = BOX, i
+        self.space.remove(old_box, old_body)
+        self.space.add(body, box)
+        self.bodies[i], self.boxes[i], self._ptrs[i] = body, box, body._body
 
     def as_placed(self, index: np.ndarray, position: np.ndarray) -> np.ndarray:
         """The positions ``set_pose(index, position, …)`` will report: the shift into the shared space and
@@ -155,5 +175,5 @@ class PhysicsWorlds:
             b.angle = float(state["angle"][i])
             b.velocity = tuple(map(float, state["velocity"][i]))
             b.angular_velocity = float(state["angular_velocity"][i])
-            self.space.reindex_shapes_for_body(b)
+            self._new_box(i)
         self._read_state()

@@ -39,14 +39,17 @@ def dueling_forward(p: dict[str, torch.Tensor], x: torch.Tensor, out: dict[str, 
     training update keeps the post-ReLU activations ``h1``, ``h2`` for its backward pass). Differentiable
     when ``out`` is None.
     """
-    o = out or {}
-    # in-place ReLU on the fresh matmul outputs: autograd keeps only the result, one pass less over memory
-    h1 = torch.relu_(torch.baddbmm(p["b1"], x, p["w1"], out=o.get("h1")))
-    h2 = torch.relu_(torch.baddbmm(p["b2"], h1, p["w2"], out=o.get("h2")))
-    # V and A side by side: one product with a 7-wide output instead of a 1-wide and a 6-wide one
-    w_head = torch.cat((p["wv"], p["wa"]), -1, out=o.get("w_head"))
-    b_head = torch.cat((p["bv"], p["ba"]), -1, out=o.get("b_head"))
-    return torch.baddbmm(b_head, h2, w_head, out=o.get("va"))
+    if out is None:
+        # in-place ReLU on the fresh matmul outputs: autograd keeps only the result, one pass less over memory
+        h = torch.relu_(torch.baddbmm(p["b1"], x, p["w1"]))
+        h = torch.relu_(torch.baddbmm(p["b2"], h, p["w2"]))
+        # V and A side by side: one product with a 7-wide output instead of a 1-wide and a 6-wide one
+        return torch.baddbmm(torch.cat((p["bv"], p["ba"]), -1), h, torch.cat((p["wv"], p["wa"]), -1))
+    torch.baddbmm(p["b1"], x, p["w1"], out=out["h1"]).relu_()
+    torch.baddbmm(p["b2"], out["h1"], p["w2"], out=out["h2"]).relu_()
+    torch.cat((p["wv"], p["wa"]), -1, out=out["w_head"])
+    torch.cat((p["bv"], p["ba"]), -1, out=out["b_head"])
+    return torch.baddbmm(out["b_head"], out["h2"], out["w_head"], out=out["va"])
 
 
 def q_from_heads(va: torch.Tensor) -> torch.Tensor:
@@ -82,8 +85,6 @@ class StackedDuelingQNet(nn.Module):
             )
         lead = obs.shape[: -1 - g]
         x = obs.reshape(-1, self.n_groups, self.obs_size).transpose(0, 1)  # [G, N, obs]
-        if x.shape[1] > 1:
-            x = x.contiguous()  # the products run faster on a contiguous operand than on a transposed view
         q = q_from_heads(dueling_forward(flat(self.params(), g), x))
         return q.transpose(0, 1).reshape(*lead, *self.group_shape, self.n_actions)
 
