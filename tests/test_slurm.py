@@ -29,9 +29,10 @@ pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
 # a small training: two replicas of a 2-agent team, no periodic evaluation
 SMALL = ["experiment=quick", "env.n_agents=2", "train.n_seeds=2", "train.eval_every_steps=0",
          "train.final_eval_episodes=2", "train.progress=false", "train.log_every_steps=100"]
-# long enough (about 6,000 env steps, 25-60 s of training here) to be interrupted; checkpoints only when
-# stopped and at the end, so a resume at a step after 0 proves that the signal's own checkpoint was used
-LONG = [*SMALL, "train.episodes=100", "train.checkpoint_every_steps=0"]
+# long enough to be interrupted 15-20 s in (about 14,000 env steps, 35-60 s of training here with the
+# fused update; 100 episodes ran out before the time-limit signal); checkpoints only when stopped and at
+# the end, so a resume at a step after 0 proves that the signal's own checkpoint was used
+LONG = [*SMALL, "train.episodes=300", "train.checkpoint_every_steps=0"]
 SLURM = ["hydra/launcher=slurm", "hydra.launcher.partition=debug", "hydra.launcher.cpus_per_task=1",
          "hydra.launcher.mem_gb=1"]
 
@@ -311,12 +312,10 @@ def test_a_bad_job_fails_alone_and_the_others_finish(sweep_with_a_bad_job):
     print(f"\nsweep with a bad job: exit {proc.returncode} after {proc.wall:.1f} s")
 
 
-@pytest.mark.xfail(strict=True, reason="needs boxpush/training: a multirun job's config error recorded in its folder, "
-                   "a reason column in the sweep summary, and the summary written when a job failed")
 def test_the_sweep_summary_names_the_bad_job_and_its_reason(sweep_with_a_bad_job):
     sweep, proc = sweep_with_a_bad_job.wait()
-    assert proc.returncode == 0, "the multirun fails as a whole (submitit raises for the failed job)"
+    assert proc.returncode == 1, "the multirun reports the failed job after writing the summary"
     rows = {r["job"]: r for r in json.loads((sweep / "summary.json").read_text())["jobs"]}
-    reason = rows["n2_s0_full_j1"].get("reason") or rows["n2_s0_full_j1"].get("error")
-    assert reason and "algo.batch_size (5000) must not exceed algo.buffer_size (1000)" in reason
+    reason = rows["n2_s0_full_j1"]["reason"]
+    assert "algo.batch_size (5000) must not exceed algo.buffer_size (1000)" in reason
     assert "\n" not in reason

@@ -115,7 +115,7 @@ def test_four_job_multirun_through_joblib_writes_the_summary(tmp_path):
     assert {r["job"] for r in rows} == {"n1_s0_full_j0", "n1_s0_no_rotation_j1", "n2_s0_full_j2", "n2_s0_no_rotation_j3"}
     assert all(len(r["final_scores"]) == 2 and Path(r["networks"]).exists() for r in rows)
     csv_lines = (sweep / "summary.csv").read_text().strip().splitlines()
-    assert len(csv_lines) == 5 and csv_lines[0].startswith("job,status,n_agents")
+    assert len(csv_lines) == 5 and csv_lines[0].startswith("job,status,reason,n_agents")
 
     # the standalone command rebuilds it, and names jobs that did not finish
     (sweep / "n2_s0_full_j2" / "result.json").unlink()
@@ -123,6 +123,21 @@ def test_four_job_multirun_through_joblib_writes_the_summary(tmp_path):
     assert out.returncode == 0 and "3 of 4 jobs finished" in out.stdout and "unfinished: n2_s0_full_j2" in out.stdout
     rows = json.loads((sweep / "summary.json").read_text())["jobs"]
     assert [r["status"] for r in rows].count("unfinished") == 1
+
+
+def test_a_bad_job_fails_alone_and_the_summary_names_its_reason(tmp_path):
+    """A job of a multirun that stops on bad input does not abort the sweep: the other jobs run, the summary
+    is written with the job as failed and its one-line reason, and the multirun exits 1."""
+    sweep = tmp_path / "sweep"
+    proc = run_train("-m", "algo.batch_size=16,5000", "env.n_agents=1", "train.episodes=3", "algo.eps_steps=100",
+                     "train.eval_every_steps=0", "train.final_eval_episodes=1", "train.progress=false",
+                     f"hydra.sweep.dir={sweep}")
+    assert proc.returncode == 1, proc.stderr[-3000:]
+    rows = {r["job"]: r for r in json.loads((sweep / "summary.json").read_text())["jobs"]}
+    assert {j: r["status"] for j, r in rows.items()} == {"n1_s0_full_j0": "finished", "n1_s0_full_j1": "failed"}
+    reason = rows["n1_s0_full_j1"]["reason"]
+    assert "algo.batch_size (5000) must not exceed algo.buffer_size (1000)" in reason and "\n" not in reason
+    assert f"failed: n1_s0_full_j1: {reason}" in proc.stdout
 
 
 def test_two_sweeps_in_the_same_second_do_not_collide():

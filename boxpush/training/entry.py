@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import platform
 import re
+import shlex
 import shutil
 import sys
 from pathlib import Path
@@ -11,6 +12,7 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from ..env.schema import ConfigError
+from .logging import command
 
 HYDRA_COPY = ".boxpush-hydra"  # the .hydra/ files of the start that the run's own files belong to
 
@@ -25,8 +27,27 @@ def versions() -> str:
             f"tensordict {tensordict.__version__}, pymunk {pymunk.version}")
 
 
+FAILED_FILE = "error.txt"  # a multirun job's one-line reason for failing, read by the sweep summary
+
+
+class JobFailed(Exception):
+    """A multirun job stopped with a one-line reason (already printed and written to its folder)."""
+
+
+_job_dir: Path | None = None  # set while a multirun job runs: fail() with code 2 then records and returns
+
+
 def fail(message: str, code: int = 2):
     print(f"boxpush: error: {message}", file=sys.stderr)
+    if _job_dir is not None and code == 2:
+        # In a multirun, exiting would abort the whole sweep (joblib, submitit and Hydra's own launcher all
+        # raise for a job that exits), and no summary would be written: the job records why it failed in its
+        # folder and returns; the sweep summary lists it with that reason and the multirun exits 1.
+        try:
+            (_job_dir / FAILED_FILE).write_text(message + "\n")
+        except OSError:
+            pass
+        raise JobFailed(message)
     sys.exit(code)
 
 
@@ -66,6 +87,25 @@ def restore_hydra_files(run_dir: Path) -> None:
 
 
 def train_from_hydra(cfg: DictConfig) -> dict:
+    """Train the composed run; in a multirun, a job that fails with a one-line reason returns
+    ``{"failed": reason}`` (see :func:`fail`)."""
+    global _job_dir
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    hc = HydraConfig.get()
+    if hc.mode == RunMode.MULTIRUN:
+        _job_dir = Path(hc.runtime.output_dir)
+        (_job_dir / FAILED_FILE).unlink(missing_ok=True)  # a job run again drops the reason of an earlier failure
+    try:
+        return _train_from_hydra(cfg)
+    except JobFailed as exc:
+        return {"failed": str(exc)}
+    finally:
+        _job_dir = None
+
+
+def _train_from_hydra(cfg: DictConfig) -> dict:
     from hydra.core.hydra_config import HydraConfig
     from hydra.types import RunMode
 
@@ -87,7 +127,7 @@ def train_from_hydra(cfg: DictConfig) -> dict:
         fail(f"bad configuration: {exc}")
     overrides = [o for o in hc.overrides.task if not o.startswith("hydra.run.dir=")]
     print(f"boxpush: {versions()}")
-    resume = " ".join(["python train.py", *overrides, f"hydra.run.dir={run_dir}"])
+    resume = " ".join([command("python"), "train.py", *map(shlex.quote, overrides), shlex.quote(f"hydra.run.dir={run_dir}")])
     print(f"boxpush: experiment {run_cfg.name!r}; to resume this run if interrupted:\n  {resume}")
     meta = {"choices": {k: v for k, v in OmegaConf.to_container(hc.runtime.choices).items() if not k.startswith("hydra")},
             "overrides": list(hc.overrides.task)}

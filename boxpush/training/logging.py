@@ -15,6 +15,8 @@ import hashlib
 import io
 import math
 import os
+import shlex
+import sys
 from pathlib import Path
 
 import torch
@@ -153,3 +155,17 @@ def flatten_config(d: dict, prefix: str = "") -> dict:
         else:
             flat[key] = str(v)
     return flat
+
+
+def command(name: str) -> str:
+    """How to call ``name`` (``python`` or a console script such as ``tensorboard``) with the interpreter
+    that runs this process, for the hints a run prints: a virtualenv the README never activates must still
+    be the one the hint names. Relative to the working folder when it lies inside it."""
+    exe = Path(sys.executable)
+    path = exe if name == "python" else exe.with_name(name)
+    if not path.exists():
+        return name
+    try:
+        return shlex.quote(str(path.relative_to(Path.cwd())))
+    except ValueError:
+        return shlex.quote(str(path))

@@ -6,7 +6,8 @@ rebuilt on demand from any sweep folder, also one whose jobs partly failed or ar
     python -m boxpush.training.sweep outputs/sweeps/2026-12-13/10-00-00_ab12
 
 It writes ``summary.csv`` and ``summary.json`` into the sweep folder: per job its folder, status
-(``finished``, ``unfinished``: a checkpoint but no result yet, or ``failed``: neither), team size, reward
+(``finished``, ``unfinished``: a checkpoint but no result yet, or ``failed``: neither, with the job's one-line
+``reason`` where it stopped on one), team size, reward
 preset and rotation weight, seed, replica count, final greedy score mean ± SE and per replica, and the path
 of its final networks. Unfinished and failed jobs are listed too, and named on the console.
 """
@@ -20,9 +21,10 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
+from .entry import FAILED_FILE
 from .trainer import RUN_FILE, read_run_file
 
-FIELDS = ("job", "status", "n_agents", "reward", "reward_rotation", "seed", "n_seeds", "episodes",
+FIELDS = ("job", "status", "reason", "n_agents", "reward", "reward_rotation", "seed", "n_seeds", "episodes",
           "final_score_mean", "final_score_se", "final_scores", "final_success_mean", "env_steps", "networks")
 
 
@@ -65,6 +67,9 @@ def job_row(job: Path, sweep_dir: Path) -> dict:
                                                             "final_success_mean", "env_steps", "networks")})
     else:
         row["status"] = "unfinished" if (job / "checkpoint.pt").exists() else "failed"
+    failed = job / FAILED_FILE
+    if failed.exists() and r is None:
+        row["status"], row["reason"] = "failed", failed.read_text().strip()
     return row
 
 
@@ -86,7 +91,7 @@ def summarize(sweep_dir: Path, quiet: bool = False) -> list[dict]:
         print(f"boxpush: {len(done)} of {len(rows)} jobs finished; summary in {sweep_dir / 'summary.csv'} and summary.json")
         for r in rows:
             if r["status"] != "finished":
-                print(f"  {r['status']}: {r['job']}")
+                print(f"  {r['status']}: {r['job']}" + (f": {r['reason']}" if r.get("reason") else ""))
     return rows
 
 
@@ -98,9 +103,12 @@ try:
 
         def on_multirun_end(self, config, **kwargs) -> None:
             try:
-                summarize(Path(config.hydra.sweep.dir))
+                rows = summarize(Path(config.hydra.sweep.dir))
             except (FileNotFoundError, OSError, ValueError) as exc:
                 print(f"boxpush: no sweep summary: {exc}", file=sys.stderr)
+                return
+            if any(r["status"] == "failed" for r in rows):
+                sys.exit(1)  # the summary is written; the multirun as a whole did not succeed
 except ImportError:  # pragma: no cover - hydra is a dependency
     pass
 

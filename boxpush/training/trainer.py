@@ -42,7 +42,7 @@ from ..env.schema import require
 from ..learners.iql import AlgoConfig, IQLearners, NumericalError, greedy_actions
 from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet
 from . import checkpoint as ckpt
-from .logging import EpisodeRecords, Scalars, flatten_config, mean_and_se
+from .logging import EpisodeRecords, Scalars, command, flatten_config, mean_and_se
 from .resources import require_memory, training_memory
 
 TERMS = ("distance", "rotation", "collision", "goal", "total", "score", "success", "wall")
@@ -107,8 +107,9 @@ class RunConfig:
 
 
 # Keys added after checkpoints already existed, with the behaviour those checkpoints ran with: resuming one
-# compares against this value (so an old lockstep run resumes with train.retire_finished=false).
-KEYS_ADDED_LATER = {("train", "retire_finished"): False}
+# compares against this value (so an old lockstep run resumes with train.retire_finished=false, and a run
+# from before the fused update resumes, bit for bit, with algo.update=autograd).
+KEYS_ADDED_LATER = {("train", "retire_finished"): False, ("algo", "update"): "autograd"}
 
 # Keys that may change between a run's sessions: they change neither its numbers nor its records.
 MAY_CHANGE = {("train", "threads"), ("train", "progress"), ("train", "checkpoint_every_steps"), ("train", "log_every_steps")}
@@ -511,5 +512,5 @@ class Trainer:
         self.save()
         self.log(f"final greedy score over {tc.final_eval_episodes} episodes per replica: "
                  f"{score_m:.1f} ± {score_se:.1f} (replicas: {', '.join(f'{x:.0f}' for x in ev['score'].tolist())})")
-        self.log(f"final networks: {self.run_dir / ckpt.FINAL}; TensorBoard: tensorboard --logdir {self.run_dir / 'tb'}")
+        self.log(f"final networks: {self.run_dir / ckpt.FINAL}; TensorBoard: {command('tensorboard')} --logdir {self.run_dir / 'tb'}")
         return result
