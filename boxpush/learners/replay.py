@@ -3,7 +3,7 @@
 Every agent of a replica sees the same observation and receives the same reward (the env's contract), so
 one env step of a replica is stored once: its observation and next observation ``[obs]``, reward,
 terminated and done flags, and the n agents' actions ``[n]``. That is n times less memory and memory
-traffic than one copy per agent (at S = 32, n = 8: 20 MB instead of 156 MB), and nothing is lost: what
+traffic than one copy per agent (at S = 32, n = 8: about 23 MB instead of 160 MB), and nothing is lost: what
 agent k replays at time t is exactly the transition it experienced.
 
 Sampling: :class:`PerAgentSampler` draws the ``batch`` time indices of every ``[replica, agent]`` cell
