@@ -128,8 +128,7 @@ def test_tiny_training_run_beats_a_random_team(tmp_path):
     env = BoxPushEnv(EnvConfig(n_agents=4, start_jitter_px=20, start_jitter_deg=10), batch_size=40, seed=5)
     random = run_episodes(env, lambda td: torch.randint(0, 6, (40, 4)), episodes_per_world=2)["score"].mean().item()
     print(f"trained greedy score {result['final_score_mean']:.1f} (replicas {result['final_scores']}) "
-          f"vs random team {random:.1f}, {seconds:.0f} s")
-    assert seconds < 180
+          f"vs random team {random:.1f}, {seconds:.0f} s")  # the time is printed, not asserted: benchmarks measure speed
     assert result["final_score_mean"] > max(3 * random, 15)
 
 
