@@ -237,9 +237,14 @@ def test_exploration_coin_is_per_agent():
     td = env.reset()
     greedy = learners.greedy(td.clone())["agents", "action"]
     torch.manual_seed(0)
-    changed = torch.stack([(learners.act(td.clone())["agents", "action"] != greedy) for _ in range(400)]).float().mean(0)
+    changed = torch.stack([(learners.act(td.clone())["agents", "action"] != greedy) for _ in range(400)]).float()
     # random with probability 0.5, and a random action equals the greedy one 1/6 of the time: 5/12 per agent
-    assert torch.allclose(changed, torch.full((S, N), 5 / 12), atol=0.09)
+    assert torch.allclose(changed.mean(0), torch.full((S, N), 5 / 12), atol=0.09)
+    # and each agent tosses its own coin: two agents of one world change together with probability
+    # (5/12)² = 0.17 (one coin for the whole world would make it 0.5 · (5/6)² = 0.35)
+    both = (changed[:, :, :, None] * changed[:, :, None, :]).mean(0)  # [S, N, N]
+    pairs = both[:, ~torch.eye(N, dtype=torch.bool)]
+    assert pairs.mean().item() == pytest.approx((5 / 12) ** 2, abs=0.05)
 
 
 def test_network_moved_to_another_team_gives_the_same_q_values():
