@@ -5,8 +5,6 @@ the trainer in this process (a few hundred env steps); train.py, plot.py and eva
 subprocesses only where the exit code and the one-line message are what is tested.
 """
 
-import csv
-import json
 import os
 import re
 import shutil

@@ -13,7 +13,8 @@ Pipeline of one learner group (all agents of all replicas at once, no loop over 
   loss and its gradients come from :class:`FusedDQNUpdate` (forward and backward written out for the
   stacked networks, ``algo.update=fused``) or from TorchRL's ``DQNLoss`` and autograd
   (``algo.update=autograd``, the reference it is tested against); both give the same numbers up to float
-  rounding.
+  rounding. The fused update reads the TD targets from the memory, where they are computed when a step is
+  stored and again after each target copy (double DQN computes them per update).
 """
 
 from __future__ import annotations
