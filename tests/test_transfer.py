@@ -148,3 +148,22 @@ def test_tiny_end_to_end_trains_two_sizes_and_writes_every_output(tmp_path):
     random_diag = [random["mean"][0, 0, 0].item(), random["mean"][0, 1, 1].item()]
     print("diagonal scores trained", trained_diag, "random networks", random_diag)
     assert sum(trained_diag) > sum(random_diag) + 20
+
+
+def test_a_cell_depends_on_its_own_sources_and_seed_only(tmp_path):
+    # Sizes 1 and 3 are added around size 2: before and after it in train-size order, so a cell whose draws
+    # depended on the position or the number of sources would see other teams, starts and noise here.
+    fake_run(tmp_path / "a", 2, [50.0, 60.0, 70.0])
+    fake_run(tmp_path / "b", 1, [50.0, 60.0], seed=1)
+    fake_run(tmp_path / "c", 3, [50.0, 60.0], seed=2)
+    cfg = dict(test_sizes=[2, 3], noise=[0.3, 1.0], episodes=8, seed=5)
+    alone = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a")], **cfg), log=lambda *_: None)
+    more = evaluate_transfer(TransferConfig(sources=[str(tmp_path / s) for s in "abc"], **cfg), log=lambda *_: None)
+    assert more["protocol"]["train_sizes"] == [1, 2, 3]
+    assert alone["mean"].gt(0).any(), "every episode scored 0: the comparison below would show nothing"
+    for key in ("mean", "se", "success"):
+        assert torch.equal(more[key][:, 1], alone[key][:, 0]), key
+    # the same holds for the other axes: a cell does not depend on which other test sizes or noise levels run
+    part = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a")], **{**cfg, "test_sizes": [3], "noise": [1.0]}),
+                             log=lambda *_: None)
+    assert torch.equal(part["mean"][0, 0, 0], alone["mean"][1, 0, 1])

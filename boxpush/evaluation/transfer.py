@@ -15,9 +15,13 @@ Protocol (the paper's, made precise):
 5. The score of an episode is its goal reward (Eq. 9): 100·|sin α|·|cos β| on reaching the target, 0
    otherwise. A cell reports the mean score over its M episodes and the standard error of that mean.
 
-Every random choice (replicas, networks, noise, start jitter) comes from ``seed``; the same call gives
-the same matrix. All test episodes of one test size j — every i, every noise level, all M episodes —
-run as one batched env, and all their networks as one stacked forward: no loop over episodes or agents.
+Every random choice (replicas, networks, noise, start jitter) comes from ``seed`` and the cell's own
+(i, j, p), never from which other sizes, noise levels or runs are evaluated with it: a cell's numbers
+depend only on the runs of size i and the seed (``cell_seed``). The teams and starts of (i, j) are the
+same at every noise level, so the noise comparison is paired. The M episodes of one cell run as one
+batched env (M worlds) and their networks as one stacked forward: no loop over episodes or agents.
+A cell gets an env of its own because a world's float rounding depends on its place in the shared
+pymunk space (``PhysicsWorlds``), so worlds shared with other cells would tie their results to them.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from ..env import BoxPushEnv, EnvConfig, RewardConfig
@@ -164,10 +169,10 @@ def load_pools(sources: list, rotation_weight: float | None = None) -> tuple[dic
 
 
 def transfer_memory(architecture: dict, j: int, worlds: int) -> dict[str, int]:
-    """Bytes one test size allocates: ``worlds`` worlds of j agents and a network per agent per world."""
+    """Bytes one cell of test size j allocates: ``worlds`` worlds of j agents and a network per agent per world."""
     obs = int(architecture["obs_size"])
     params = qnet_params(obs, architecture["hidden"])
-    return {"networks": worlds * j * params * 4 * 3,  # gathered per train size, concatenated, copied into the net
+    return {"networks": worlds * j * params * 4 * 2,  # gathered from the pool, then copied into the net
             "worlds": worlds * (WORLD_BYTES + j * obs * 4 * 6)}
 
 
@@ -198,6 +203,20 @@ def sample_teams(kept: torch.Tensor, i: int, j: int, episodes: int, gen: torch.G
     return replica, agents
 
 
+TEAMS, STARTS, NOISE = 0, 1, 2  # the random streams of a cell (``cell_seed``)
+
+
+def cell_seed(seed: int, stream: int, i: int, j: int, p: float = 0.0) -> int:
+    """A 64-bit seed for one random stream of cell (i, j, p), from the base seed and these alone.
+
+    numpy's ``SeedSequence`` hashes the base seed with the spawn key, so streams of different cells or
+    kinds are independent, and one cell's seed does not change when other cells are added or removed.
+    p enters by its float64 bits (exact; 0.1 and 0.1000001 are different cells).
+    """
+    key = (stream, int(i), int(j), int(np.float64(p).view(np.uint64)))
+    return int(np.random.SeedSequence(int(seed), spawn_key=key).generate_state(1, np.uint64)[0])
+
+
 def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
     pools, files = load_pools(cfg.sources, cfg.rotation_weight)
     train_sizes = sorted(int(i) for i in cfg.train_sizes) if cfg.train_sizes is not None else sorted(pools)
@@ -208,43 +227,41 @@ def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
     noise = [float(p) for p in cfg.noise]
     kept = {i: top_k(pools[i], cfg.top_k) for i in train_sizes}
     ref = pools[train_sizes[0]]
+    arch = ref.architecture
     M, I, P = cfg.episodes, len(train_sizes), len(noise)
-    try:  # before any env or network is built: the largest test size is what must fit
-        require_memory(transfer_memory(ref.architecture, max(test_sizes), P * I * M), f"test team size {max(test_sizes)}",
-                       "test fewer team sizes at once, smaller ones, or fewer episodes or noise levels")
+    try:  # before any env or network is built: a cell of the largest test size is what must fit
+        require_memory(transfer_memory(arch, max(test_sizes), M), f"test team size {max(test_sizes)}",
+                       "test smaller team sizes or fewer episodes")
     except ResourceError as exc:
         raise EvaluationError(str(exc)) from None
-    gen = torch.Generator().manual_seed(cfg.seed)
     mean = torch.zeros(P, I, len(test_sizes), dtype=torch.float64)
     se = torch.zeros_like(mean)
     success = torch.zeros_like(mean)
     for jj, j in enumerate(test_sizes):
-        # one env for every (noise, i, episode) of this test size; world w = (p * I + ii) * M + m
-        params = {k: [] for k in PARAM_NAMES}
         for ii, i in enumerate(train_sizes):
-            replica, agents = sample_teams(kept[i], i, j, M, gen)
-            for k in PARAM_NAMES:
-                params[k].append(pools[i].params[k][replica[:, None], agents])  # [M, j, ...]
-        team_params = {k: torch.cat(v).repeat(P, *([1] * (v[0].dim() - 1))) for k, v in params.items()}
-        B = P * I * M
-        net = StackedDuelingQNet((B, j), ref.architecture["obs_size"], tuple(ref.architecture["hidden"]), ref.architecture["n_actions"])
-        with torch.no_grad():
-            for k in PARAM_NAMES:
-                getattr(net, k).copy_(team_params[k])
-        env = BoxPushEnv(EnvConfig(**{**ref.env, "n_agents": j}), RewardConfig(), batch_size=B, seed=int(torch.randint(2**31, (1,), generator=gen)))
-        world_noise = torch.tensor(noise, dtype=torch.float64).repeat_interleave(I * M)
-
-        def policy(td, net=net):
+            teams = torch.Generator().manual_seed(cell_seed(cfg.seed, TEAMS, i, j))
+            replica, agents = sample_teams(kept[i], i, j, M, teams)
+            net = StackedDuelingQNet((M, j), arch["obs_size"], tuple(arch["hidden"]), arch["n_actions"])
             with torch.no_grad():
-                return net(td["agents", "observation"][None])[0].argmax(-1)
+                for k in PARAM_NAMES:
+                    getattr(net, k).copy_(pools[i].params[k][replica[:, None], agents])  # [M, j, ...]
 
-        res = run_episodes(env, policy, episodes_per_world=1, noise=world_noise, generator=gen)
-        res = {k: v[torch.argsort(res["world"])] for k, v in res.items()}  # back into world order
-        score = res["score"].double().view(P, I, M)
-        mean[:, :, jj] = score.mean(-1)
-        se[:, :, jj] = score.std(-1, unbiased=True) / math.sqrt(M)
-        success[:, :, jj] = res["success"].double().view(P, I, M).mean(-1)
-        log(f"test team size j={j}: {B} episodes done")
+            def policy(td, net=net):
+                with torch.no_grad():
+                    return net(td["agents", "observation"][None])[0].argmax(-1)
+
+            for pp, p in enumerate(noise):
+                # a fresh env per noise level too: a cell's result then cannot depend on what ran before it
+                env = BoxPushEnv(EnvConfig(**{**ref.env, "n_agents": j}), RewardConfig(), batch_size=M,
+                                 seed=cell_seed(cfg.seed, STARTS, i, j))
+                flips = torch.Generator().manual_seed(cell_seed(cfg.seed, NOISE, i, j, p))
+                res = run_episodes(env, policy, episodes_per_world=1, noise=p, generator=flips)
+                order = torch.argsort(res["world"])  # back into world order
+                score = res["score"].double()[order]
+                mean[pp, ii, jj] = score.mean()
+                se[pp, ii, jj] = score.std(unbiased=True) / math.sqrt(M)
+                success[pp, ii, jj] = res["success"].double()[order].mean()
+        log(f"test team size j={j}: {P * I * M} episodes done")
     return {
         "protocol": {"train_sizes": train_sizes, "test_sizes": test_sizes, "noise": noise, "episodes": M,
                      "top_k": {str(i): len(kept[i]) for i in train_sizes},
