@@ -58,12 +58,19 @@ def test_every_figure_command_writes_images_that_differ_between_runs(two_runs):
         proc = plot("all", run, "--window", "5")
         assert proc.returncode == 0, proc.stderr[-2000:]
         files = {p.name: p for p in (run / "figures").iterdir()}
-        assert {"learning_curves.png", "trajectory.png", "episode.gif"} <= set(files)
+        assert {"learning_curves.png", "trajectory.png", "episode.gif", "episode.mp4"} <= set(files)
         for f in files.values():
             assert f.stat().st_size > 5000
         images.append({k: imageio.imread(files[k]) for k in ("learning_curves.png", "trajectory.png")})
         gif = imageio.mimread(files["episode.gif"])
         assert len(gif) >= 2 and gif[0].shape == (400, 400, 3)
+        with imageio.get_reader(files["episode.mp4"], format="FFMPEG") as reader:
+            mp4 = [f for f in reader]
+        # the GIF writer merges repeated frames (the held last one) into one longer frame: compare time
+        from PIL import Image, ImageSequence
+
+        gif_ms = sum(f.info["duration"] for f in ImageSequence.Iterator(Image.open(files["episode.gif"])))
+        assert len(mp4) * 250 == gif_ms and mp4[0].shape == (400, 400, 3)  # 4 frames per second
     for key in ("learning_curves.png", "trajectory.png"):
         a, b = images[0][key], images[1][key]
         assert a.shape != b.shape or not np.array_equal(a, b), key
@@ -115,3 +122,42 @@ def test_report_quotes_the_runs_and_the_transfer_matrix(two_runs, tmp_path):
     assert len(rows) == 1 + abl["episodes"] and "full_total_mean" in rows[0]
     assert len((out / "training_summary.csv").read_text().splitlines()) == 3
     assert report(["--runs", str(two_runs[0]), "--out", str(out)]) == 2  # no n = 8 pair: one clear line
+
+
+def video_frames(n=7, h=48, w=64):
+    """Frames a codec keeps apart: a flat colour per frame and a white square that moves right."""
+    frames = []
+    for t in range(n):
+        f = np.zeros((h, w, 3), dtype=np.uint8)
+        f[...] = (30 * t, 200 - 20 * t, 120)
+        f[8:24, 4 + 6 * t:20 + 6 * t] = 255
+        frames.append(f)
+    return frames
+
+
+def test_video_writes_a_gif_and_an_mp4_that_read_back(tmp_path):
+    import imageio.v2 as imageio
+
+    from boxpush.analysis.episode import save_video
+
+    frames = video_frames()
+    written = save_video(frames, tmp_path / "episode.gif", fps=4)
+    assert written == [tmp_path / "episode.gif", tmp_path / "episode.mp4"]
+    with imageio.get_reader(written[1], format="FFMPEG") as reader:
+        back = [f for f in reader]
+        assert reader.get_meta_data()["fps"] == 4
+    assert len(back) == len(frames) and back[0].shape == (48, 64, 3)
+    # lossy, but each frame is still its own: closest to the frame it was made from
+    err = np.array([[np.abs(b.astype(int) - f.astype(int)).mean() for f in frames] for b in back])
+    assert (err.argmin(1) == np.arange(len(frames))).all() and err.diagonal().max() < 8, err.diagonal()
+    assert len(imageio.mimread(written[0])) == len(frames)
+
+
+def test_video_failure_is_one_clear_line_and_leaves_no_partial_mp4(tmp_path, monkeypatch):
+    from boxpush.analysis.episode import VideoError, save_video
+
+    monkeypatch.setenv("IMAGEIO_FFMPEG_EXE", str(tmp_path / "no-ffmpeg"))  # imageio-ffmpeg takes it unchecked
+    with pytest.raises(VideoError, match=r"cannot write .*episode\.mp4: ") as info:
+        save_video(video_frames(), tmp_path / "episode.gif", fps=4)
+    assert "\n" not in str(info.value)
+    assert (tmp_path / "episode.gif").exists() and not (tmp_path / "episode.mp4").exists()

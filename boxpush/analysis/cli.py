@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
             p.add_argument("--fps", type=int, default=4)
     args = ap.parse_args(argv)
     from .curves import learning_curves
-    from .episode import trajectory_figure, video
+    from .episode import VideoError, trajectory_figure, video
 
     from ..training.checkpoint import CheckpointError
 
@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.what in ("all", "video"):
             out = args.out if args.what == "video" and args.out else folder / "episode.gif"
             written += video(runs[0], out, args.replica, args.fps)
-    except (FileNotFoundError, ValueError, CheckpointError, OSError) as exc:
+    except (FileNotFoundError, ValueError, CheckpointError, OSError, VideoError) as exc:
         if made and folder is not None and folder.is_dir() and not any(folder.iterdir()):
             folder.rmdir()  # a failed command leaves no empty figures/ behind
         print(f"boxpush: error: {exc}", file=sys.stderr)

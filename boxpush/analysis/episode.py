@@ -103,10 +103,39 @@ def trajectory_figure(run_dir: Path, path: Path, replica: int | None = None, eve
     return path
 
 
-def video(run_dir: Path, path: Path, replica: int | None = None, fps: int = 4, size: int = 400) -> list[Path]:
-    """A GIF of one greedy episode (and an MP4 beside it where imageio's ffmpeg plugin is installed)."""
+class VideoError(RuntimeError):
+    """An episode video could not be written; the message says which file and why, in one line."""
+
+
+def save_video(frames: list[np.ndarray], path: Path, fps: int) -> list[Path]:
+    """Write ``frames`` (RGB uint8 ``[H, W, 3]``) as ``path`` with suffix .gif and the same with suffix .mp4.
+
+    The MP4 goes through imageio's ffmpeg plugin (the imageio-ffmpeg package, which ships its own ffmpeg
+    binary) as H.264 in yuv420p, the pixel format common players decode. An MP4 that cannot be written
+    raises ``VideoError`` (the GIF is then already complete) and leaves no partial MP4 behind.
+    """
     import imageio.v2 as imageio
 
+    gif, mp4 = Path(path).with_suffix(".gif"), Path(path).with_suffix(".mp4")
+    imageio.mimsave(gif, frames, duration=1000 / fps, loop=0)
+    try:
+        # yuv420p needs even sides: macro_block_size=2 scales only odd ones, by a pixel (imageio's default,
+        # 16, would also scale a 300-px frame to 304)
+        with imageio.get_writer(mp4, format="FFMPEG", fps=fps, codec="libx264", pixelformat="yuv420p",
+                                macro_block_size=2) as writer:
+            for frame in frames:
+                writer.append_data(frame)
+    # ImportError: imageio-ffmpeg is not installed (imageio loads the plugin at first use); OSError and
+    # RuntimeError: ffmpeg missing, failing to start or failing to encode
+    except (ImportError, OSError, RuntimeError) as exc:
+        mp4.unlink(missing_ok=True)
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise VideoError(f"cannot write {mp4}: {first}") from exc
+    return [gif, mp4]
+
+
+def video(run_dir: Path, path: Path, replica: int | None = None, fps: int = 4, size: int = 400) -> list[Path]:
+    """A GIF of one greedy episode at ``path`` and the same as an MP4 beside it (``save_video``)."""
     from ..env.render import render_frame
 
     env_cfg, reward, net, r, _ = replica_team(run_dir, replica)
@@ -132,13 +161,4 @@ def video(run_dir: Path, path: Path, replica: int | None = None, fps: int = 4, s
         frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
     plt.close(fig)
     frames += [frames[-1]] * fps  # hold the last frame a second
-    path = Path(path)
-    imageio.mimsave(path, frames, duration=1000 / fps, loop=0)
-    written = [path]
-    mp4 = path.with_suffix(".mp4")
-    try:
-        imageio.mimsave(mp4, frames, fps=fps)
-        written.append(mp4)
-    except Exception:  # no ffmpeg backend (pip install imageio-ffmpeg): the GIF is enough
-        mp4.unlink(missing_ok=True)
-    return written
+    return save_video(frames, path, fps)
