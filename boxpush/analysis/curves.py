@@ -22,6 +22,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
+from ..stats import mean_and_se  # noqa: E402
+
 
 def read_records(run_dir: Path) -> dict[str, np.ndarray]:
     """Per-replica arrays ``[R, E]`` of every column of ``episodes.csv`` (E = the shortest replica's count)."""
@@ -86,17 +88,13 @@ def smooth(x: np.ndarray, window: int) -> np.ndarray:
 def curve_stats(values: np.ndarray, window: int = 1, ci: str = "se") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mean over replicas of the smoothed curves ``[R, E]`` → (mean, low, high) per episode."""
     s = smooth(values, window)
-    mean = s.mean(0)
-    R = s.shape[0]
-    if R < 2:
-        return mean, mean, mean
-    if ci == "bootstrap":
+    mean, se = mean_and_se(s, axis=0)
+    if ci == "bootstrap" and s.shape[0] > 1:
         from scipy.stats import bootstrap
 
         res = bootstrap((s,), np.mean, axis=0, confidence_level=0.95, n_resamples=999, random_state=0, vectorized=True)
         return mean, res.confidence_interval.low, res.confidence_interval.high
-    se = s.std(0, ddof=1) / np.sqrt(R)
-    return mean, mean - se, mean + se
+    return mean, mean - se, mean + se  # NaN for one replica: no band (matplotlib leaves NaN undrawn)
 
 
 PANELS = (("a", "total", "cumulative reward (with $R_{rot}$)"), ("b", "rotation", "$R_{rot}$"),

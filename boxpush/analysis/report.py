@@ -29,13 +29,9 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from ..stats import mean_and_se, standard_error
 from .cli import expand_runs
 from .curves import read_records, run_info, smooth
-
-
-def mean_se(x) -> tuple[float, float]:
-    x = np.asarray(x, dtype=float)
-    return float(x.mean()), float(x.std(ddof=1) / math.sqrt(len(x))) if len(x) > 1 else float("nan")
 
 
 def training_rows(runs: list[Path], window: int) -> list[dict]:
@@ -47,7 +43,7 @@ def training_rows(runs: list[Path], window: int) -> list[dict]:
         result = json.loads(result_path.read_text())
         info = run_info(run)
         rec = read_records(run)
-        last_mean, last_se = mean_se(rec["total"][:, -window:].mean(1))
+        last_mean, last_se = mean_and_se(rec["total"][:, -window:].mean(1))
         rows.append({
             "run": run.name, "n_agents": info["n_agents"], "rotation": info["rotation"],
             "replicas": len(result["final_scores"]), "episodes": result["episodes"],
@@ -93,15 +89,15 @@ def ablation(rows: list[dict], size: int, window: int) -> tuple[dict, list[dict]
         q = {}
         for k, v in s.items():
             m = v.mean(0)
-            se = v.std(0, ddof=1) / math.sqrt(R)
+            se = standard_error(v, axis=0)
             full = m[window - 1:]  # the first window - 1 points average fewer episodes: left out of min/argmin
-            q[k] = {"final": mean_se(v[:, -1]), "min": float(full.min()), "argmin_episode": int(full.argmin()) + window,
+            q[k] = {"final": mean_and_se(v[:, -1]), "min": float(full.min()), "argmin_episode": int(full.argmin()) + window,
                     "at_quarters": [float(m[int(E * f) - 1]) for f in (0.25, 0.5, 0.75, 1.0)],
                     "first": float(m[window - 1])}
             curve[p, k] = (m, se)
         # stability: how far each replica's curve falls below its own best in the last third of training
         tail = s["total"][:, 2 * E // 3:]
-        q["last_third_drop"] = mean_se(tail.max(1) - tail[:, -1])
+        q["last_third_drop"] = mean_and_se(tail.max(1) - tail[:, -1])
         q["replicas"] = R
         out[p] = q
     run_rows = {"full": with_rot[0], "no_rotation": without[0]}

@@ -27,7 +27,6 @@ pymunk space (``PhysicsWorlds``), so worlds shared with other cells would tie th
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -38,6 +37,7 @@ from ..env import BoxPushEnv, EnvConfig, RewardConfig
 from ..env.episodes import run_episodes
 from ..env.schema import require
 from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet
+from ..stats import mean_and_se
 from ..training.checkpoint import FINAL, CheckpointError, load_final
 from ..training.resources import WORLD_BYTES, ResourceError, qnet_params, require_memory
 
@@ -257,9 +257,7 @@ def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
                 flips = torch.Generator().manual_seed(cell_seed(cfg.seed, NOISE, i, j, p))
                 res = run_episodes(env, policy, episodes_per_world=1, noise=p, generator=flips)
                 order = torch.argsort(res["world"])  # back into world order
-                score = res["score"].double()[order]
-                mean[pp, ii, jj] = score.mean()
-                se[pp, ii, jj] = score.std(unbiased=True) / math.sqrt(M)
+                mean[pp, ii, jj], se[pp, ii, jj] = mean_and_se(res["score"].double()[order])
                 success[pp, ii, jj] = res["success"].double()[order].mean()
         log(f"test team size j={j}: {P * I * M} episodes done")
     return {

@@ -4,7 +4,8 @@
   each reward term, return, return minus R_rot, score, success, wall). Figures are drawn from it.
 * TensorBoard (``tb/``): ``train/*`` episode statistics, ``eval/*`` periodic greedy scores, ``time/*``
   throughput, against env steps. Each ``X`` is the mean over replicas and ``X_se`` its standard error
-  (each replica first averages its own episodes of the logging window), so one curve summarises S runs.
+  (each replica first averages its own episodes of the logging window), so one curve summarises S runs;
+  ``X_se`` is NaN for a single replica (``boxpush.stats``).
 * A tqdm bar over the episodes of all replicas; tqdm disables itself when stderr is not a terminal.
 """
 
@@ -13,13 +14,14 @@ from __future__ import annotations
 import csv
 import hashlib
 import io
-import math
 import os
 import shlex
 import sys
 from pathlib import Path
 
 import torch
+
+from ..stats import mean_and_se
 
 COLUMNS = ("replica", "episode", "step", "length", "distance", "rotation", "collision", "goal",
            "total", "total_minus_rotation", "score", "success", "wall")
@@ -100,14 +102,6 @@ class EpisodeRecords:
 
     def close(self) -> None:
         self._file.close()
-
-
-def mean_and_se(per_replica: torch.Tensor) -> tuple[float, float]:
-    """Mean over replicas and its standard error (0 for a single replica)."""
-    x = per_replica.double()
-    m = x.mean().item()
-    se = (x.std(unbiased=True) / math.sqrt(x.numel())).item() if x.numel() > 1 else 0.0
-    return m, se
 
 
 class Scalars:

@@ -1,0 +1,60 @@
+"""The one standard-error helper: its value, its NaN for fewer than two values, and that every user follows it."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from boxpush.stats import mean_and_se, standard_error
+
+
+def test_standard_error_is_the_sample_sd_over_root_n():
+    x = [2.0, 4.0, 4.0, 4.0, 5.0, 5.0, 7.0, 9.0]  # mean 5, Σ(x - 5)² = 32, s = √(32 / 7)
+    m, se = mean_and_se(x)
+    assert m == 5.0 and se == pytest.approx(math.sqrt(32 / 7) / math.sqrt(8), rel=1e-12)
+    assert isinstance(m, float) and isinstance(se, float)
+    assert mean_and_se(torch.tensor(x, dtype=torch.float32)) == pytest.approx((m, se))
+    grid = np.array([x, [v * 2 for v in x]]).T  # [8, 2]: along axis 0 each column on its own
+    ms, ses = mean_and_se(grid, axis=0)
+    assert ms.tolist() == [5.0, 10.0] and ses == pytest.approx([se, 2 * se])
+    assert standard_error(grid, axis=1).shape == (8,)
+
+
+def test_fewer_than_two_values_have_no_standard_error():
+    assert mean_and_se([3.5])[0] == 3.5 and math.isnan(mean_and_se([3.5])[1])
+    m, se = mean_and_se([])
+    assert math.isnan(m) and math.isnan(se)
+    ms, ses = mean_and_se(np.array([[1.0, 2.0, 3.0]]), axis=0)  # one replica of a 3-episode curve
+    assert ms.tolist() == [1.0, 2.0, 3.0] and np.isnan(ses).all() and ses.shape == (3,)
+
+
+def test_training_logs_figures_and_report_share_it():
+    from boxpush.analysis import report
+    from boxpush.analysis.curves import curve_stats
+    from boxpush.training import logging
+
+    one = torch.tensor([42.0])
+    assert logging.mean_and_se(one)[0] == 42.0 and math.isnan(logging.mean_and_se(one)[1])
+    assert math.isnan(report.mean_and_se([42.0])[1])
+    mean, lo, hi = curve_stats(np.array([[1.0, 2.0, 3.0]]))
+    assert mean.tolist() == [1.0, 2.0, 3.0] and np.isnan(lo).all() and np.isnan(hi).all()
+    for ci in ("se", "bootstrap"):
+        assert np.isnan(curve_stats(np.array([[1.0, 2.0, 3.0]]), ci=ci)[1]).all()
+
+
+def test_a_one_replica_figure_draws_the_curve_without_a_band(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from boxpush.analysis.curves import curve_stats
+
+    mean, lo, hi = curve_stats(np.array([[1.0, 2.0, 3.0, 4.0]]), window=2)
+    fig, ax = plt.subplots()
+    ax.plot(np.arange(4), mean)
+    band = ax.fill_between(np.arange(4), lo, hi)
+    assert len(band.get_paths()) == 0 or all(len(p.vertices) == 0 for p in band.get_paths())
+    fig.savefig(tmp_path / "one.png")
+    plt.close(fig)
