@@ -209,6 +209,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
+    torch.set_flush_denormal(True)  # as training does (train.flush_denormal): subnormal Adam moments cost up to 4x
     torch.manual_seed(0)
     peak = matmul_peak(2.0)
     flop = agent_update_flop()

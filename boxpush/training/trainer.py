@@ -59,6 +59,7 @@ class TrainConfig:
     log_every_steps: int = 1_000
     checkpoint_every_steps: int = 10_000
     threads: int = 1
+    flush_denormal: bool = True
     progress: bool = True
     retire_finished: bool = True
 
@@ -109,7 +110,7 @@ class RunConfig:
 # Keys added after checkpoints already existed, with the behaviour those checkpoints ran with: resuming one
 # compares against this value (so an old lockstep run resumes with train.retire_finished=false, and a run
 # from before the fused update resumes, bit for bit, with algo.update=autograd).
-KEYS_ADDED_LATER = {("train", "retire_finished"): False, ("algo", "update"): "autograd"}
+KEYS_ADDED_LATER = {("train", "retire_finished"): False, ("algo", "update"): "autograd", ("train", "flush_denormal"): False}
 
 # Keys that may change between a run's sessions: they change neither its numbers nor its records.
 MAY_CHANGE = {("train", "threads"), ("train", "progress"), ("train", "checkpoint_every_steps"), ("train", "log_every_steps")}
@@ -187,6 +188,10 @@ class Trainer:
             self.finished_result = self._check_folder_without_checkpoint()
         if cfg.train.threads:
             torch.set_num_threads(cfg.train.threads)
+        # Adam moments of parameters whose gradient is (nearly) always 0 decay into subnormal floats, which
+        # this CPU handles about 50x slower: at env step 20,000 of an 8-agent run 8 % of them were subnormal
+        # and an update took 4x as long. Flushing them to 0 (FTZ/DAZ) changes no value above 1.2e-38.
+        torch.set_flush_denormal(cfg.train.flush_denormal)
         S, n = cfg.train.n_seeds, cfg.env.n_agents
         self.S, self.n = S, n
         torch.manual_seed(cfg.seed)  # networks' init, exploration coins and replay sampling
