@@ -7,5 +7,5 @@ rotation_weight: null    # evaluate only runs trained with this C_r (null: the s
 top_k: null              # keep the K best replicas per i by final greedy score (null: half of those present; the paper: 50 of 100)
 episodes: 100            # test episodes M per cell (i, j) and noise level (the paper: 100)
 noise: [0.0, 0.1]        # probabilities of replacing each agent's action by a random one, per step (the paper: 0 and 0.1)
-seed: 0                  # seeds every random choice: replicas, networks, noise, start jitter
+seed: 0                  # seeds every random choice (replicas, networks, noise, start jitter); a cell's draws depend on it and the cell's own i, j and noise alone
 output_dir: null         # where the matrix and figures go (null: the Hydra run folder outputs/transfer/<date>/<time>_<token>)
