@@ -167,3 +167,20 @@ def test_a_cell_depends_on_its_own_sources_and_seed_only(tmp_path):
     part = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a")], **{**cfg, "test_sizes": [3], "noise": [1.0]}),
                              log=lambda *_: None)
     assert torch.equal(part["mean"][0, 0, 0], alone["mean"][1, 0, 1])
+
+
+def test_only_omegaconf_errors_are_reported_as_bad_configuration(monkeypatch, capsys):
+    from omegaconf import OmegaConf
+    from omegaconf.errors import InterpolationKeyError
+
+    from boxpush.evaluation import entry
+
+    cfg = OmegaConf.create({"sources": ["x"]})
+    monkeypatch.setattr(entry.OmegaConf, "to_object", lambda c: (_ for _ in ()).throw(InterpolationKeyError("key 'k' not found")))
+    with pytest.raises(SystemExit) as info:
+        entry.evaluate_from_hydra(cfg)
+    assert info.value.code == 2 and "bad configuration: key 'k' not found" in capsys.readouterr().err
+    # a bug while building the config is a bug: its traceback, not "bad configuration"
+    monkeypatch.setattr(entry.OmegaConf, "to_object", lambda c: (_ for _ in ()).throw(AttributeError("a bug")))
+    with pytest.raises(AttributeError, match="a bug"):
+        entry.evaluate_from_hydra(cfg)

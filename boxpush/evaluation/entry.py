@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
 from ..env.schema import ConfigError
 from ..training.entry import remove_unused_run_folder
@@ -66,7 +67,7 @@ def evaluate_from_hydra(cfg: DictConfig) -> dict:
         tcfg = OmegaConf.to_object(cfg)
     except ConfigError as exc:
         fail(f"bad configuration: {exc}")
-    except Exception as exc:
+    except OmegaConfBaseException as exc:  # omegaconf's own checks (types, missing values); a bug is no config error
         fail(f"bad configuration: {str(exc).splitlines()[0]}")
     out = Path(tcfg.output_dir) if tcfg.output_dir else Path(HydraConfig.get().runtime.output_dir)
     try:
