@@ -9,7 +9,9 @@ folder (``transfer.json``; trained with R_rot), and writes into ``--out``:
   score (mean ± SE over replicas) and the training return of the last ``--window`` episodes;
 * ``fig4_curves.csv``: the Fig. 4 curves of the ablation size (default n = 8): per episode and preset, the
   mean over replicas of the ``--window``-episode moving average of R_tot, R_rot and R_tot − R_rot, with SE;
-* ``claims.json``: every number the report quotes (see ``CLAIMS`` below for what each one is);
+* ``claims.json``: every number the report quotes: ``training`` (the rows above), ``ablation`` (``ablation``:
+  the Fig. 4 quantities per preset and the Welch tests) and ``transfer`` (``transfer_claims``: the diagonal,
+  upward and downward means, noise drops); docs/reproduction.md sets each beside the paper's claim;
 
 and prints them as Markdown tables. Standard errors are over replicas for training numbers and over test
 episodes for transfer cells (as ``evaluate.py`` reports them); a mean over several cells carries the

@@ -1,14 +1,15 @@
 """Geometry of the box-pushing world: push regions, the angles α and β, the T pose.
 
-Frames (paper-facts §2, §9.5). Both boxes have their local x-axis along the 60-px side and their local
-y-axis along the long side (pymunk ``create_box((60, L))``). Angles are radians, counter-clockwise.
+Frames. Both boxes have their local x-axis along the 60-px side and their local y-axis along the long side
+(pymunk ``create_box((60, L))``), as the paper's text implies: a push on a short side moves the box along
+its y-axis (see ``push_regions``). Angles are radians, counter-clockwise.
 
 * α: angle from the moving box's x-axis to the target vector (moving-box centre → target centre).
   ``|sin α| = 1`` when the box's long axis points at the target: the stem of the T.
 * β: angle from the target box's x-axis to the vector target centre → moving-box centre.
   ``|cos β| = 1`` when the moving box lies on the line through the middle of the target's long side.
 
-Push regions (paper Fig. 2b, numbering of paper-facts §9.5). Each long side is split into two 75-px regions
+Push regions (paper Fig. 2b; the split and the numbering the paper leaves open: docs/choices.md). Each long side is split into two 75-px regions
 centred ±37.5 px from the box centre; each short side is one region. An agent's push is an impulse into the
 box at its region's centre, so a long-side push turns the box by J·r/I = 37.5/2175 rad/s ≈ 0.99 °/s and a
 short-side push only translates it.

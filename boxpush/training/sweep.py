@@ -19,6 +19,7 @@ import json
 import sys
 from pathlib import Path
 
+from hydra.experimental.callback import Callback
 from omegaconf import OmegaConf
 
 from .entry import FAILED_FILE
@@ -95,22 +96,17 @@ def summarize(sweep_dir: Path, quiet: bool = False) -> list[dict]:
     return rows
 
 
-try:
-    from hydra.experimental.callback import Callback
+class SweepSummary(Callback):
+    """Hydra callback: write the summary when a multirun ends (in the launching process)."""
 
-    class SweepSummary(Callback):
-        """Hydra callback: write the summary when a multirun ends (in the launching process)."""
-
-        def on_multirun_end(self, config, **kwargs) -> None:
-            try:
-                rows = summarize(Path(config.hydra.sweep.dir))
-            except (FileNotFoundError, OSError, ValueError) as exc:
-                print(f"boxpush: no sweep summary: {exc}", file=sys.stderr)
-                return
-            if any(r["status"] == "failed" for r in rows):
-                sys.exit(1)  # the summary is written; the multirun as a whole did not succeed
-except ImportError:  # pragma: no cover - hydra is a dependency
-    pass
+    def on_multirun_end(self, config, **kwargs) -> None:
+        try:
+            rows = summarize(Path(config.hydra.sweep.dir))
+        except (FileNotFoundError, OSError, ValueError) as exc:
+            print(f"boxpush: no sweep summary: {exc}", file=sys.stderr)
+            return
+        if any(r["status"] == "failed" for r in rows):
+            sys.exit(1)  # the summary is written; the multirun as a whole did not succeed
 
 
 def main(argv: list[str] | None = None) -> int:

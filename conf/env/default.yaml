@@ -1,5 +1,5 @@
 # The box-pushing world. Values the paper states are marked [paper]; the others are our choices where
-# the paper is silent (see README "Choices the paper leaves open" and shared paper-facts §9).
+# the paper is silent (see docs/choices.md).
 n_agents: 8                 # team size n (the paper studies 1..10; Fig. 3 and 4 use 8)
 arena_size: 800.0           # [paper] square world of 800 x 800 px, walls on its border
 box_size: [60.0, 150.0]     # [paper] moving box, width x length in px (local x along the 60-px side)
