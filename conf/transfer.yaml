@@ -2,6 +2,7 @@
 defaults:
   - transfer_schema   # typed schema (boxpush/evaluation/transfer.py): unknown keys and bad values fail at start-up
   - evaluate: default
+  - override hydra/help: evaluate   # evaluate.py --help (conf/hydra/help/evaluate.yaml)
   - _self_
 
 hydra:
