@@ -35,7 +35,7 @@ import torch
 from torch import nn
 
 from boxpush.env import BoxPushEnv
-from boxpush.learners.iql import AlgoConfig, IQLearners
+from boxpush.learners.iql import IQLConfig, IQLearners
 
 OBS, ACTIONS = 76, 6
 
@@ -70,7 +70,7 @@ class Dueling(nn.Module):
 class NaiveLearners:
     """One module, optimizer, target and replay memory per agent; loops over agents."""
 
-    def __init__(self, S: int, n: int, cfg: AlgoConfig):
+    def __init__(self, S: int, n: int, cfg: IQLConfig):
         self.S, self.n, self.cfg = S, n, cfg
         self.nets = [Dueling() for _ in range(S * n)]
         self.targets = [copy.deepcopy(m) for m in self.nets]
@@ -131,7 +131,7 @@ def calls_per_second(fn, seconds: float, warmup: int) -> float:
 
 def bare_fused(S: int, n: int, seconds: float) -> float:
     """Updates per second of the fused update alone (forward, backward, fused Adam) on a fixed minibatch."""
-    cfg = AlgoConfig()
+    cfg = IQLConfig()
     learners = IQLearners(cfg, (S, n), OBS)
     G, B = S * n, cfg.batch_size
     x, action, y = torch.randn(G, B, OBS), torch.randint(0, ACTIONS, (G, B)), torch.randn(G, B)
@@ -147,7 +147,7 @@ def peer(S: int, n: int, seconds: float) -> float:
     """Updates per second of the bare update of TorchRL's ``MultiAgentMLP`` with the same layers."""
     from torchrl.modules import MultiAgentMLP
 
-    cfg, G = AlgoConfig(), S * n
+    cfg, G = IQLConfig(), S * n
     make = lambda: MultiAgentMLP(n_agent_inputs=OBS, n_agent_outputs=1 + ACTIONS, n_agents=G, centralized=False,
                                  share_params=False, depth=2, num_cells=cfg.hidden, activation_class=nn.ReLU)
     net, target = make(), make()
@@ -175,7 +175,7 @@ def peer(S: int, n: int, seconds: float) -> float:
 
 def measure(S: int, n: int, seconds: float, kind: str) -> float:
     """Env steps per second of the full training step (act, env, store, update)."""
-    cfg = AlgoConfig(update="autograd" if kind == "autograd" else "fused")
+    cfg = IQLConfig(update="autograd" if kind == "autograd" else "fused")
     env = BoxPushEnv(batch_size=S, n_agents=n, seed=0)
     td = env.reset()
     if kind == "naive":

@@ -16,6 +16,7 @@ from omegaconf import DictConfig, OmegaConf
 from .env.schema import ConfigError, EnvConfig, RewardConfig
 from .evaluation.transfer import TransferConfig
 from .learners.iql import AlgoConfig
+from .learners.registry import ALGORITHMS
 from .training.trainer import RunConfig, TrainConfig
 
 __all__ = ["AlgoConfig", "ConfigError", "EnvConfig", "RewardConfig", "RunConfig", "TrainConfig", "register", "to_run_config"]
@@ -25,6 +26,8 @@ def register() -> None:
     cs = ConfigStore.instance()
     cs.store(name="run_schema", node=RunConfig)
     cs.store(name="transfer_schema", node=TransferConfig)
+    for name, (schema, _) in ALGORITHMS.items():  # conf/algo/<name>.yaml lists <name>_schema in its defaults
+        cs.store(group="algo", name=f"{name}_schema", node=schema)
     # A short random token for folder names, drawn once per launch: cached resolvers are copied from the
     # launching config into every job's config by Hydra, so all jobs of a sweep agree on it.
     OmegaConf.register_new_resolver("boxpush_token", lambda: secrets.token_hex(2), use_cache=True, replace=True)

@@ -4,9 +4,10 @@ defaults:
   - run_schema        # typed schema (boxpush/config.py): an unknown key or a wrong type fails at start-up
   - env: default      # the world (conf/env/default.yaml)
   - reward: full      # reward weights: full | no_rotation | rotation_0.05 | rotation_0.2
-  - algo: iql         # the learner: independent dueling DQN, paper Table 2
+  - algo: iql         # the learner: iql (independent dueling DQNs, paper Table 2) | vdn | qmix (a joint team value)
   - train: default    # run length, replicas, logging, checkpoints
   - experiment: quick # a named protocol that overrides the above: quick | paper | paper_small | study | study_sizes
+  - override hydra/help: train   # train.py --help (conf/hydra/help/train.yaml)
   - _self_
 
 seed: 0     # seeds the whole run: start jitter, network init, exploration coins, replay sampling

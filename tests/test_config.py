@@ -9,7 +9,8 @@ from omegaconf import OmegaConf
 
 from boxpush.env import EnvConfig, RewardConfig
 from boxpush.env.schema import REWARD_PRESETS
-from boxpush.learners.iql import AlgoConfig
+from boxpush.learners.iql import IQLConfig
+from boxpush.learners.joint import QMIXConfig, VDNConfig
 from boxpush.training.trainer import TrainConfig
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
@@ -21,12 +22,15 @@ def defaults(schema) -> dict:
 
 @pytest.mark.parametrize("schema, file", [
     (EnvConfig, "env/default.yaml"),
-    (AlgoConfig, "algo/iql.yaml"),
+    (IQLConfig, "algo/iql.yaml"),
+    (VDNConfig, "algo/vdn.yaml"),
+    (QMIXConfig, "algo/qmix.yaml"),
     (TrainConfig, "train/default.yaml"),
     (RewardConfig, "reward/full.yaml"),
 ])
 def test_yaml_defaults_equal_the_dataclass_defaults(schema, file):
     yaml = OmegaConf.to_container(OmegaConf.load(CONF / file))
+    yaml.pop("defaults", None)  # the schema a preset names (Hydra's defaults list), not a key of its own
     assert yaml == defaults(schema), {k: (yaml.get(k), v) for k, v in defaults(schema).items() if yaml.get(k) != v}
 
 

@@ -60,9 +60,8 @@ def test_evaluate_help_names_its_keys_and_no_training_group():
 
 
 def test_train_help_names_its_groups_with_their_options_and_keys_that_exist():
-    # conf/config.yaml does not select conf/hydra/help/train.yaml yet: the override stands in for that line
-    text = help_of("train.py", "hydra/help=train")
-    assert text.startswith("train.py: train a team of independent dueling-DQN agents")
+    text = help_of("train.py")
+    assert text.startswith("train.py: train a team of dueling-DQN agents")
     groups = {}
     for line in section(text, "Config groups (group=option)"):
         group, opts, _ = re.split(r"\s{2,}", line)

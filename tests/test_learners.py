@@ -6,7 +6,7 @@ import torch
 from torch import nn
 
 from boxpush.env import BoxPushEnv
-from boxpush.learners.iql import AlgoConfig, IQLearners, greedy_actions
+from boxpush.learners.iql import IQLConfig, IQLearners, greedy_actions
 from boxpush.learners.qnet import PARAM_NAMES, StackedDuelingQNet
 
 S, N, OBS = 3, 4, 76
@@ -15,7 +15,7 @@ S, N, OBS = 3, 4, 76
 def filled_learners(cfg=None, steps=60, seed=0):
     torch.manual_seed(seed)
     env = BoxPushEnv(batch_size=S, n_agents=N, seed=seed)
-    learners = IQLearners(cfg or AlgoConfig(), (S, N), OBS)
+    learners = IQLearners(cfg or IQLConfig(), (S, N), OBS)
     td = env.reset()
     for _ in range(steps):
         learners.act(td)
@@ -90,7 +90,7 @@ def reference_target(cell, online, target, gamma, double_dqn):
 @pytest.mark.parametrize("update", ["fused", "autograd"])
 @pytest.mark.parametrize("double_dqn", [False, True])
 def test_vectorized_update_equals_per_agent_reference(update, double_dqn):
-    learners = filled_learners(AlgoConfig(double_dqn=double_dqn, target_update_steps=1000, update=update))
+    learners = filled_learners(IQLConfig(double_dqn=double_dqn, target_update_steps=1000, update=update))
     learners.update()  # make online and target networks differ
     net, gamma = learners.qnet, learners.cfg.gamma
     target = {k.split(".")[-1]: v for k, v in learners.loss.target_value_network_params.flatten_keys().items()}
@@ -117,7 +117,7 @@ def test_25_consecutive_fused_updates_equal_per_agent_torch_learners():
     """The whole learning rule against the obvious implementation: one ``nn.Linear`` dueling net, one target
     copy and one Adam per agent, fed the same minibatches, over 25 updates spanning three target copies
     and terminal transitions: the parameters agree to float32 rounding after every update."""
-    cfg = AlgoConfig(target_update_steps=10, buffer_size=80)
+    cfg = IQLConfig(target_update_steps=10, buffer_size=80)
     learners = filled_learners(cfg, steps=75)  # the memory wraps around during the updates
     net = learners.qnet
     cells = [(r, k) for r in range(S) for k in range(N)]
@@ -155,7 +155,7 @@ def test_25_consecutive_fused_updates_equal_per_agent_torch_learners():
 
 @pytest.mark.parametrize("steps", [40, 130])  # storage partly filled, and wrapped around
 def test_stored_targets_equal_targets_computed_from_the_sample(steps):
-    learners = filled_learners(AlgoConfig(buffer_size=100, target_update_steps=50), steps=steps)
+    learners = filled_learners(IQLConfig(buffer_size=100, target_update_steps=50), steps=steps)
     learners.update()  # online and target differ
     sample = learners.sample()
     G = S * N
@@ -168,7 +168,7 @@ def test_stored_targets_equal_targets_computed_from_the_sample(steps):
 
 @pytest.mark.parametrize("steps", [40, 130])  # storage partly filled, and wrapped around
 def test_memory_stores_each_step_once_and_serves_every_agent_its_own_draws(steps):
-    learners = filled_learners(AlgoConfig(buffer_size=100), steps=steps)
+    learners = filled_learners(IQLConfig(buffer_size=100), steps=steps)
     storage = learners.memory.storage
     stored = storage._storage  # [steps, S]: one copy of the shared observation per replica
     assert stored.batch_size == (100, S) and len(storage) == min(steps, 100) and stored["observation"].shape[-1] == OBS
@@ -212,7 +212,7 @@ def test_target_network_is_copied_exactly_every_200_env_steps():
 
 
 def test_epsilon_reaches_its_floor_at_step_250000_and_stays():
-    learners = IQLearners(AlgoConfig(), (1, 1), OBS)
+    learners = IQLearners(IQLConfig(), (1, 1), OBS)
     env = BoxPushEnv(n_agents=1)
     td = env.reset()
     learners.act(td)
@@ -232,7 +232,7 @@ def test_epsilon_reaches_its_floor_at_step_250000_and_stays():
 
 
 def test_exploration_coin_is_per_agent():
-    learners = IQLearners(AlgoConfig(eps_init=0.5, eps_end=0.5), (S, N), OBS)
+    learners = IQLearners(IQLConfig(eps_init=0.5, eps_end=0.5), (S, N), OBS)
     env = BoxPushEnv(batch_size=S, n_agents=N)
     td = env.reset()
     greedy = learners.greedy(td.clone())["agents", "action"]
@@ -282,7 +282,7 @@ def test_bad_algo_settings_fail_with_the_key_named(kwargs, match):
     from boxpush.env import ConfigError
 
     with pytest.raises(ConfigError, match=match):
-        AlgoConfig(**kwargs)
+        IQLConfig(**kwargs)
 
 
 @pytest.mark.parametrize("update", ["fused", "autograd"])
@@ -295,7 +295,7 @@ def test_a_memory_from_before_the_per_replica_layout_loads_as_the_same_transitio
 
     old_state = torch.load(Path(__file__).parent / "data" / "replay_per_agent_2dcb096.pt", weights_only=True)
     old = TensorDict().load_state_dict(old_state["_storage"]["_storage"], strict=False)  # [33, 1, 2]
-    learners = IQLearners(AlgoConfig(buffer_size=33, update=update), (1, 2), OBS)
+    learners = IQLearners(IQLConfig(buffer_size=33, update=update), (1, 2), OBS)
     learners.load_state_dict({**learners.state_dict(), "memory": old_state})
     new = learners.memory.storage._storage  # [33, 1]
     assert len(learners.memory) == 33 and new.batch_size == (33, 1)

@@ -20,7 +20,7 @@ import torch
 
 from boxpush.env import EnvConfig, RewardConfig
 from boxpush.env.schema import ConfigError
-from boxpush.learners.iql import AlgoConfig, NumericalError
+from boxpush.learners.iql import IQLConfig, NumericalError
 from boxpush.training import checkpoint as ckpt
 from boxpush.training.logging import RecordsError
 from boxpush.training.resources import ResourceError, training_memory
@@ -34,7 +34,7 @@ TINY = ["env.n_agents=2", "train.n_seeds=2", "train.episodes=8", "algo.eps_steps
 def config(episodes=12, checkpoint_every=20, seeds=3, **train) -> RunConfig:
     # short episodes near a wall, so replicas finish (and retire) at different steps within ~200 env steps
     env = EnvConfig(n_agents=2, max_steps=20, start_position=[110.0, 400.0], start_jitter_px=20, start_jitter_deg=10)
-    return RunConfig(env, RewardConfig(), AlgoConfig(eps_steps=200, target_update_steps=20),
+    return RunConfig(env, RewardConfig(), IQLConfig(eps_steps=200, target_update_steps=20),
                      TrainConfig(n_seeds=seeds, episodes=episodes, eval_every_steps=0, final_eval_episodes=2,
                                  log_every_steps=50, checkpoint_every_steps=checkpoint_every, progress=False, **train))
 

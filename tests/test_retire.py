@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from boxpush.env import BoxPushEnv, EnvConfig, RewardConfig
-from boxpush.learners.iql import AlgoConfig, IQLearners
+from boxpush.learners.iql import IQLConfig, IQLearners
 from boxpush.training.trainer import RunConfig, TrainConfig, Trainer
 
 
@@ -18,7 +18,7 @@ def config(retire: bool, checkpoint_every: int = 0) -> RunConfig:
     # the replicas finish their episodes at different steps
     env = EnvConfig(n_agents=2, max_steps=20, start_position=[110.0, 400.0], start_jitter_px=20, start_jitter_deg=10)
     return RunConfig(env, RewardConfig(),
-                     AlgoConfig(eps_steps=200, target_update_steps=20),
+                     IQLConfig(eps_steps=200, target_update_steps=20),
                      TrainConfig(n_seeds=4, episodes=25, eval_every_steps=0, final_eval_episodes=2,
                                  log_every_steps=50, checkpoint_every_steps=checkpoint_every, progress=False,
                                  retire_finished=retire))
@@ -105,7 +105,7 @@ def test_a_run_killed_after_a_retirement_resumes_to_identical_results(tmp_path):
 def test_subsets_carry_the_worlds_and_learners_of_the_chosen_replicas():
     torch.manual_seed(0)
     env = BoxPushEnv(batch_size=4, n_agents=2, seed=0, start_jitter_px=20, start_jitter_deg=10)
-    learners = IQLearners(AlgoConfig(target_update_steps=7), (4, 2), 76)
+    learners = IQLearners(IQLConfig(target_update_steps=7), (4, 2), 76)
     td = env.reset()
     for _ in range(50):
         learners.act(td)

@@ -14,7 +14,8 @@ from omegaconf import OmegaConf, open_dict
 from boxpush.config import register, to_run_config
 from boxpush.env.schema import EnvConfig, RewardConfig
 from boxpush.evaluation.transfer import TransferConfig
-from boxpush.learners.iql import AlgoConfig
+from boxpush.learners.iql import AlgoConfig, IQLConfig
+from boxpush.learners.joint import QMIXConfig, VDNConfig
 from boxpush.training.trainer import TrainConfig
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -74,7 +75,9 @@ def yaml_keys(path: Path) -> set:
 @pytest.mark.parametrize("schema, files", [
     (EnvConfig, ["env/default.yaml"]),
     (RewardConfig, ["reward/full.yaml"]),
-    (AlgoConfig, ["algo/iql.yaml"]),
+    (IQLConfig, ["algo/iql.yaml"]),
+    (VDNConfig, ["algo/vdn.yaml"]),
+    (QMIXConfig, ["algo/qmix.yaml"]),
     (TrainConfig, ["train/default.yaml"]),
     (TransferConfig, ["evaluate/default.yaml"]),
 ])
@@ -92,6 +95,7 @@ def test_every_key_is_documented_and_read_by_the_code(schema, files):
 
 
 def test_experiment_files_only_set_known_keys():
+    # an experiment sets only the algo keys every algorithm has, so it composes with algo=iql, vdn and qmix
     groups = {"env": EnvConfig, "reward": RewardConfig, "algo": AlgoConfig, "train": TrainConfig}
     for path in (CONF / "experiment").glob("*.yaml"):
         for key in yaml_keys(path):

@@ -134,10 +134,10 @@ def test_tiny_training_run_beats_a_random_team(tmp_path):
 
 def test_non_finite_loss_stops_the_run_naming_step_and_replica(tmp_path):
     from boxpush.env import EnvConfig, RewardConfig
-    from boxpush.learners.iql import AlgoConfig, NumericalError
+    from boxpush.learners.iql import IQLConfig, NumericalError
     from boxpush.training.trainer import RunConfig, TrainConfig, Trainer
 
-    cfg = RunConfig(EnvConfig(n_agents=2), RewardConfig(), AlgoConfig(eps_steps=100),
+    cfg = RunConfig(EnvConfig(n_agents=2), RewardConfig(), IQLConfig(eps_steps=100),
                     TrainConfig(n_seeds=3, episodes=50, eval_every_steps=0, checkpoint_every_steps=40, progress=False))
     trainer = Trainer(cfg, tmp_path / "run", log=lambda *_: None)
     real_update = trainer.learners.update

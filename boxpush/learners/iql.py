@@ -40,6 +40,9 @@ UPDATES = ("fused", "autograd")
 
 @dataclass
 class AlgoConfig:
+    """What every learner here shares with the paper's Table 2 (the ``algo`` group's common keys). Each
+    algorithm's preset (``conf/algo/<name>.yaml``) is a subclass; ``name`` says which, and is fixed by it."""
+    name: str = ""
     hidden: list = field(default_factory=lambda: [64, 128])
     gamma: float = 0.99
     lr: float = 1e-3
@@ -50,10 +53,12 @@ class AlgoConfig:
     eps_end: float = 0.01
     eps_steps: int = 250_000
     target_update_steps: int = 200
-    double_dqn: bool = False
-    update: str = "fused"
 
     def __post_init__(self) -> None:
+        own = type(self).__dataclass_fields__["name"].default
+        require(bool(own), "algo: choose an algorithm preset (algo=iql, algo=vdn or algo=qmix)")
+        require(self.name == own, f"algo.name is {own!r} in this preset, got {self.name!r}; choose the algorithm "
+                f"with algo={self.name} instead")
         require(len(self.hidden) == 2 and all(int(h) >= 1 for h in self.hidden),
                 f"algo.hidden must be two positive layer widths, got {list(self.hidden)}")
         self.hidden = [int(h) for h in self.hidden]
@@ -69,8 +74,19 @@ class AlgoConfig:
             require(0 <= getattr(self, key) <= 1, f"algo.{key} must be in [0, 1], got {getattr(self, key)}")
         require(self.eps_end <= self.eps_init, f"algo.eps_end ({self.eps_end}) must not exceed algo.eps_init ({self.eps_init})")
         require(self.eps_steps >= 1, f"algo.eps_steps must be >= 1, got {self.eps_steps}")
-        require(self.update in UPDATES, f"algo.update must be one of {', '.join(UPDATES)}, got {self.update!r}")
         require(self.target_update_steps >= 1, f"algo.target_update_steps must be >= 1, got {self.target_update_steps}")
+
+
+@dataclass
+class IQLConfig(AlgoConfig):
+    """Independent Q-learning (the paper's method): ``conf/algo/iql.yaml``."""
+    name: str = "iql"
+    double_dqn: bool = False
+    update: str = "fused"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require(self.update in UPDATES, f"algo.update must be one of {', '.join(UPDATES)}, got {self.update!r}")
 
 
 class NumericalError(RuntimeError):
@@ -85,6 +101,25 @@ class IQLearners:
         self.cfg = cfg
         self.group_shape = tuple(group_shape)
         self.qnet = StackedDuelingQNet(self.group_shape, obs_size, tuple(cfg.hidden), N_ACTIONS, generator)
+        self._build_acting()
+        self.loss = self._build_loss()
+        # HardUpdate copies when its counter passes the interval, i.e. on every (interval + 1)-th step():
+        # interval = K - 1 makes it copy on every K-th env step (tests/test_learners.py checks the cadence).
+        self.target_sync = HardUpdate(self.loss, value_network_update_interval=cfg.target_update_steps - 1)
+        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=cfg.lr, fused=True)
+        self.memory = TensorDictReplayBuffer(
+            storage=SharedObservationStorage(cfg.buffer_size), sampler=self._sampler(), batch_size=cfg.batch_size,
+        )
+        fused = isinstance(cfg, IQLConfig) and cfg.update == "fused"
+        self.fused = FusedDQNUpdate(self.qnet, self._target_params, cfg.gamma, cfg.double_dqn) if fused else None
+        # the fused update reads each stored step's TD targets from the memory (FusedDQNUpdate.stored_targets)
+        self.stores_targets = fused and not cfg.double_dqn
+        self.env_steps = 0
+
+    def _build_acting(self) -> None:
+        """Greedy and ε-greedy acting of every agent on its own network (shared by every algorithm here:
+        execution is decentralised)."""
+        cfg = self.cfg
         agents = lambda k: ("agents", k)
         self.greedy = TensorDictSequential(
             TensorDictModule(self.qnet, in_keys=[agents("observation")], out_keys=[agents("action_value")]),
@@ -99,27 +134,21 @@ class IQLearners:
             eps_init=cfg.eps_init, eps_end=cfg.eps_end, annealing_num_steps=cfg.eps_steps,
         )
         self.policy = TensorDictSequential(self.greedy, self.explore)
+
+    def _build_loss(self) -> DQNLoss:
+        cfg = self.cfg
         value_net = TensorDictSequential(
             TensorDictModule(self.qnet, in_keys=["observation"], out_keys=["action_value"]),
             QValueModule(action_space="categorical"),
         )
         # reduction="none" + our own reduce (see update): each agent's gradient is that of its own mean loss.
-        self.loss = DQNLoss(value_net, loss_function="l2", delay_value=True, double_dqn=cfg.double_dqn,
-                            action_space="categorical", reduction="none")
-        self.loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.gamma)
-        # HardUpdate copies when its counter passes the interval, i.e. on every (interval + 1)-th step():
-        # interval = K - 1 makes it copy on every K-th env step (tests/test_learners.py checks the cadence).
-        self.target_sync = HardUpdate(self.loss, value_network_update_interval=cfg.target_update_steps - 1)
-        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=cfg.lr, fused=True)
-        self.memory = TensorDictReplayBuffer(
-            storage=SharedObservationStorage(cfg.buffer_size), sampler=PerAgentSampler(self.group_shape),
-            batch_size=cfg.batch_size,
-        )
-        self.fused = FusedDQNUpdate(self.qnet, self._target_params, cfg.gamma, cfg.double_dqn)
-        # the fused update reads each stored step's TD targets from the memory (FusedDQNUpdate.stored_targets)
-        self.stores_targets = cfg.update == "fused" and not cfg.double_dqn
+        loss = DQNLoss(value_net, loss_function="l2", delay_value=True, double_dqn=cfg.double_dqn,
+                       action_space="categorical", reduction="none")
+        loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.gamma)
+        return loss
 
-        self.env_steps = 0
+    def _sampler(self) -> PerAgentSampler:
+        return PerAgentSampler(self.group_shape)
 
     def _target_params(self) -> dict[str, torch.Tensor]:
         target = self.loss.target_value_network_params  # HardUpdate copies into these in place
@@ -220,13 +249,15 @@ class IQLearners:
         replicas = torch.as_tensor(replicas, dtype=torch.int64).reshape(-1)
         group = self.group_shape
 
-        def cut(tree):  # every tensor of a state dict whose leading dims are the group's, cut to the replicas
+        # every parameter and Adam moment is stacked replica-first ([S, n, ...] networks, [S, ...] mixers); the
+        # other tensors of these state dicts are scalars (Adam's step count, the estimator's gamma)
+        def cut(tree):
             if isinstance(tree, dict):
                 out = copy(tree)  # keeps the type and attributes, such as a state dict's _metadata
                 for k, v in tree.items():
                     out[k] = cut(v)
                 return out
-            if isinstance(tree, torch.Tensor) and tuple(tree.shape[: len(group)]) == group:
+            if isinstance(tree, torch.Tensor) and tree.ndim and tree.shape[0] == group[0]:
                 return tree.index_select(0, replicas)
             return tree
 
@@ -236,7 +267,7 @@ class IQLearners:
         if storage["initialized"]:
             storage["_storage"] = TensorDict().load_state_dict(storage["_storage"], strict=False)[:, replicas].state_dict()
         # a private generator: initialising the throwaway parameters must not advance the global RNG
-        sub = IQLearners(self.cfg, (len(replicas), *group[1:]), self.qnet.obs_size, generator=torch.Generator())
+        sub = type(self)(self.cfg, (len(replicas), *group[1:]), self.qnet.obs_size, generator=torch.Generator())
         sub.load_state_dict(state)
         return sub
 

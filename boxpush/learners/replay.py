@@ -66,6 +66,21 @@ class PerAgentSampler(RandomSampler):
         return t.permute(1, 2, 0).contiguous(), {}
 
 
+class JointSampler(RandomSampler):
+    """Uniform sampling of whole team transitions: the ``batch`` time indices ``[S, batch]`` of each replica,
+    shared by its agents (what a joint value such as VDN's or QMIX's learns from). Drawn as ``[batch, S]``
+    and transposed, so with one agent it draws what :class:`PerAgentSampler` draws."""
+
+    def __init__(self, n_replicas: int):
+        super().__init__()
+        self.n_replicas = int(n_replicas)
+
+    def sample(self, storage, batch_size: int):
+        if len(storage) == 0:
+            raise RuntimeError("cannot sample from an empty replay memory")
+        return torch.randint(len(storage), (batch_size, self.n_replicas)).T.contiguous(), {}
+
+
 class SharedObservationStorage(LazyTensorStorage):
     """A ``LazyTensorStorage`` of per-replica items ``[steps, S]`` that serves :class:`PerAgentSampler`'s
     index ``t`` ``[S, n, batch]`` as a tensordict ``[S, n, batch]``: ``observation`` and
@@ -96,4 +111,16 @@ class SharedObservationStorage(LazyTensorStorage):
                 out.set(key, x.reshape(-1).index_select(0, cells).reshape(S, n, batch))
             else:
                 out.set(key, x.reshape(steps * S, *x.shape[2:]).index_select(0, rows).reshape(S, n, batch, *x.shape[2:]))
+        return out
+
+    def gather_steps(self, index: torch.Tensor, keys=KEYS) -> TensorDict:
+        """The stored steps of :class:`JointSampler`'s index ``[S, batch]`` as a tensordict ``[S, batch]``
+        holding ``keys`` (observations ``[S, batch, obs]``, actions ``[S, batch, n]``)."""
+        store = self._storage  # [steps, S]
+        steps, S = store.batch_size
+        rows = (index * S + torch.arange(S).view(S, 1)).reshape(-1)  # into [steps · S]
+        out = TensorDict(batch_size=index.shape)
+        for key in keys:
+            x = store.get(key)
+            out.set(key, x.reshape(steps * S, *x.shape[2:]).index_select(0, rows).reshape(*index.shape, *x.shape[2:]))
         return out

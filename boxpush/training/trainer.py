@@ -39,7 +39,8 @@ from tqdm import tqdm
 from ..env import BoxPushEnv, EnvConfig, RewardConfig
 from ..env.episodes import run_episodes
 from ..env.schema import require
-from ..learners.iql import AlgoConfig, IQLearners, NumericalError, greedy_actions
+from ..learners.iql import AlgoConfig, NumericalError, greedy_actions
+from ..learners.registry import make_learners
 from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet
 from . import checkpoint as ckpt
 from .logging import EpisodeRecords, Scalars, command, flatten_config, mean_and_se
@@ -110,7 +111,8 @@ class RunConfig:
 # Keys added after checkpoints already existed, with the behaviour those checkpoints ran with: resuming one
 # compares against this value (so an old lockstep run resumes with train.retire_finished=false, and a run
 # from before the fused update resumes, bit for bit, with algo.update=autograd).
-KEYS_ADDED_LATER = {("train", "retire_finished"): False, ("algo", "update"): "autograd", ("train", "flush_denormal"): False}
+KEYS_ADDED_LATER = {("train", "retire_finished"): False, ("algo", "update"): "autograd", ("train", "flush_denormal"): False,
+                    ("algo", "name"): "iql"}
 
 # Keys that may change between a run's sessions: they change neither its numbers nor its records.
 MAY_CHANGE = {("train", "threads"), ("train", "progress"), ("train", "checkpoint_every_steps"), ("train", "log_every_steps")}
@@ -196,7 +198,7 @@ class Trainer:
         self.S, self.n = S, n
         torch.manual_seed(cfg.seed)  # networks' init, exploration coins and replay sampling
         self.env = BoxPushEnv(cfg.env, cfg.reward, batch_size=S, seed=cfg.seed)
-        self.learners = IQLearners(cfg.algo, (S, n), cfg.env.obs_size)
+        self.learners = make_learners(cfg.algo, (S, n), cfg.env.obs_size)
         self.live = torch.arange(S)  # the replica number of each env world / learner replica
         self.step = 0
         self.updates = 0
@@ -294,7 +296,7 @@ class Trainer:
             cfg = self.cfg
             self.env = BoxPushEnv(cfg.env, cfg.reward, batch_size=len(self.live))
             # a private generator: initialising parameters that the checkpoint overwrites must not touch the RNG
-            self.learners = IQLearners(cfg.algo, (len(self.live), self.n), cfg.env.obs_size, generator=torch.Generator())
+            self.learners = make_learners(cfg.algo, (len(self.live), self.n), cfg.env.obs_size, generator=torch.Generator())
         self.learners.load_state_dict(state["learners"])
         self.env.load_world_state(state["env"])
         torch.set_rng_state(state["torch_rng"])
@@ -490,7 +492,7 @@ class Trainer:
             "obs_layout": {"obs_size": cfg.env.obs_size, "n_sectors": cfg.env.n_sectors, "include_beta": cfg.env.include_beta,
                            "sensor_range": cfg.env.sensor_range, "angular_velocity_scale_deg": cfg.env.angular_velocity_scale_deg,
                            "velocity_scale": cfg.env.velocity_scale},
-            "env": asdict(cfg.env), "reward": asdict(cfg.reward), "name": cfg.name,
+            "env": asdict(cfg.env), "reward": asdict(cfg.reward), "name": cfg.name, "algo": cfg.algo.name,
             "final_score": ev["score"], "final_success": ev["success"], "final_length": ev["length"],
             "final_eval_episodes": tc.final_eval_episodes,
             "env_steps": self.final_step.clone(), "episodes": tc.episodes,
@@ -498,9 +500,9 @@ class Trainer:
         ckpt.atomic_save(final, self.run_dir / ckpt.FINAL)
         score_m, score_se = mean_and_se(ev["score"])
         result = {
-            "name": cfg.name, "n_agents": self.n, "n_seeds": self.S, "seed": cfg.seed,
+            "name": cfg.name, "algo": cfg.algo.name, "n_agents": self.n, "n_seeds": self.S, "seed": cfg.seed,
             "reward_rotation": cfg.reward.rotation, "episodes": tc.episodes,
-            "final_score_mean": score_m, "final_score_se": score_se,
+            "final_score_mean": score_m, "final_score_se": score_se if math.isfinite(score_se) else None,  # one replica: none
             "final_scores": [round(x, 4) for x in ev["score"].tolist()],
             "final_success_mean": ev["success"].mean().item(),
             "env_steps": self.step, "env_steps_this_session": self.step - steps0,
@@ -515,7 +517,8 @@ class Trainer:
                                                                "final/success": result["final_success_mean"]}, run_name="hparams")
         self.writer.flush()
         self.save()
+        spread = f" ± {score_se:.1f}" if math.isfinite(score_se) else " (one replica: no standard error)"
         self.log(f"final greedy score over {tc.final_eval_episodes} episodes per replica: "
-                 f"{score_m:.1f} ± {score_se:.1f} (replicas: {', '.join(f'{x:.0f}' for x in ev['score'].tolist())})")
+                 f"{score_m:.1f}{spread} (replicas: {', '.join(f'{x:.0f}' for x in ev['score'].tolist())})")
         self.log(f"final networks: {self.run_dir / ckpt.FINAL}; TensorBoard: {command('tensorboard')} --logdir {self.run_dir / 'tb'}")
         return result

@@ -1,4 +1,9 @@
 # Independent deep Q-learning with one dueling DQN per agent: the paper's Table 2.
+defaults:
+  - iql_schema             # its typed schema (IQLConfig in boxpush/learners/iql.py)
+  - _self_
+
+name: iql                  # the algorithm; fixed by the preset (pick another with algo=vdn or algo=qmix)
 hidden: [64, 128]          # [paper] (75, 64, 128, 6): two ReLU layers, then V(1) and A(6) heads
 gamma: 0.99                # [paper] discount factor
 lr: 0.001                  # [paper] learning rate (Adam; the paper does not name the optimiser)

@@ -1,7 +1,7 @@
 # `python train.py --help`: what train.py does, its groups and main keys. Hydra's own options: --hydra-help.
 app_name: train.py
 template: |
-  train.py: train a team of independent dueling-DQN agents to push the box into a T (Ji & Jin).
+  train.py: train a team of dueling-DQN agents to push the box into a T (Ji & Jin).
 
   One run trains train.n_seeds replicas of an env.n_agents-agent team side by side and writes its folder
   outputs/runs/<date>/<time>_<token>_<experiment>_n<agents>_<reward>_s<seed>/: run.json, episodes.csv,
@@ -11,7 +11,7 @@ template: |
     experiment       quick (default) | paper | paper_small | study | study_sizes   a named protocol
     reward           full (default) | no_rotation | rotation_0.05 | rotation_0.2    the reward weights
     env              default    the world: team size, geometry, start jitter, sensor, wall rule, step cap
-    algo             iql        the learner: the paper's Table 2
+    algo             iql (default) | vdn | qmix    the learner: independent (the paper's), VDN or QMIX
     train            default    run length, replicas, evaluation, logging, checkpoints
     hydra/launcher   local | slurm    for -m sweeps: joblib on this machine, or Slurm through submitit
 
