@@ -1,6 +1,7 @@
 """Config groups and sweeps: every preset composes, no dead keys, a joblib multirun and its summary."""
 
 import dataclasses
+import inspect
 import json
 import re
 import subprocess
@@ -88,10 +89,20 @@ def test_every_key_is_documented_and_read_by_the_code(schema, files):
         line = next((ln for ln in lines.splitlines() if re.match(rf"\s*{name}\s*:", ln)), None)
         assert line is not None, f"{name} is missing from {files}"
         assert "#" in line, f"{name} has no comment in {files}"
-    sources = "\n".join(p.read_text() for p in (ROOT / "boxpush").rglob("*.py"))
     for name in fields:
-        uses = len(re.findall(rf"\.{name}\b", sources)) + len(re.findall(rf"\"{name}\"", sources))
-        assert uses >= 1, f"{schema.__name__}.{name} is never read"
+        assert reads(schema, name) >= 1, f"{schema.__name__}.{name} is never read outside its schema"
+
+
+def reads(schema, name: str) -> int:
+    """How often the package reads key ``name`` (``.name``, or ``"name"`` as getattr and dicts take it),
+    not counting the bodies of ``schema`` and its bases: a ``__post_init__`` that checks a key does not
+    make anything use it."""
+    sources = "\n".join(p.read_text() for p in (ROOT / "boxpush").rglob("*.py"))
+    for cls in schema.__mro__[:-1]:  # the schema, then its bases (object has no source)
+        body = inspect.getsource(cls)
+        assert body in sources, cls
+        sources = sources.replace(body, "")
+    return len(re.findall(rf"\.{name}\b", sources)) + len(re.findall(rf"\"{name}\"", sources))
 
 
 def test_experiment_files_only_set_known_keys():
