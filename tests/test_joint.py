@@ -235,3 +235,26 @@ def test_killed_joint_run_resumes_bit_identically(algo, tmp_path):
     assert ca.keys() == cb.keys()
     for k in ca:
         assert torch.equal(ca[k], cb[k]), k
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("algo", ["vdn", "qmix"])
+def test_tiny_joint_training_beats_a_random_team(algo, tmp_path):
+    """Four replicas of a 2-agent team, 200 episodes each (about 1-2 minutes on one core).
+
+    Measured with this budget, seed 0: VDN 23.1 (replicas 63, 26, 4, 0), QMIX 38.5 (59, 38, 6, 51), against
+    3.9 for a random 2-agent team; the bar is three times the random team's score and at least 10.
+    """
+    from boxpush.env import EnvConfig
+    from boxpush.env.episodes import run_episodes
+
+    run = tmp_path / "run"
+    train(f"algo={algo}", "env.n_agents=2", "train.n_seeds=4", "train.episodes=200", "algo.eps_steps=3000",
+          "train.eval_every_steps=0", "train.final_eval_episodes=20", "train.progress=false", "seed=0",
+          f"hydra.run.dir={run}", timeout=900)
+    result = json.loads((run / "result.json").read_text())
+    env = BoxPushEnv(EnvConfig(n_agents=2, start_jitter_px=20, start_jitter_deg=10), batch_size=40, seed=5)
+    random = run_episodes(env, lambda td: torch.randint(0, 6, (40, 2)), episodes_per_world=2)["score"].mean().item()
+    print(f"{algo}: trained greedy score {result['final_score_mean']:.1f} (replicas {result['final_scores']}) "
+          f"vs random team {random:.1f}")
+    assert result["final_score_mean"] > max(3 * random, 10)
