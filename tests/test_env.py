@@ -11,7 +11,7 @@ from torchrl.envs.utils import check_env_specs
 
 from boxpush.env import BoxPushEnv, ConfigError, EnvConfig, RewardConfig, reward_preset
 from boxpush.env import geometry
-from boxpush.env.rewards import reward_terms
+from boxpush.env.rewards import TERMS, reward_terms
 from boxpush.env.episodes import run_episodes
 from boxpush.env.scripted import ScriptedTeam
 from boxpush.env.sensing import OBSTACLE, TARGET
@@ -189,6 +189,7 @@ def test_reward_terms_sign_and_size():
     z = np.zeros(1)
     f = np.zeros(1, dtype=bool)
     t = reward_terms(cfg, z + 300, z + 290, z, z, z, f, f)
+    assert list(t) == [*TERMS, "total", "score"]  # a term missing from TERMS would be left out of the total
     assert t["distance"].item() == pytest.approx(0.2)
     assert t["rotation"].item() == pytest.approx((1 - 0.98) * 0.1)
     t = reward_terms(cfg, z, z, z, z + math.radians(20), z, f, f)
@@ -207,7 +208,7 @@ def test_env_reward_is_the_sum_of_its_terms_and_closer_is_positive():
     out = step(env, [4] * 8)  # region 5 pushes the −x side: towards +x, towards the target
     info = out["info"]
     assert info["distance"].item() > 0
-    total = sum(info[k].item() for k in ("distance", "rotation", "collision", "goal"))
+    total = sum(info[k].item() for k in TERMS)
     assert out["agents", "reward"][0, 0, 0].item() == pytest.approx(total, abs=1e-5)
 
 

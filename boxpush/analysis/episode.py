@@ -19,6 +19,7 @@ import torch  # noqa: E402
 from matplotlib.patches import Polygon, Rectangle  # noqa: E402
 
 from ..env import BoxPushEnv, EnvConfig, RewardConfig  # noqa: E402
+from ..env.boxpush_env import INFO_FLAGS, INFO_KEYS  # noqa: E402
 from ..env.geometry import box_corners  # noqa: E402
 from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet  # noqa: E402
 from ..training.checkpoint import load_final  # noqa: E402
@@ -54,7 +55,7 @@ def greedy_episode(env_cfg: EnvConfig, reward: RewardConfig, net: StackedDueling
         td = env.step(td)
         nxt = td["next"]
         actions.append(a[0].numpy())
-        infos.append({k: float(nxt["info", k]) for k in ("distance", "rotation", "collision", "goal", "total", "score", "success", "wall")})
+        infos.append({k: float(nxt["info", k]) for k in INFO_KEYS + INFO_FLAGS})
         poses.append(pose())
         if bool(nxt["done"]):
             break

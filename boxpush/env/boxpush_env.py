@@ -9,7 +9,7 @@ key                             shape        meaning
 ("agents", "action")            [B, n]       int64 in 0..5: the push region each agent pushes from
 ("agents", "reward")            [B, n, 1]    the shared reward R_tot (the same for all n)
 done / terminated / truncated   [B, 1]       root flags; the same three under "agents" as [B, n, 1]
-("info", term)                  [B, 1]       distance, rotation, collision, goal, total, score (0–100),
+("info", term)                  [B, 1]       each reward term (``rewards.TERMS``), total, score (0–100),
                                              success (target reached), wall (wall touched this step)
 ==============================  ===========  ==========================================================
 
@@ -37,7 +37,7 @@ from torchrl.envs import EnvBase
 from . import geometry
 from .physics import PhysicsWorlds
 from .render import render_frame
-from .rewards import reward_terms
+from .rewards import TERMS, reward_terms
 from .schema import EnvConfig, RewardConfig, reward_preset
 from .sensing import Sensor, state_vector
 
@@ -66,7 +66,7 @@ class _Now:
     pending_restart: _Restart | None = None
 
 
-INFO_KEYS = ("distance", "rotation", "collision", "goal", "total", "score")
+INFO_KEYS = (*TERMS, "total", "score")  # what reward_terms returns
 INFO_FLAGS = ("success", "wall")
 
 

@@ -7,6 +7,12 @@
 
 The *score* is the paper's performance measure: 100·|sin α|·|cos β| at target contact, else 0, whatever the
 goal weight. All arrays are float64 / bool numpy ``[B]`` (the env's per-step math is numpy: see geometry).
+
+``TERMS`` names the terms once: the env's info entries, the trainer's episode sums and the columns of
+``episodes.csv`` are derived from it, so a new term is its line in :func:`reward_terms`, its name here and
+its weight (``RewardConfig``, ``conf/reward/``). The rotation weight C_r is the config key ``reward.rotation``; the files
+that users read keep their own names for it (``reward_rotation`` in result.json and sweep summaries,
+``rotation_weight`` in evaluate.py's config and transfer.json).
 """
 
 from __future__ import annotations
@@ -16,7 +22,7 @@ import numpy as np
 from .geometry import goal_quality
 from .schema import RewardConfig
 
-TERMS = ("distance", "rotation", "collision", "goal")
+TERMS = ("distance", "rotation", "collision", "goal")  # in the order R_tot sums them
 
 
 def reward_terms(
@@ -25,7 +31,7 @@ def reward_terms(
     alpha_old: np.ndarray, alpha_new: np.ndarray, beta_new: np.ndarray,
     wall_contact: np.ndarray, target_contact: np.ndarray,
 ) -> dict[str, np.ndarray]:
-    """Each weighted term, their sum ``total`` and the 0–100 ``score``."""
+    """Each weighted term of ``TERMS``, their sum ``total`` and the 0–100 ``score``."""
     quality = goal_quality(alpha_new, beta_new)
     terms = {
         "distance": (dist_old - dist_new) * cfg.distance,
@@ -33,6 +39,6 @@ def reward_terms(
         "collision": wall_contact * cfg.collision,
         "goal": target_contact * (cfg.goal * quality),
     }
-    terms["total"] = terms["distance"] + terms["rotation"] + terms["collision"] + terms["goal"]
+    terms["total"] = sum((terms[k] for k in TERMS[1:]), terms[TERMS[0]])  # left to right: float sums depend on the order
     terms["score"] = target_contact * (100.0 * quality)
     return terms

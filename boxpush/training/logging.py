@@ -21,10 +21,16 @@ from pathlib import Path
 
 import torch
 
+from ..env.rewards import TERMS
 from ..stats import mean_and_se
 
-COLUMNS = ("replica", "episode", "step", "length", "distance", "rotation", "collision", "goal",
-           "total", "total_minus_rotation", "score", "success", "wall")
+COLUMNS = ("replica", "episode", "step", "length", *TERMS, "total", "total_minus_rotation", "score", "success", "wall")
+# written as integers: indices, counts, and the per-episode sums of the flags success and wall (steps touching
+# a wall); every other column is a sum of rewards, written with 6 significant digits
+INTEGER_COLUMNS = frozenset({"replica", "episode", "step", "length", "success", "wall"})
+# TensorBoard's train/<tag> of each episode statistic, and the column of episodes.csv it averages
+SCALARS = {"return": "total", **{k: k for k in TERMS}, "return_minus_rotation": "total_minus_rotation",
+           "score": "score", "success": "success", "length": "length"}
 
 
 class RecordsError(RuntimeError):
@@ -57,11 +63,15 @@ class EpisodeRecords:
         self._file.write(text)
         self._hash.update(text.encode())
 
-    def write(self, rows: list[list]) -> None:
+    def write(self, episodes: dict[str, torch.Tensor]) -> None:
+        """One row per finished episode: ``episodes`` maps every name of ``COLUMNS`` to its values ``[k]``."""
+        columns = [[int(x) for x in episodes[c].tolist()] if c in INTEGER_COLUMNS
+                   else [f"{x:.6g}" for x in episodes[c].double().tolist()] for c in COLUMNS]
+        rows = list(zip(*columns))
         if rows:
             self._emit(rows)
             self.rows += len(rows)
-            self.last = [int(rows[-1][0]), int(rows[-1][1])]
+            self.last = [rows[-1][0], rows[-1][1]]
 
     def sync(self) -> dict:
         """Flush to disk; returns what a checkpoint stores to verify the file on resume."""
@@ -107,17 +117,20 @@ class EpisodeRecords:
 class Scalars:
     """Accumulates a window of finished episodes per replica and logs their replica-mean ± SE."""
 
-    def __init__(self, writer, n_replicas: int, keys: tuple[str, ...]):
-        self.writer, self.S, self.keys = writer, n_replicas, keys
+    def __init__(self, writer, n_replicas: int, columns: dict[str, str] = SCALARS):
+        """``columns``: each logged tag and the episode column it averages."""
+        self.writer, self.S, self.columns = writer, n_replicas, columns
+        self.keys = tuple(columns)
         self.reset()
 
     def reset(self) -> None:
         self.sums = torch.zeros(self.S, len(self.keys), dtype=torch.float64)
         self.counts = torch.zeros(self.S, dtype=torch.float64)
 
-    def add(self, replicas: torch.Tensor, values: torch.Tensor) -> None:
-        """``values [k, len(keys)]`` of k episodes that finished in ``replicas [k]``."""
-        self.sums.index_add_(0, replicas, values.double())
+    def add(self, replicas: torch.Tensor, episodes: dict[str, torch.Tensor]) -> None:
+        """k episodes that finished in ``replicas [k]``: ``episodes`` maps column names to values ``[k]``."""
+        values = torch.stack([episodes[c].double() for c in self.columns.values()], -1)
+        self.sums.index_add_(0, replicas, values)
         self.counts.index_add_(0, replicas, torch.ones(len(replicas), dtype=torch.float64))
 
     def flush(self, step: int, prefix: str = "train") -> dict[str, float]:

@@ -37,6 +37,7 @@ from tensordict import TensorDictBase
 from tqdm import tqdm
 
 from ..env import BoxPushEnv, EnvConfig, RewardConfig
+from ..env.boxpush_env import INFO_FLAGS, INFO_KEYS
 from ..env.episodes import run_episodes
 from ..env.schema import require
 from ..learners.iql import AlgoConfig, NumericalError, greedy_actions
@@ -46,8 +47,9 @@ from . import checkpoint as ckpt
 from .logging import EpisodeRecords, Scalars, command, flatten_config, mean_and_se
 from .resources import require_memory, training_memory
 
-TERMS = ("distance", "rotation", "collision", "goal", "total", "score", "success", "wall")
-EPISODE_KEYS = ("return", "distance", "rotation", "collision", "goal", "return_minus_rotation", "score", "success", "length")
+# the env's per-step info summed over each episode, in the order of the accumulator's columns (``acc``,
+# which checkpoints store by position)
+SUMMED = INFO_KEYS + INFO_FLAGS
 
 
 @dataclass
@@ -203,7 +205,7 @@ class Trainer:
         self.step = 0
         self.updates = 0
         self.episodes = torch.zeros(S, dtype=torch.int64)
-        self.acc = torch.zeros(S, len(TERMS), dtype=torch.float64)
+        self.acc = torch.zeros(S, len(SUMMED), dtype=torch.float64)
         self.final = {k: torch.zeros_like(getattr(self.learners.qnet, k)) for k in PARAM_NAMES}
         self.final_step = torch.zeros(S, dtype=torch.int64)
         from torch.utils.tensorboard import SummaryWriter
@@ -221,7 +223,7 @@ class Trainer:
         except BaseException:
             self.records.close()
             raise
-        self.scalars = Scalars(self.writer, S, EPISODE_KEYS)
+        self.scalars = Scalars(self.writer, S)
         self.resumed = resumed is not None
         self._saved_at = self.step if self.resumed else None
         self._last_checkpoint = self.resumed_from  # the newest readable one
@@ -321,18 +323,13 @@ class Trainer:
         ended = live[rows]  # replica numbers
         if ended.numel():
             acc = self.acc[ended]
-            length = lengths[rows].double()
-            col = {k: acc[:, j] for j, k in enumerate(TERMS)}
-            values = torch.stack([col["total"], col["distance"], col["rotation"], col["collision"], col["goal"],
-                                  col["total"] - col["rotation"], col["score"], col["success"], length], -1)
-            self.scalars.add(ended, values)
-            lines = torch.cat([ended[:, None].double(), self.episodes[ended, None].double(),
-                              torch.full((len(ended), 1), float(self.step)), length[:, None],
-                              acc[:, :5], (col["total"] - col["rotation"])[:, None], acc[:, 5:8]], 1)
-            self.records.write([[int(r[0]), int(r[1]), int(r[2]), int(r[3]), *(f"{x:.6g}" for x in r[4:11].tolist()),
-                                 int(r[11]), int(r[12])] for r in lines])
-            self._recent.extend(col["total"].tolist())
-            self._recent_score.extend(col["score"].tolist())
+            episode = {"replica": ended, "episode": self.episodes[ended], "step": torch.full_like(ended, self.step),
+                       "length": lengths[rows], **{k: acc[:, j] for j, k in enumerate(SUMMED)}}
+            episode["total_minus_rotation"] = episode["total"] - episode["rotation"]
+            self.scalars.add(ended, episode)
+            self.records.write(episode)
+            self._recent.extend(episode["total"].tolist())
+            self._recent_score.extend(episode["score"].tolist())
             just_done = self.episodes[ended] == self.cfg.train.episodes
             newly, newly_rows = ended[just_done], rows[just_done]
             for k in PARAM_NAMES:  # snapshot replicas that just completed their budget
@@ -434,7 +431,7 @@ class Trainer:
                     raise NumericalError(f"non-finite loss at env step {self.step} in replica {int(self.live[row])}, agent {agent}; "
                                          f"{kept}")
             info = out["next", "info"]
-            self.acc.index_add_(0, self.live, torch.cat([info[k].double() for k in TERMS], -1))
+            self.acc.index_add_(0, self.live, torch.cat([info[k].double() for k in SUMMED], -1))
             done = out["next", "done"].squeeze(-1)
             bar.update(self._finish_episodes(done, lengths) if bool(done.any()) else 0)
             if tc.retire_finished and bool(self.frozen[self.live].any()) and not bool(self.frozen.all()):
