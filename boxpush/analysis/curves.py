@@ -62,7 +62,8 @@ def run_info(run_dir: Path) -> dict:
     run = read_run_file(run_dir)
     if run is not None:
         cfg = run["config"]
-        return {"n_agents": int(cfg["env"]["n_agents"]), "rotation": float(cfg["reward"]["rotation"]), "name": str(run_dir.name)}
+        return {"n_agents": int(cfg["env"]["n_agents"]), "rotation": float(cfg["reward"]["rotation"]), "name": str(run_dir.name),
+                "algo": str(cfg["algo"].get("name", "iql"))}  # runs from before VDN/QMIX have no algo.name: IQL
     if (run_dir / "result.json").exists():
         result = json.loads((run_dir / "result.json").read_text())
         return {"n_agents": result["n_agents"], "rotation": result["reward_rotation"], "name": str(run_dir.name)}
@@ -116,13 +117,13 @@ def learning_curves(runs: list[Path], path: Path, window: int = 100, ci: str = "
             for k, (tag, key, label) in enumerate(PANELS):
                 m, lo, hi = curve_stats(rec[key], window, ci)
                 x = np.arange(1, len(m) + 1)
-                ax[k].plot(x, m, lw=1.2, label=f"C_r={info['rotation']:g} ({rec[key].shape[0]} replicas)")
+                ax[k].plot(x, m, lw=1.2, label=f"{info.get('algo', 'iql')}, C_r={info['rotation']:g} ({rec[key].shape[0]} replicas)")
                 ax[k].fill_between(x, lo, hi, alpha=0.25)
         for r, info in without:
             rec = read_records(r)
             m, lo, hi = curve_stats(rec["total"], window, ci)
             x = np.arange(1, len(m) + 1)
-            ax[3].plot(x, m, lw=1.2, color="tab:red", label=f"no R_rot ({rec['total'].shape[0]} replicas)")
+            ax[3].plot(x, m, lw=1.2, color="tab:red", label=f"{info.get('algo', 'iql')}, no R_rot ({rec['total'].shape[0]} replicas)")
             ax[3].fill_between(x, lo, hi, alpha=0.25, color="tab:red")
         titles = [f"({t}) {lab}" for t, _, lab in PANELS] + ["(d) cumulative reward, trained without $R_{rot}$"]
         for k in range(4):
