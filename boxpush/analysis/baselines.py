@@ -1,0 +1,78 @@
+"""IQL against VDN and QMIX: final greedy scores with intervals over replicas, and each method's cost.
+
+    python -m boxpush.analysis.baselines SWEEP_OR_RUNS... --out DIR [--window 100]
+
+For every finished run (team size n, algorithm): the final greedy score (20 test episodes per replica after
+training) as the mean over replicas with a 95 % percentile-bootstrap interval, the training return of the
+last ``--window`` episodes, wall time and replica-steps per second; and per team size, each joint method
+against IQL (``inference.difference``: bootstrap interval of the difference, Welch's p, Hedges' g, the
+smallest difference the design detects with 80 % power). Writes ``baselines.csv`` and ``baselines.json``
+into ``--out`` and prints a Markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .cli import expand_runs
+from .curves import run_info
+from .inference import bootstrap_ci, difference
+from .report import training_rows
+
+
+def rows_by_method(runs: list[Path], window: int) -> list[dict]:
+    out = []
+    for row in training_rows(runs, window):
+        algo = run_info(row["_dir"])["algo"]
+        scores = np.asarray(row["final_scores"], float)
+        lo, hi = bootstrap_ci(scores)
+        out.append({"n_agents": row["n_agents"], "algo": algo, "replicas": len(scores), "episodes": row["episodes"],
+                    "final_score_mean": float(scores.mean()), "final_score_ci_low": lo, "final_score_ci_high": hi,
+                    "final_scores": scores.round(2).tolist(), "train_return_last_mean": row["train_return_last_mean"],
+                    "train_score_last_mean": row["train_score_last_mean"], "wall_seconds": row["wall_seconds"],
+                    "replica_steps_per_second": row["replica_steps_per_second"], "run": str(row["_dir"])})
+    order = {"iql": 0, "vdn": 1, "qmix": 2}
+    return sorted(out, key=lambda r: (r["n_agents"], order.get(r["algo"], 9), r["algo"]))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("runs", nargs="+", type=Path, help="sweep or run folders")
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--window", type=int, default=100)
+    args = ap.parse_args(argv)
+    rows = rows_by_method(expand_runs(args.runs), args.window)
+    versus = []
+    for n in sorted({r["n_agents"] for r in rows}):
+        iql = [r for r in rows if r["n_agents"] == n and r["algo"] == "iql"]
+        for r in rows:
+            if r["n_agents"] == n and r["algo"] != "iql" and iql:
+                versus.append({"n_agents": n, "method": r["algo"], **difference(r["final_scores"], iql[0]["final_scores"])})
+    args.out.mkdir(parents=True, exist_ok=True)
+    fields = [k for k in rows[0] if k not in ("final_scores", "run")]
+    with open(args.out / "baselines.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    (args.out / "baselines.json").write_text(json.dumps({"runs": rows, "against_iql": versus}, indent=2))
+    print("| n | method | replicas | final greedy score (95 % CI) | training return, last 100 | wall time | replica-steps/s |")
+    print("|---:|---|---:|---|---:|---:|---:|")
+    for r in rows:
+        print(f"| {r['n_agents']} | {r['algo']} | {r['replicas']} | {r['final_score_mean']:.1f} "
+              f"({r['final_score_ci_low']:.1f}–{r['final_score_ci_high']:.1f}) | {r['train_return_last_mean']:.1f} | "
+              f"{r['wall_seconds'] / 60:.1f} min | {r['replica_steps_per_second']:.0f} |")
+    print("\n| n | method − IQL | difference (95 % CI) | Welch p | Hedges' g | detectable at 80 % power |")
+    print("|---:|---|---|---:|---:|---:|")
+    for v in versus:
+        print(f"| {v['n_agents']} | {v['method']} | {v['difference']:+.1f} ({v['ci95'][0]:+.1f} to {v['ci95'][1]:+.1f}) | "
+              f"{v['welch_p']:.2f} | {v['hedges_g']:+.2f} | {v['min_detectable_difference']:.1f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

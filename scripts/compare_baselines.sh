@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# docs/baselines.md end to end: IQL vs VDN vs QMIX at n = 4 and 8, 10 replicas x 1,500 episodes each, the
+# study's exploration schedule (experiment=study: ε over 15,000 steps), then final scores with intervals,
+# learning curves, and the n = 8 transfer row of VDN and IQL. About 35-45 min on 2 cores (planned from
+# per-step rates measured 2026-12-14: IQL / VDN / QMIX ≈ 9 / 13 / 12 ms per step at n = 8, S = 10).
+# Usage: bash scripts/compare_baselines.sh [OUT_DIR]   (default docs/baselines; from the repository root,
+# with the virtualenv's python first on PATH, e.g. after `source .venv/bin/activate`)
+set -euo pipefail
+OUT=${1:-docs/baselines}
+SWEEP=outputs/sweeps/baselines
+mkdir -p "$OUT"
+t0=$(date +%s)
+stamp() { echo "[$(( $(date +%s) - t0 )) s] $*"; }
+
+stamp "train: algo = qmix, vdn, iql x n = 8, 4 (longest first), 10 replicas x 1,500 episodes each"
+python train.py -m experiment=study env.n_agents=8,4 algo=qmix,vdn,iql train.n_seeds=10 seed=0 \
+    hydra/launcher=local hydra.sweep.dir=$SWEEP 'hydra.sweep.subdir=n${env.n_agents}_${algo.name}'
+stamp "final scores, intervals, differences to IQL"
+python -m boxpush.analysis.baselines $SWEEP --out "$OUT"
+stamp "learning curves"
+for n in 4 8; do
+    python plot.py curves $SWEEP/n${n}_iql $SWEEP/n${n}_vdn $SWEEP/n${n}_qmix --out "$OUT/curves_n$n.png"
+done
+stamp "transfer: the n = 8 row of each method, tested on teams of 1-10 (100 episodes per cell, no noise)"
+for a in iql vdn qmix; do
+    python evaluate.py "sources=[$SWEEP/n8_$a]" noise=[0.0] output_dir="$OUT/transfer_$a"
+done
+stamp "done"
