@@ -6,8 +6,10 @@ import torch
 from torch import nn
 
 from boxpush.env import BoxPushEnv
-from boxpush.learners.iql import IQLConfig, IQLearners, greedy_actions
-from boxpush.learners.qnet import PARAM_NAMES, StackedDuelingQNet
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from boxpush.learners.iql import IQLConfig, IQLearners
+from boxpush.learners.qnet import PARAM_NAMES, StackedDuelingQNet, greedy_actions
 
 S, N, OBS = 3, 4, 76
 
@@ -252,11 +254,39 @@ def test_network_moved_to_another_team_gives_the_same_q_values():
     net = StackedDuelingQNet((2, 5), OBS)  # 2 replicas of a 5-agent team
     obs = torch.randn(7, OBS)
     # a 3-agent team of replica 1: agents 4, 0, 4 (repeats allowed, as when j > i)
-    idx = (torch.tensor([1, 1, 1]), torch.tensor([4, 0, 4]))
-    team = net.select(idx, (1, 3))
+    idx = (torch.tensor([[1, 1, 1]]), torch.tensor([[4, 0, 4]]))
+    team = StackedDuelingQNet.from_params(net.params(), net.architecture(), idx)
+    assert team.group_shape == (1, 3)
     q_team = team(obs[:, None, None].expand(7, 1, 3, OBS))
     q_all = net(obs[:, None, None].expand(7, 2, 5, OBS))
     assert torch.equal(q_team[:, 0], q_all[:, 1][:, [4, 0, 4]])
+
+
+def test_a_network_rebuilt_from_its_params_is_a_copy_and_draws_no_random_numbers():
+    torch.manual_seed(0)
+    net = StackedDuelingQNet((2, 3), OBS)
+    rng = torch.get_rng_state()
+    copy = StackedDuelingQNet.from_params(net.params(), net.architecture())
+    assert torch.equal(torch.get_rng_state(), rng)
+    obs = torch.randn(5, 2, 3, OBS)
+    assert torch.equal(copy(obs), net(obs))
+    with torch.no_grad():
+        copy.w1.zero_()
+    assert net.w1.abs().sum() > 0  # its own parameters, not views of the saved ones
+    with pytest.raises(ValueError, match="w1 has shape"):
+        StackedDuelingQNet.from_params(net.params(), {**net.architecture(), "obs_size": OBS - 1})
+
+
+def test_acting_without_exploration_takes_the_evaluation_greedy_actions():
+    # training acts through TorchRL's QValueModule and EGreedyModule; evaluation, transfer and figures
+    # through greedy_actions: with exploration switched off (ε = 1 otherwise) they must choose alike
+    torch.manual_seed(0)
+    learners = IQLearners(IQLConfig(), (S, N), OBS)
+    td = BoxPushEnv(batch_size=S, n_agents=N).reset()
+    td.set(("agents", "observation"), torch.randn(S, N, OBS))
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        acted = learners.act(td.clone())["agents", "action"]
+    assert torch.equal(acted, greedy_actions(learners.qnet, td["agents", "observation"]))
 
 
 def test_greedy_actions_serve_each_world_with_its_replica():

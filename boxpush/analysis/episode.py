@@ -21,7 +21,7 @@ from matplotlib.patches import Polygon, Rectangle  # noqa: E402
 from ..env import BoxPushEnv, EnvConfig, RewardConfig  # noqa: E402
 from ..env.boxpush_env import INFO_FLAGS, INFO_KEYS  # noqa: E402
 from ..env.geometry import box_corners  # noqa: E402
-from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet  # noqa: E402
+from ..learners.qnet import StackedDuelingQNet, greedy_actions  # noqa: E402
 from ..training.checkpoint import load_final  # noqa: E402
 
 
@@ -32,11 +32,7 @@ def replica_team(run_dir: Path, replica: int | None = None):
     r = int(torch.argmax(scores)) if replica is None else replica
     if not 0 <= r < final["n_seeds"]:
         raise ValueError(f"replica {r} outside 0..{final['n_seeds'] - 1}")
-    arch = final["architecture"]
-    net = StackedDuelingQNet((1, final["n_agents"]), arch["obs_size"], tuple(arch["hidden"]), arch["n_actions"])
-    with torch.no_grad():
-        for k in PARAM_NAMES:
-            getattr(net, k).copy_(final["params"][k][r : r + 1])
+    net = StackedDuelingQNet.from_params({k: v[r : r + 1] for k, v in final["params"].items()}, final["architecture"])
     reward = RewardConfig(**final["reward"]) if final["reward"] else RewardConfig()
     return EnvConfig(**final["env"]), reward, net, r, float(scores[r])
 
@@ -49,8 +45,7 @@ def greedy_episode(env_cfg: EnvConfig, reward: RewardConfig, net: StackedDueling
     pose = lambda: np.array([*env.physics.position[0], env.physics.angle[0]])
     poses, actions, infos = [pose()], [], []
     while True:
-        with torch.no_grad():
-            a = net(td["agents", "observation"][None])[0].argmax(-1)
+        a = greedy_actions(net, td["agents", "observation"])
         td.set(("agents", "action"), a)
         td = env.step(td)
         nxt = td["next"]

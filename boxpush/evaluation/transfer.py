@@ -36,7 +36,7 @@ import torch
 from ..env import BoxPushEnv, EnvConfig, RewardConfig
 from ..env.episodes import run_episodes
 from ..env.schema import require
-from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet
+from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet, greedy_actions
 from ..stats import mean_and_se
 from ..training.checkpoint import FINAL, CheckpointError, load_final
 from ..training.resources import WORLD_BYTES, ResourceError, qnet_params, require_memory
@@ -241,14 +241,8 @@ def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
         for ii, i in enumerate(train_sizes):
             teams = torch.Generator().manual_seed(cell_seed(cfg.seed, TEAMS, i, j))
             replica, agents = sample_teams(kept[i], i, j, M, teams)
-            net = StackedDuelingQNet((M, j), arch["obs_size"], tuple(arch["hidden"]), arch["n_actions"])
-            with torch.no_grad():
-                for k in PARAM_NAMES:
-                    getattr(net, k).copy_(pools[i].params[k][replica[:, None], agents])  # [M, j, ...]
-
-            def policy(td, net=net):
-                with torch.no_grad():
-                    return net(td["agents", "observation"][None])[0].argmax(-1)
+            net = StackedDuelingQNet.from_params(pools[i].params, arch, (replica[:, None], agents))  # group [M, j]
+            policy = lambda td, net=net: greedy_actions(net, td["agents", "observation"])  # episode m: team m
 
             for pp, p in enumerate(noise):
                 # a fresh env per noise level too: a cell's result then cannot depend on what ran before it

@@ -302,16 +302,3 @@ def _per_replica(per_agent_storage: dict) -> dict:
         new.set("index", first("index"))
     return new.state_dict()
 
-
-def greedy_actions(qnet: StackedDuelingQNet, obs: torch.Tensor) -> torch.Tensor:
-    """Greedy actions ``[B, n]`` for observations ``[B, n, obs]`` where B = E × (replicas), replica-minor.
-
-    World b is served by replica ``b % R``: E test worlds per replica share that replica's networks.
-    """
-    R = qnet.group_shape[0]
-    B, n = obs.shape[:2]
-    if B % R:
-        raise ValueError(f"{B} worlds cannot be split evenly over {R} replicas")
-    with torch.no_grad():
-        q = qnet(obs.reshape(B // R, R, n, obs.shape[-1]))
-    return q.argmax(-1).reshape(B, n)

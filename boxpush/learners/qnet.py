@@ -5,16 +5,23 @@ V(1) and an advantage head A(6), Q = V + A − mean(A) (Wang et al. 2016). The p
 all replicas are stacked along a *group* shape, e.g. ``[S, n]``: parameter ``w1`` has shape
 ``[S, n, obs, 64]``, so agent k of replica r is ``w1[r, k]`` and nothing else.
 
-Why not ``MultiAgentNetBase`` + ``torch.vmap``: the forward here is three batched matmuls over the
-flattened group (``torch.baddbmm``; the V and A heads side by side in one), which is what vmap lowers
-``nn.Linear`` to anyway, without vmap's per-call tracing overhead and without the meta-device copies of
-``MultiAgentNetBase``; ``benchmarks/train_throughput.py`` measures TorchRL's ``MultiAgentMLP`` beside it.
+Why not ``MultiAgentNetBase`` + ``torch.vmap``: the forward here is three or four batched matmuls over the
+flattened group (``torch.baddbmm``; from 16 rows on, the V and A heads side by side in one), which is what
+vmap lowers ``nn.Linear`` to anyway, without vmap's per-call tracing overhead and without the meta-device
+copies of ``MultiAgentNetBase``; ``benchmarks/train_throughput.py`` measures TorchRL's ``MultiAgentMLP``
+beside it.
 Eight parameter tensors serve any number of agents and replicas, which also keeps Adam's per-tensor
 overhead constant. :func:`dueling_forward` is the one definition of the forward, shared with the training
 update (``dqn_update.py``).
 
 Input ``[..., *group, obs]`` → output ``[..., *group, 6]``: every leading dim is a batch dim shared by all
 groups (a minibatch, or several test worlds per replica).
+
+:meth:`StackedDuelingQNet.from_params` is the one way to rebuild networks from saved parameters (the
+trainer's final snapshot, a final-networks file, a transfer team), and :func:`greedy_actions` the greedy
+policy of evaluation, transfer and figures. Training acts through TorchRL's ``QValueModule`` and
+``EGreedyModule`` (``iql.py``), whose greedy action is the same argmax (tested); evaluation does not go
+through them because their tensordict bookkeeping made a transfer cell's forward 1.1-1.6x slower.
 """
 
 from __future__ import annotations
@@ -95,14 +102,42 @@ class StackedDuelingQNet(nn.Module):
     def params(self) -> dict[str, torch.Tensor]:
         return {k: getattr(self, k) for k in PARAM_NAMES}
 
-    def select(self, index: tuple[torch.Tensor, ...], group_shape: tuple[int, ...]) -> "StackedDuelingQNet":
-        """A new network whose group ``[*group_shape]`` copies the agents at ``index`` (advanced indexing into
-        this network's group dims): how trained agents are moved to teams of another size or mix."""
-        net = StackedDuelingQNet(group_shape, self.obs_size, self.hidden, self.n_actions)
-        with torch.no_grad():
-            for name in PARAM_NAMES:
-                getattr(net, name).copy_(getattr(self, name)[index].reshape(*group_shape, *getattr(self, name).shape[len(self.group_shape):]))
+    @classmethod
+    def from_params(cls, params: dict[str, torch.Tensor], architecture: dict,
+                    index: tuple[torch.Tensor, ...] | None = None) -> "StackedDuelingQNet":
+        """A network holding copies of saved parameters ``params`` (name → ``[*group, ...]``, as
+        :meth:`params`, a checkpoint or a final-networks file holds them) of ``architecture`` (as
+        :meth:`architecture` returns it). With ``index`` (advanced indexing into the group dims, e.g.
+        ``(replica[:, None], agents)``) only the agents it picks, its shape becoming the group: how trained
+        agents are moved into teams of another size or mix."""
+        if index is not None:
+            params = {k: params[k][index] for k in PARAM_NAMES}
+        group = tuple(params["w1"].shape[:-2])
+        # the meta device gives the parameter shapes without drawing an initialisation that would be
+        # overwritten (and would advance the global RNG)
+        with torch.device("meta"):
+            net = cls(group, architecture["obs_size"], tuple(architecture["hidden"]), architecture["n_actions"])
+        for k in PARAM_NAMES:
+            if params[k].shape != getattr(net, k).shape:
+                raise ValueError(f"parameter {k} has shape {tuple(params[k].shape)}, the architecture "
+                                 f"{architecture} needs {tuple(getattr(net, k).shape)}")
+            setattr(net, k, nn.Parameter(params[k].detach().clone()))
         return net
 
     def architecture(self) -> dict:
         return {"obs_size": self.obs_size, "hidden": list(self.hidden), "n_actions": self.n_actions}
+
+
+def greedy_actions(qnet: StackedDuelingQNet, obs: torch.Tensor) -> torch.Tensor:
+    """Greedy actions ``[B, n]`` for observations ``[B, n, obs]`` where B = E × (replicas), replica-minor.
+
+    World b is served by replica ``b % R``: E test worlds per replica share that replica's networks (E = 1:
+    one world per replica, as a transfer cell's one team per episode).
+    """
+    R = qnet.group_shape[0]
+    B, n = obs.shape[:2]
+    if B % R:
+        raise ValueError(f"{B} worlds cannot be split evenly over {R} replicas")
+    with torch.no_grad():
+        q = qnet(obs.reshape(B // R, R, n, obs.shape[-1]))
+    return q.argmax(-1).reshape(B, n)

@@ -40,9 +40,9 @@ from ..env import BoxPushEnv, EnvConfig, RewardConfig
 from ..env.boxpush_env import INFO_FLAGS, INFO_KEYS
 from ..env.episodes import run_episodes
 from ..env.schema import require
-from ..learners.iql import AlgoConfig, NumericalError, greedy_actions
+from ..learners.iql import AlgoConfig, NumericalError
 from ..learners.registry import make_learners
-from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet
+from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet, greedy_actions
 from . import checkpoint as ckpt
 from .logging import EpisodeRecords, Scalars, command, flatten_config, mean_and_se
 from .resources import require_memory, training_memory
@@ -471,11 +471,7 @@ class Trainer:
 
     # ------------------------------------------------------------------ results
     def final_qnet(self) -> StackedDuelingQNet:
-        net = StackedDuelingQNet((self.S, self.n), self.cfg.env.obs_size, tuple(self.cfg.algo.hidden))
-        with torch.no_grad():
-            for k in PARAM_NAMES:
-                getattr(net, k).copy_(self.final[k])
-        return net
+        return StackedDuelingQNet.from_params(self.final, self.learners.qnet.architecture())
 
     def _finish(self, seconds: float, steps0: int, replica_steps: int) -> dict:
         cfg, tc = self.cfg, self.cfg.train
