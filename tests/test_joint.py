@@ -57,7 +57,8 @@ def hand_qmix(mixers_params, E, q, state):
     return torch.stack(outs, 1)  # [B, S]
 
 
-@pytest.mark.parametrize("cfg", [VDNConfig(), QMIXConfig()], ids=["vdn", "qmix"])
+@pytest.mark.parametrize("cfg", [VDNConfig(), QMIXConfig(), VDNConfig(update="torchrl"), QMIXConfig(update="torchrl")],
+                         ids=["vdn", "qmix", "vdn-torchrl", "qmix-torchrl"])
 def test_team_loss_and_its_gradient_equal_a_hand_computation(cfg):
     learners = filled(cfg)
     td = learners.sample()
@@ -101,6 +102,31 @@ def test_team_loss_and_its_gradient_equal_a_hand_computation(cfg):
         for k in names:
             want = mix_online[k].grad
             torch.testing.assert_close(torch.stack([probe.qmixer_params(r)[k] for r in range(S)]), want, rtol=1e-4, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["vdn", "qmix"])
+def test_direct_update_equals_torchrl_qmixerloss_over_consecutive_updates(name):
+    """The direct path and TorchRL's QMixerLoss, from the same state and draws: 6 updates, a target copy
+    (every 3 steps) and stored steps in between."""
+    make = lambda update: (VDNConfig if name == "vdn" else QMIXConfig)(update=update, target_update_steps=3)
+    a, b = filled(make("direct")), filled(make("torchrl"))
+    env = BoxPushEnv(batch_size=S, n_agents=N, seed=9)
+    td = env.reset()
+    for step in range(6):
+        for learners in (a, b):
+            torch.manual_seed(step)
+            learners.act(td)
+        out, td = env.step_and_maybe_reset(td)
+        for learners in (a, b):
+            learners.observe(out)
+        torch.manual_seed(50 + step)
+        la = a.update()
+        torch.manual_seed(50 + step)
+        lb = b.update()
+        torch.testing.assert_close(la, lb, rtol=1e-5, atol=1e-6)
+    for (ka, va), (kb, vb) in zip(a.loss.state_dict().items(), b.loss.state_dict().items()):
+        assert ka == kb
+        torch.testing.assert_close(va, vb, rtol=1e-4, atol=1e-6)
 
 
 def test_vdn_with_one_agent_is_iql():

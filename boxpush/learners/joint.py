@@ -33,17 +33,33 @@ from torchrl.objectives import QMixerLoss, ValueEstimators
 
 from ..env.schema import require
 from .iql import AlgoConfig, IQLearners
+from .qnet import PARAM_NAMES, dueling_forward, flat, q_from_heads
 from .replay import JointSampler
+
+# direct: the team loss from the stacked networks' own forward and the mixer, by autograd; torchrl: TorchRL's
+# QMixerLoss, the reference it is tested against (the same numbers; its per-call bookkeeping made a whole
+# update 2-3x slower at the sizes trained here)
+JOINT_UPDATES = ("direct", "torchrl")
 
 
 @dataclass
-class VDNConfig(AlgoConfig):
+class JointConfig(AlgoConfig):
+    """What VDN and QMIX share beyond Table 2."""
+    update: str = "direct"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require(self.update in JOINT_UPDATES, f"algo.update must be one of {', '.join(JOINT_UPDATES)}, got {self.update!r}")
+
+
+@dataclass
+class VDNConfig(JointConfig):
     """Value decomposition networks: ``conf/algo/vdn.yaml``."""
     name: str = "vdn"
 
 
 @dataclass
-class QMIXConfig(AlgoConfig):
+class QMIXConfig(JointConfig):
     """QMIX: ``conf/algo/qmix.yaml``."""
     name: str = "qmix"
     mixing_embed_dim: int = 32
@@ -160,10 +176,47 @@ class JointQLearners(IQLearners):
         """One gradient step of every replica's team; returns each replica's loss ``[S]`` repeated for its
         agents, ``[S, n]`` (detached)."""
         td = self.sample() if sample is None else sample
-        loss = self.loss(td)["loss"]  # the mean over [batch, S]
-        per_replica = td.get("td_error").squeeze(-1).mean(0)  # QMixerLoss's squared TD errors [batch, S]
         self.optimizer.zero_grad(set_to_none=True)
-        # × S: the gradient of replica r's parameters is that of its own minibatch mean, whatever S is
-        (loss * self.group_shape[0]).backward()
+        if self.cfg.update == "direct":
+            per_replica = self.direct_loss(td)
+            per_replica.sum().backward()  # replica r's parameters enter only its own term
+        else:
+            loss = self.loss(td)["loss"]  # the mean over [batch, S]
+            per_replica = td.get("td_error").squeeze(-1).mean(0)  # QMixerLoss's squared TD errors [batch, S]
+            # × S: the gradient of replica r's parameters is that of its own minibatch mean, whatever S is
+            (loss * self.group_shape[0]).backward()
         self.optimizer.step()
         return per_replica.detach().unsqueeze(-1).expand(self.group_shape)
+
+    def direct_loss(self, td: TensorDictBase) -> torch.Tensor:
+        """``QMixerLoss``'s arithmetic on the stacked networks directly: each replica's mean squared TD error
+        of Q_tot ``[S]``, differentiable in the online networks and mixer."""
+        S, n = self.group_shape
+        B = td.batch_size[0]
+        G = S * n
+        per_agent = lambda x: x.transpose(0, 1).unsqueeze(1).expand(S, n, B, x.shape[-1]).reshape(G, B, x.shape[-1])
+        state, next_state = td.get("state"), td.get(("next", "state"))  # [B, S, obs]: every agent's observation
+        action = td.get(("agents", "action")).permute(1, 2, 0).reshape(G, B, 1)
+        online = flat(self.qnet.params(), 2)
+        chosen = q_from_heads(dueling_forward(online, per_agent(state))).gather(-1, action)  # [G, B, 1]
+        with torch.no_grad():
+            target = self.loss.target_local_value_network_params
+            target = flat({k: target.get(("module", "0", "module", k)) for k in PARAM_NAMES}, 2)
+            best_next = q_from_heads(dueling_forward(target, per_agent(next_state))).amax(-1, keepdim=True)
+            if self.cfg.name == "vdn":  # no parameters
+                next_tot = self._mix(best_next, next_state)
+            else:
+                with self.loss.target_mixer_network_params.to_module(self.loss.mixer_network):
+                    next_tot = self._mix(best_next, next_state)
+            nxt = td.get("next")
+            y = nxt.get("reward") + self.cfg.gamma * (~nxt.get("terminated")).float() * next_tot  # [B, S, 1]
+        tot = self._mix(chosen, state)
+        return (tot - y).pow(2).squeeze(-1).mean(0)
+
+    def _mix(self, chosen: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """Q_tot ``[B, S, 1]`` of agents' values ``[G, B, 1]`` (G = S·n, replica-major) under the mixer's
+        current parameters."""
+        S, n = self.group_shape
+        q = chosen.view(S, n, -1).permute(2, 0, 1).unsqueeze(-1)  # [B, S, n, 1]
+        mixer = self.mixer
+        return mixer(q) if self.cfg.name == "vdn" else mixer(q, state)
