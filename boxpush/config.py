@@ -12,6 +12,7 @@ import secrets
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
 from .env.schema import ConfigError, EnvConfig, RewardConfig
 from .evaluation.transfer import TransferConfig
@@ -39,7 +40,7 @@ def to_run_config(cfg: DictConfig) -> RunConfig:
         run = OmegaConf.to_object(cfg)
     except ConfigError:
         raise
-    except Exception as exc:  # omegaconf's own validation errors (types, missing values)
+    except OmegaConfBaseException as exc:  # omegaconf's own validation errors (types, missing values); a bug keeps its traceback
         raise ConfigError(str(exc).splitlines()[0]) from exc
     if not isinstance(run, RunConfig):
         raise ConfigError("the configuration does not use the run schema (conf/config.yaml must list run_schema first)")
