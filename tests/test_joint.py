@@ -266,16 +266,17 @@ def test_killed_joint_run_resumes_bit_identically(algo, tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("algo", ["vdn", "qmix"])
 def test_tiny_joint_training_beats_a_random_team(algo, tmp_path):
-    """Four replicas of a 2-agent team, 200 episodes each (about 1-2 minutes on one core).
+    """Four replicas of a 2-agent team, 120 episodes each (about a minute on one core).
 
-    Measured with this budget, seed 0: VDN 23.1 (replicas 63, 26, 4, 0), QMIX 38.5 (59, 38, 6, 51), against
-    3.9 for a random 2-agent team; the bar is three times the random team's score and at least 10.
+    Measured with this budget, seed 0: VDN 23.6 (replicas 25, 42, 10, 17), QMIX 22.1 (58, 2, 15, 14); with
+    200 episodes 23.1 and 38.5; a random 2-agent team scores 3.9. The bar: three times the random team's
+    score and at least 10.
     """
     from boxpush.env import EnvConfig
     from boxpush.env.episodes import run_episodes
 
     run = tmp_path / "run"
-    train(f"algo={algo}", "env.n_agents=2", "train.n_seeds=4", "train.episodes=200", "algo.eps_steps=3000",
+    train(f"algo={algo}", "env.n_agents=2", "train.n_seeds=4", "train.episodes=120", "algo.eps_steps=2000",
           "train.eval_every_steps=0", "train.final_eval_episodes=20", "train.progress=false", "seed=0",
           f"hydra.run.dir={run}", timeout=900)
     result = json.loads((run / "result.json").read_text())
