@@ -1,28 +1,78 @@
 #!/usr/bin/env bash
-# The reproduction study of docs/reproduction.md, end to end, as it was run (about 2 h on 2 cores).
-# Usage: bash scripts/reproduce_study.sh [OUT_DIR]    (default docs/reproduction; run from the repository root
-# with the virtualenv's python first on PATH, e.g. after `source .venv/bin/activate`)
-# train.retire_finished=false: the replicas step in lockstep to the end, as they did when the study was run
-# (before finished replicas could retire); without it a sweep is faster (17 % less training time for 8 agents
-# x 8 replicas x 120 episodes, run side by side) and statistically the same, not draw for draw.
+# The reproduction studies of docs/reproduction.md, in parts that each finish in under two hours on this
+# 2-core machine (planned from rates measured 2026-12-14; the plan and the real wall times are in
+# docs/reproduction.md). A part cut off resumes from its checkpoints when run again.
+#
+# Usage: bash scripts/reproduce_study.sh PART [PART ...]     (from the repository root, with the virtualenv's
+#        python first on PATH, e.g. after `source .venv/bin/activate`)
+#
+# Paper-length parts (Table 2 as written: ε annealed over 250,000 steps):
+#   fig4        n = 8, 8 replicas x 16,000 episodes, with and without R_rot (2 jobs side by side; ran in 84 min)
+#   fig4-report the ablation's numbers and figure into docs/reproduction/paper_length/
+#   fig5a       team sizes 10, 9, 1, 2; 10 replicas x 8,000 episodes each      (planned ~1.8 h)
+#   fig5b       team sizes 8, 7, 3, 4                                          (planned ~1.8 h)
+#   fig5c       team sizes 6, 5                                                (planned ~1 h)
+#   sensitivity n = 8 with env.on_wall=continue and with env.include_beta=false, side by side (planned ~1.2 h)
+# The earlier, shorter study (1,500 / 500 episodes, ε over 15,000 / 5,000 steps), as it was run in 2 h:
+#   short       its Fig. 4 and Fig. 5 sweeps, the transfer matrix, figures and report into docs/reproduction/
 set -euo pipefail
-OUT=${1:-docs/reproduction}
 SWEEPS=outputs/sweeps
-mkdir -p "$OUT"
 t0=$(date +%s)
 stamp() { echo "[$(( $(date +%s) - t0 )) s] $*"; }
+PAPER_SIZES="experiment=paper train.episodes=8000 train.n_seeds=10 reward=full hydra/launcher=local"
 
-stamp "Fig. 4: 8 agents x 10 replicas x 1,500 episodes, with and without R_rot (experiment=study)"
-python train.py -m experiment=study env.n_agents=8 train.n_seeds=10 reward=full,no_rotation train.retire_finished=false \
-    hydra/launcher=local hydra.sweep.dir=$SWEEPS/fig4
-stamp "Fig. 5: team sizes 1-10 with R_rot, 5 replicas x 500 episodes each (experiment=study_sizes)"
-python train.py -m experiment=study_sizes 'env.n_agents=range(1,11)' reward=full train.retire_finished=false \
-    hydra/launcher=local hydra.sweep.dir=$SWEEPS/fig5
-stamp "transfer matrix 10 x 10, 100 episodes per cell, noise 0 and 0.1"
-python evaluate.py "sources=[$SWEEPS/fig5]" output_dir="$OUT"
-stamp "figures and the report's numbers"
-python plot.py curves $SWEEPS/fig4/n8_s0_full_j0 $SWEEPS/fig4/n8_s0_no_rotation_j1 --out "$OUT/fig4.png"
-python plot.py curves $SWEEPS/fig5 --out "$OUT/curves_all_sizes.png"
-python plot.py trajectory $SWEEPS/fig4/n8_s0_full_j0 --out "$OUT/fig3.png"
-python -m boxpush.analysis.report --runs $SWEEPS/fig4 $SWEEPS/fig5 --ablation $SWEEPS/fig4 --transfer "$OUT" --out "$OUT" | tee "$OUT/report.txt"
+part() {
+    case "$1" in
+    fig4)
+        stamp "Fig. 4 at the paper's length: 8 agents x 8 replicas x 16,000 episodes, with and without R_rot"
+        python train.py -m experiment=paper env.n_agents=8 train.n_seeds=8 reward=full,no_rotation \
+            hydra/launcher=local hydra.sweep.dir=$SWEEPS/paper_fig4 ;;
+    fig4-report)
+        stamp "Fig. 4 numbers with intervals over replicas, the earlier study beside it"
+        python -m boxpush.analysis.ablation $SWEEPS/paper_fig4 --then docs/reproduction/fig4_curves.csv \
+            --out docs/reproduction/paper_length ;;
+    fig5a)
+        python train.py -m $PAPER_SIZES 'env.n_agents=10,9,1,2' hydra.sweep.dir=$SWEEPS/paper_fig5 \
+            'hydra.sweep.subdir=n${env.n_agents}_s${seed}_full' ;;
+    fig5b)
+        python train.py -m $PAPER_SIZES 'env.n_agents=8,7,3,4' hydra.sweep.dir=$SWEEPS/paper_fig5 \
+            'hydra.sweep.subdir=n${env.n_agents}_s${seed}_full' ;;
+    fig5c)
+        python train.py -m $PAPER_SIZES 'env.n_agents=6,5' hydra.sweep.dir=$SWEEPS/paper_fig5 \
+            'hydra.sweep.subdir=n${env.n_agents}_s${seed}_full' ;;
+    sensitivity)  # two single runs, one per core (a multirun over both keys would train their product)
+        mkdir -p $SWEEPS/paper_sensitivity
+        python train.py $PAPER_SIZES env.n_agents=8 env.on_wall=continue \
+            hydra.run.dir=$SWEEPS/paper_sensitivity/n8_on_wall_continue > $SWEEPS/paper_sensitivity/on_wall.log 2>&1 &
+        on_wall=$!
+        python train.py $PAPER_SIZES env.n_agents=8 env.include_beta=false \
+            hydra.run.dir=$SWEEPS/paper_sensitivity/n8_no_beta > $SWEEPS/paper_sensitivity/no_beta.log 2>&1 &
+        no_beta=$!
+        wait $on_wall; wait $no_beta ;;
+    short)
+        OUT=docs/reproduction
+        # train.retire_finished=false: the replicas step in lockstep to the end, as they did when this study was
+        # run (before finished replicas could retire); train.flush_denormal=false: before subnormals were flushed
+        OLD="train.retire_finished=false train.flush_denormal=false hydra/launcher=local"
+        stamp "Fig. 4: 8 agents x 10 replicas x 1,500 episodes, with and without R_rot (experiment=study)"
+        python train.py -m experiment=study env.n_agents=8 train.n_seeds=10 reward=full,no_rotation $OLD \
+            hydra.sweep.dir=$SWEEPS/fig4
+        stamp "Fig. 5: team sizes 1-10 with R_rot, 5 replicas x 500 episodes each (experiment=study_sizes)"
+        python train.py -m experiment=study_sizes 'env.n_agents=range(1,11)' reward=full $OLD hydra.sweep.dir=$SWEEPS/fig5
+        stamp "transfer matrix 10 x 10, 100 episodes per cell, noise 0 and 0.1"
+        python evaluate.py "sources=[$SWEEPS/fig5]" output_dir="$OUT"
+        stamp "figures and the report's numbers"
+        python plot.py curves $SWEEPS/fig4/n8_s0_full_j0 $SWEEPS/fig4/n8_s0_no_rotation_j1 --out "$OUT/fig4.png"
+        python plot.py curves $SWEEPS/fig5 --out "$OUT/curves_all_sizes.png"
+        python plot.py trajectory $SWEEPS/fig4/n8_s0_full_j0 --out "$OUT/fig3.png"
+        python -m boxpush.analysis.report --runs $SWEEPS/fig4 $SWEEPS/fig5 --ablation $SWEEPS/fig4 --transfer "$OUT" \
+            --out "$OUT" | tee "$OUT/report.txt" ;;
+    *)
+        echo "reproduce_study.sh: unknown part '$1' (fig4, fig4-report, fig5a, fig5b, fig5c, sensitivity, short)" >&2
+        exit 2 ;;
+    esac
+}
+
+[ $# -ge 1 ] || { sed -n 2,20p "$0"; exit 2; }
+for p in "$@"; do part "$p"; done
 stamp "done"

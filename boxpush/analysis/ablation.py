@@ -6,7 +6,8 @@ Reads one n-agent run with R_rot and one without (``train.py`` run folders, or a
 writes into ``--out``:
 
 * ``fig4_curves.csv``: per episode and preset, the mean over replicas of each replica's moving average of
-  R_tot, R_rot and R_tot − R_rot, with its SE over replicas (``report.ablation``'s curves);
+  R_tot, R_rot and R_tot − R_rot, with its SE over replicas (``report.ablation``'s curves); every
+  ``--csv-every``-th episode and the last (the figure uses every episode);
 * ``fig4_inference.json``: per preset the final values (the moving average at the last episode, and the
   final greedy score) with a 95 % percentile-bootstrap interval over replicas; the with/without
   differences with their bootstrap interval, Welch's p, Hedges' g and the smallest difference the design
@@ -96,6 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--then", type=Path, default=None, help="an earlier study's fig4_curves.csv, drawn dashed")
     ap.add_argument("--size", type=int, default=8, help="the team size of the ablation runs")
     ap.add_argument("--window", type=int, default=100, help="moving-average window in episodes (the paper's curves: 100)")
+    ap.add_argument("--csv-every", type=int, default=10,
+                    help="write every k-th episode's curve values (a moving average of 100 changes little in 10)")
     args = ap.parse_args(argv)
     rows = training_rows(expand_runs(args.runs), args.window)
     try:
@@ -107,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     with open(args.out / "fig4_curves.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(curves[0]))
         w.writeheader()
-        w.writerows(curves)
+        w.writerows(r for r in curves if r["episode"] % args.csv_every == 0 or r["episode"] == len(curves))
     result = inference(rows, args.size, args.window)
     (args.out / "fig4_inference.json").write_text(json.dumps(result, indent=2))
     then = list(csv.DictReader(open(args.then))) if args.then else None
