@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import platform
 import re
 import shlex
@@ -93,6 +94,8 @@ def train_from_hydra(cfg: DictConfig) -> dict:
     from hydra.core.hydra_config import HydraConfig
     from hydra.types import RunMode
 
+    # torchrl logs each replay storage's shape at INFO, with raw colour codes that land in log files
+    logging.getLogger("torchrl").setLevel(logging.WARNING)
     hc = HydraConfig.get()
     if hc.mode == RunMode.MULTIRUN:
         _job_dir = Path(hc.runtime.output_dir)

@@ -169,6 +169,15 @@ def _readable_json(path: Path) -> bool:
         return False
 
 
+class _Clock:
+    """This session's work and wall time, counted over the replicas that did it (for rates and result.json)."""
+
+    def __init__(self):
+        self.t0 = self.t_log = time.perf_counter()
+        self.replica_steps = self.replica_updates = 0
+        self.logged = (0, 0)  # (replica_steps, replica_updates) at the last TensorBoard write
+
+
 class Trainer:
     def __init__(self, cfg: RunConfig, run_dir: Path, log=print, meta: dict | None = None):
         self.cfg, self.run_dir, self.log = cfg, Path(run_dir), log
@@ -405,69 +414,87 @@ class Trainer:
                  f"C_d={cfg.reward.distance} C_r={cfg.reward.rotation}, episodes per replica: {tc.episodes:,}")
         td = self.env.observe() if self.resumed else self.env.reset()
         self._recent, self._recent_score = [], []
-        total = S * tc.episodes
-        bar = tqdm(total=total, initial=int(self.episodes.clamp(max=tc.episodes).sum()), unit="ep",
+        bar = tqdm(total=S * tc.episodes, initial=int(self.episodes.clamp(max=tc.episodes).sum()), unit="ep",
                    disable=None if tc.progress else True, dynamic_ncols=True, file=sys.stderr)
-        t0, steps0, per_agent = time.perf_counter(), self.step, None
-        t_log, work_log = t0, (0, 0)
-        replica_steps = replica_updates = 0  # this session's work, counted over the replicas that did it
+        steps0, self._loss = self.step, None
+        self._clock = _Clock()
         self._install_handlers()
         while not bool(self.frozen.all()):
-            self.learners.act(td)
-            lengths = self.env.steps + 1  # the env resets its counter of worlds that finish in this step
-            out, td = self.env.step_and_maybe_reset(td)
+            self.learners.act(td)                                   # ε-greedy actions of every agent
+            lengths = self.env.steps + 1                            # (the env resets the counters of finished worlds)
+            out, td = self.env.step_and_maybe_reset(td)             # one step of every world
             self.step += 1
-            replica_steps += len(self.live)
-            self.learners.observe(out)
+            self._clock.replica_steps += len(self.live)
+            self.learners.observe(out)                              # into the replay memory; ε and target counter
             if self.learners.ready():
-                per_agent = self.learners.update()
-                self.updates += 1
-                replica_updates += len(self.live)
-                training = ~self.frozen[self.live, None]  # a frozen replica's snapshot is safe: only the others must stay finite
-                if not bool((torch.isfinite(per_agent) | ~training).all()):
-                    row, agent = (~torch.isfinite(per_agent) & training).nonzero()[0].tolist()
-                    kept = (f"the last good checkpoint is {self._last_checkpoint} (env step {self._saved_at:,})"
-                            if self._last_checkpoint is not None else "no checkpoint was written before it")
-                    raise NumericalError(f"non-finite loss at env step {self.step} in replica {int(self.live[row])}, agent {agent}; "
-                                         f"{kept}")
-            info = out["next", "info"]
-            self.acc.index_add_(0, self.live, torch.cat([info[k].double() for k in SUMMED], -1))
-            done = out["next", "done"].squeeze(-1)
-            bar.update(self._finish_episodes(done, lengths) if bool(done.any()) else 0)
+                self._learn()                                       # one update of every agent, NaN guard
+            bar.update(self._record(out, lengths))                  # reward sums, finished episodes
             if tc.retire_finished and bool(self.frozen[self.live].any()) and not bool(self.frozen.all()):
-                td = self._retire_finished()
-
-            if self.step % tc.log_every_steps == 0:
-                now = time.perf_counter()
-                self.scalars.flush(self.step)
-                w = self.writer
-                w.add_scalar("train/epsilon", self.learners.epsilon, self.step)
-                training = ~self.frozen[self.live]
-                if per_agent is not None and len(per_agent) == len(training) and bool(training.any()):
-                    w.add_scalar("train/loss", per_agent[training].mean().item(), self.step)  # the latest update's
-                # replica-steps and agent-updates per second, counted over the replicas that did them
-                w.add_scalar("time/env_steps_per_s", (replica_steps - work_log[0]) / (now - t_log), self.step)
-                w.add_scalar("time/agent_updates_per_s", n * (replica_updates - work_log[1]) / (now - t_log), self.step)
-                t_log, work_log = now, (replica_steps, replica_updates)
-                recent = self._recent[-100 * S:]
-                bar.set_postfix_str(f"return {sum(recent) / max(len(recent), 1):6.1f} "
-                                    f"score {sum(self._recent_score[-100 * S:]) / max(len(recent), 1):5.1f} "
-                                    f"eps {self.learners.epsilon:.2f} steps/s {replica_steps / (now - t0):,.0f}")
-                self._recent, self._recent_score = recent, self._recent_score[-100 * S:]
-            if tc.eval_every_steps and self.step % tc.eval_every_steps == 0:
-                ev = evaluate_greedy(self.learners.qnet, cfg.env, cfg.reward, tc.eval_episodes, cfg.seed + EVAL_SEED_OFFSET)
-                training = ~self.frozen[self.live]
-                for key in ("score", "success", "length"):
-                    m, se = mean_and_se(ev[key][training] if bool(training.any()) else ev[key])
-                    self.writer.add_scalar(f"eval/{key}", m, self.step)
-                    self.writer.add_scalar(f"eval/{key}_se", se, self.step)
-            if tc.checkpoint_every_steps and self.step % tc.checkpoint_every_steps == 0:
-                self.save()
-            if self._stop is not None:  # the step boundary: a stop signal arrived during this step
+                td = self._retire_finished()                        # finished replicas leave the batch
+            self._periodic(bar)                                     # TensorBoard, greedy evaluation, checkpoint
+            if self._stop is not None:                              # a stop signal arrived during this step
                 self._stop_on_signal(bar)
         self._restore_handlers()
         bar.close()
-        return self._finish(time.perf_counter() - t0, steps0, replica_steps)
+        return self._finish(time.perf_counter() - self._clock.t0, steps0, self._clock.replica_steps)
+
+    # ------------------------------------------------------------------ the step's parts
+    def _learn(self) -> None:
+        """One gradient step of every agent; stops the run on a non-finite loss of a replica still training
+        (a frozen replica's snapshot is safe)."""
+        per_agent = self._loss = self.learners.update()
+        self.updates += 1
+        self._clock.replica_updates += len(self.live)
+        training = ~self.frozen[self.live, None]
+        if not bool((torch.isfinite(per_agent) | ~training).all()):
+            row, agent = (~torch.isfinite(per_agent) & training).nonzero()[0].tolist()
+            kept = (f"the last good checkpoint is {self._last_checkpoint} (env step {self._saved_at:,})"
+                    if self._last_checkpoint is not None else "no checkpoint was written before it")
+            raise NumericalError(f"non-finite loss at env step {self.step} in replica {int(self.live[row])}, agent {agent}; "
+                                 f"{kept}")
+
+    def _record(self, out: TensorDictBase, lengths: torch.Tensor) -> int:
+        """Add the step's reward terms to each replica's episode sums and record the episodes that ended;
+        returns how many were recorded."""
+        info = out["next", "info"]
+        self.acc.index_add_(0, self.live, torch.cat([info[k].double() for k in SUMMED], -1))
+        done = out["next", "done"].squeeze(-1)
+        return self._finish_episodes(done, lengths) if bool(done.any()) else 0
+
+    def _periodic(self, bar) -> None:
+        """What happens every so many env steps: TensorBoard scalars and the progress bar, a greedy
+        evaluation, a checkpoint."""
+        cfg, tc = self.cfg, self.cfg.train
+        if self.step % tc.log_every_steps == 0:
+            self._log_scalars(bar)
+        if tc.eval_every_steps and self.step % tc.eval_every_steps == 0:
+            ev = evaluate_greedy(self.learners.qnet, cfg.env, cfg.reward, tc.eval_episodes, cfg.seed + EVAL_SEED_OFFSET)
+            training = ~self.frozen[self.live]
+            for key in ("score", "success", "length"):
+                m, se = mean_and_se(ev[key][training] if bool(training.any()) else ev[key])
+                self.writer.add_scalar(f"eval/{key}", m, self.step)
+                self.writer.add_scalar(f"eval/{key}_se", se, self.step)
+        if tc.checkpoint_every_steps and self.step % tc.checkpoint_every_steps == 0:
+            self.save()
+
+    def _log_scalars(self, bar) -> None:
+        clock, S, w = self._clock, self.S, self.writer
+        now = time.perf_counter()
+        self.scalars.flush(self.step)
+        w.add_scalar("train/epsilon", self.learners.epsilon, self.step)
+        training = ~self.frozen[self.live]
+        per_agent = self._loss
+        if per_agent is not None and len(per_agent) == len(training) and bool(training.any()):
+            w.add_scalar("train/loss", per_agent[training].mean().item(), self.step)  # the latest update's
+        # replica-steps and agent-updates per second, counted over the replicas that did them
+        w.add_scalar("time/env_steps_per_s", (clock.replica_steps - clock.logged[0]) / (now - clock.t_log), self.step)
+        w.add_scalar("time/agent_updates_per_s", self.n * (clock.replica_updates - clock.logged[1]) / (now - clock.t_log), self.step)
+        clock.t_log, clock.logged = now, (clock.replica_steps, clock.replica_updates)
+        recent = self._recent[-100 * S:]
+        bar.set_postfix_str(f"return {sum(recent) / max(len(recent), 1):6.1f} "
+                            f"score {sum(self._recent_score[-100 * S:]) / max(len(recent), 1):5.1f} "
+                            f"eps {self.learners.epsilon:.2f} steps/s {clock.replica_steps / (now - clock.t0):,.0f}")
+        self._recent, self._recent_score = recent, self._recent_score[-100 * S:]
 
     # ------------------------------------------------------------------ results
     def final_qnet(self) -> StackedDuelingQNet:
