@@ -6,6 +6,7 @@ import torch
 from torchrl.modules.models.multiagent import QMixer
 
 from boxpush.env import BoxPushEnv
+from helpers import filled_learners
 from boxpush.learners.iql import IQLConfig
 from boxpush.learners.joint import QMIXConfig, ReplicaMixers, VDNConfig
 from boxpush.learners.qnet import PARAM_NAMES
@@ -15,15 +16,7 @@ S, N, OBS, GAMMA = 3, 4, 76, 0.99
 
 
 def filled(cfg, n=N, steps=60, seed=0):
-    torch.manual_seed(seed)
-    env = BoxPushEnv(batch_size=S, n_agents=n, seed=seed)
-    learners = make_learners(cfg, (S, n), OBS)
-    td = env.reset()
-    for _ in range(steps):
-        learners.act(td)
-        out, td = env.step_and_maybe_reset(td)
-        learners.observe(out)
-    return learners
+    return filled_learners(cfg, (S, n), OBS, steps, seed)
 
 
 def chosen_q(learners, params, obs, action):

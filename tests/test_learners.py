@@ -8,6 +8,7 @@ from torch import nn
 from boxpush.env import BoxPushEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+import helpers
 from boxpush.learners.iql import IQLConfig, IQLearners
 from boxpush.learners.qnet import PARAM_NAMES, StackedDuelingQNet, greedy_actions
 
@@ -15,15 +16,7 @@ S, N, OBS = 3, 4, 76
 
 
 def filled_learners(cfg=None, steps=60, seed=0):
-    torch.manual_seed(seed)
-    env = BoxPushEnv(batch_size=S, n_agents=N, seed=seed)
-    learners = IQLearners(cfg or IQLConfig(), (S, N), OBS)
-    td = env.reset()
-    for _ in range(steps):
-        learners.act(td)
-        out, td = env.step_and_maybe_reset(td)
-        learners.observe(out)
-    return learners
+    return helpers.filled_learners(cfg or IQLConfig(), (S, N), OBS, steps, seed)
 
 
 def test_gradient_of_one_agent_touches_only_its_own_parameters():

@@ -140,9 +140,6 @@ class JointQLearners(IQLearners):
     def _sampler(self) -> JointSampler:
         return JointSampler(self.group_shape[0])
 
-    def _target_params(self):
-        raise RuntimeError("VDN and QMIX have no fused update")
-
     @property
     def mixer(self) -> nn.Module:
         return self.loss.mixer_network.module
