@@ -3,24 +3,61 @@
 ``conf/config.yaml`` lists ``run_schema`` first in its defaults, so every YAML group merges onto these
 dataclasses: an unknown key or a wrong type fails at composition with Hydra's message naming the key.
 :func:`to_run_config` then builds the dataclasses, whose ``__post_init__`` checks every range.
-The schemas live beside what they configure; this module only gathers them.
+The schemas of the parts live beside what they configure (``env/schema.py``, ``learners/``,
+``training/schema.py``, ``evaluation/transfer.py``); this module owns the run schema that gathers them, and
+re-exports the error every schema raises (``boxpush/errors.py``).
 """
 
 from __future__ import annotations
 
+import math
 import secrets
+from dataclasses import asdict, dataclass
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from .env.schema import ConfigError, EnvConfig, RewardConfig
+from .env.schema import EnvConfig, RewardConfig
+from .errors import ConfigError, require
 from .evaluation.transfer import TransferConfig
 from .learners.iql import AlgoConfig
 from .learners.registry import ALGORITHMS
-from .training.trainer import RunConfig, TrainConfig
+from .training.schema import TrainConfig
 
 __all__ = ["AlgoConfig", "ConfigError", "EnvConfig", "RewardConfig", "RunConfig", "TrainConfig", "register", "to_run_config"]
+
+EVAL_SEED_OFFSET = 1_000_003  # test worlds draw their start jitter apart from the training worlds
+SEED_MAX = 2**64 - 1 - EVAL_SEED_OFFSET  # torch seeds are < 2**64, and the test worlds add the offset
+
+
+def _non_finite(tree, prefix: str = "") -> list[str]:
+    """Keys of every float (or float in a list) that is inf or NaN."""
+    bad = []
+    for k, v in tree.items():
+        values = v if isinstance(v, (list, tuple)) else [v]
+        if isinstance(v, dict):
+            bad += _non_finite(v, f"{prefix}{k}.")
+        elif any(isinstance(x, float) and not math.isfinite(x) for x in values):
+            bad.append(f"{prefix}{k} ({v})")
+    return bad
+
+
+@dataclass
+class RunConfig:
+    """The whole run: what ``conf/config.yaml`` composes."""
+    env: EnvConfig
+    reward: RewardConfig
+    algo: AlgoConfig
+    train: TrainConfig
+    seed: int = 0
+    name: str = "run"
+
+    def __post_init__(self) -> None:
+        require(0 <= self.seed <= SEED_MAX, f"seed must be in [0, {SEED_MAX}] (torch takes seeds below 2**64 and the "
+                f"test worlds add {EVAL_SEED_OFFSET}), got {self.seed}")
+        bad = _non_finite(asdict(self))  # an infinite learning rate or weight only shows as NaN losses later
+        require(not bad, f"every number must be finite: {', '.join(bad)}")
 
 
 def register() -> None:

@@ -11,7 +11,7 @@ from boxpush.env import EnvConfig, RewardConfig
 from boxpush.env.schema import REWARD_PRESETS
 from boxpush.learners.iql import IQLConfig
 from boxpush.learners.joint import QMIXConfig, VDNConfig
-from boxpush.training.trainer import TrainConfig
+from boxpush.config import TrainConfig
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 

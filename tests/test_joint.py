@@ -1,16 +1,24 @@
 """VDN and QMIX (boxpush/learners/joint.py): their losses against a hand computation, VDN with one agent
 against IQL, the independence of replicas, the QMIX mixer against TorchRL's QMixer, and the algo presets."""
 
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
 import pytest
 import torch
 from torchrl.modules.models.multiagent import QMixer
 
 from boxpush.env import BoxPushEnv
-from helpers import filled_learners
+from boxpush.errors import ConfigError
 from boxpush.learners.iql import IQLConfig
 from boxpush.learners.joint import QMIXConfig, ReplicaMixers, VDNConfig
 from boxpush.learners.qnet import PARAM_NAMES
 from boxpush.learners.registry import make_learners
+from helpers import filled_learners
 
 S, N, OBS, GAMMA = 3, 4, 76, 0.99
 
@@ -193,7 +201,6 @@ def test_retiring_replicas_keeps_their_networks_mixers_and_memories(cfg):
 
 
 def test_algo_presets_pick_their_learners_and_refuse_a_foreign_name():
-    from boxpush.env.schema import ConfigError
 
     assert type(make_learners(VDNConfig(), (1, 2), OBS)).__name__ == "JointQLearners"
     assert type(make_learners(IQLConfig(), (1, 2), OBS)).__name__ == "IQLearners"
@@ -204,14 +211,6 @@ def test_algo_presets_pick_their_learners_and_refuse_a_foreign_name():
 
 
 # ---------------------------------------------------------------- through train.py
-import json  # noqa: E402
-import os  # noqa: E402
-import signal  # noqa: E402
-import subprocess  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
-
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["env.n_agents=2", "train.n_seeds=2", "train.episodes=30", "algo.eps_steps=600", "train.eval_every_steps=0",
         "train.final_eval_episodes=2", "train.log_every_steps=100", "train.progress=false", "train.checkpoint_every_steps=100"]

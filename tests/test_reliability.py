@@ -18,13 +18,14 @@ import numpy as np
 import pytest
 import torch
 
+from boxpush.config import EVAL_SEED_OFFSET, RunConfig, TrainConfig
 from boxpush.env import EnvConfig, RewardConfig
-from boxpush.env.schema import ConfigError
+from boxpush.errors import ConfigError
 from boxpush.learners.iql import IQLConfig, NumericalError
 from boxpush.training import checkpoint as ckpt
 from boxpush.training.logging import RecordsError
 from boxpush.training.resources import ResourceError, training_memory
-from boxpush.training.trainer import EVAL_SEED_OFFSET, RunConfig, TrainConfig, Trainer
+from boxpush.training.trainer import Trainer
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["env.n_agents=2", "train.n_seeds=2", "train.episodes=8", "algo.eps_steps=300", "train.eval_every_steps=0",

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 import torch
 
+from boxpush.config import RunConfig, TrainConfig
 from boxpush.env import BoxPushEnv, EnvConfig, RewardConfig
 from boxpush.learners.iql import IQLConfig, IQLearners
-from boxpush.training.trainer import RunConfig, TrainConfig, Trainer
+from boxpush.training.trainer import Trainer
 
 
 def config(retire: bool, checkpoint_every: int = 0) -> RunConfig:

@@ -17,7 +17,7 @@ from boxpush.env.schema import EnvConfig, RewardConfig
 from boxpush.evaluation.transfer import TransferConfig
 from boxpush.learners.iql import AlgoConfig, IQLConfig
 from boxpush.learners.joint import QMIXConfig, VDNConfig
-from boxpush.training.trainer import TrainConfig
+from boxpush.config import TrainConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "conf"

@@ -50,7 +50,7 @@ def test_bad_values_are_refused_when_the_config_is_built(override, message):
     from hydra import compose, initialize_config_dir
 
     from boxpush.config import register, to_run_config
-    from boxpush.env.schema import ConfigError
+    from boxpush.errors import ConfigError
 
     register()
     with pytest.raises(Exception, match=re.escape(message)) as info:
@@ -135,7 +135,8 @@ def test_tiny_training_run_beats_a_random_team(tmp_path):
 def test_non_finite_loss_stops_the_run_naming_step_and_replica(tmp_path):
     from boxpush.env import EnvConfig, RewardConfig
     from boxpush.learners.iql import IQLConfig, NumericalError
-    from boxpush.training.trainer import RunConfig, TrainConfig, Trainer
+    from boxpush.config import RunConfig, TrainConfig
+    from boxpush.training.trainer import Trainer
 
     cfg = RunConfig(EnvConfig(n_agents=2), RewardConfig(), IQLConfig(eps_steps=100),
                     TrainConfig(n_seeds=3, episodes=50, eval_every_steps=0, checkpoint_every_steps=40, progress=False))

@@ -29,9 +29,7 @@ def fake_run(path: Path, n_agents: int, scores, seed=0, rotation=0.1, **env_over
     ckpt.atomic_save({
         "format": ckpt.FINAL_FORMAT, "params": {k: getattr(net, k).detach().clone() for k in PARAM_NAMES},
         "architecture": net.architecture(), "n_agents": n_agents, "n_seeds": len(scores), "seed": seed,
-        "obs_layout": {"obs_size": env.obs_size, "n_sectors": env.n_sectors, "include_beta": env.include_beta,
-                       "sensor_range": env.sensor_range, "angular_velocity_scale_deg": env.angular_velocity_scale_deg,
-                       "velocity_scale": env.velocity_scale},
+        "obs_layout": env.obs_layout(),
         "env": asdict(env), "reward": {"rotation": rotation}, "name": "fake", "final_score": torch.tensor(scores, dtype=torch.float64),
         "final_success": torch.zeros(len(scores)), "final_length": torch.zeros(len(scores)),
         "final_eval_episodes": 1, "env_steps": torch.zeros(len(scores)), "episodes": 1,

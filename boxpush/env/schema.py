@@ -10,20 +10,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-
-class ConfigError(ValueError):
-    """A setting is out of range or inconsistent; the message names the key."""
-
-
-def require(ok: bool, message: str) -> None:
-    if not ok:
-        raise ConfigError(message)
+from ..errors import require
 
 
 def _pair(name: str, value, positive: bool = False) -> None:
     require(len(value) == 2, f"{name} must have 2 entries, got {list(value)}")
     if positive:
         require(all(float(v) > 0 for v in value), f"{name} must be positive, got {list(value)}")
+
+
+OBS_LAYOUT_KEYS = ("obs_size", "n_sectors", "include_beta", "sensor_range", "angular_velocity_scale_deg", "velocity_scale")
 
 
 @dataclass
@@ -83,10 +79,19 @@ class EnvConfig:
             f"env.start_position {self.start_position} (with jitter {self.start_jitter_px} px) lets the box touch a wall at reset",
         )
 
+    # The observation layout is defined here and only here: 3 one-hot classes per sector, then these values in
+    # this order (env/sensing.py fills them by name; a trained network records obs_layout() and transfer compares it).
+    @property
+    def obs_scalars(self) -> tuple[str, ...]:
+        return ("alpha", "beta", "omega", "v") if self.include_beta else ("alpha", "omega", "v")
+
     @property
     def obs_size(self) -> int:
-        """3 one-hot classes per sector, then α, (β), ω, v."""
-        return 3 * self.n_sectors + (4 if self.include_beta else 3)
+        return 3 * self.n_sectors + len(self.obs_scalars)
+
+    def obs_layout(self) -> dict:
+        """What a trained network's inputs depend on (recorded with it; evaluate.py refuses to mix layouts)."""
+        return {k: getattr(self, k) for k in OBS_LAYOUT_KEYS}
 
 
 @dataclass

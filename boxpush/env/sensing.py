@@ -8,7 +8,7 @@ The test is exact, not sampled by rays: every scene element is a line segment (4
 edges); see :meth:`Sensor.sector_masks` for how a segment maps to the sectors it reaches.
 
 State vector (76 values; 75 with ``include_beta=False``): the 24 one-hot triples (nothing, obstacle,
-target), then α/π, β/π, ω / angular_velocity_scale, v_x / velocity_scale.
+target), then α/π, β/π, ω / angular_velocity_scale, v_x / velocity_scale (the order: ``EnvConfig.obs_scalars``).
 """
 
 from __future__ import annotations
@@ -111,10 +111,8 @@ def state_vector(
     B, K = sectors.shape
     obs = np.empty((B, cfg.obs_size), dtype=np.float32)
     obs[:, : 3 * K] = _ONE_HOT[sectors].reshape(B, 3 * K)
-    scalars = [alpha / math.pi]
-    if cfg.include_beta:
-        scalars.append(beta / math.pi)
-    scalars += [angular_velocity / math.radians(cfg.angular_velocity_scale_deg), velocity_x / cfg.velocity_scale]
-    for j, value in enumerate(scalars, start=3 * K):
-        obs[:, j] = value
+    scalars = {"alpha": alpha / math.pi, "beta": beta / math.pi,
+               "omega": angular_velocity / math.radians(cfg.angular_velocity_scale_deg), "v": velocity_x / cfg.velocity_scale}
+    for j, name in enumerate(cfg.obs_scalars, start=3 * K):  # the layout's order (EnvConfig.obs_scalars)
+        obs[:, j] = scalars[name]
     return torch.from_numpy(obs)

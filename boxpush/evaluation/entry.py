@@ -16,7 +16,7 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from ..env.schema import ConfigError
+from ..errors import ConfigError
 from ..training.entry import remove_unused_run_folder
 from .transfer import EvaluationError, evaluate_transfer
 

@@ -35,13 +35,13 @@ import torch
 
 from ..env import BoxPushEnv, EnvConfig, RewardConfig
 from ..env.episodes import run_episodes
-from ..env.schema import require
+from ..env.schema import OBS_LAYOUT_KEYS
+from ..errors import require
 from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet, greedy_actions
 from ..stats import mean_and_se
 from ..training.checkpoint import FINAL, CheckpointError, load_final
 from ..training.resources import WORLD_BYTES, ResourceError, qnet_params, require_memory
 
-LAYOUT_KEYS = ("obs_size", "n_sectors", "include_beta", "sensor_range", "angular_velocity_scale_deg", "velocity_scale")
 
 
 class EvaluationError(RuntimeError):
@@ -124,7 +124,7 @@ def load_pools(sources: list, rotation_weight: float | None = None) -> tuple[dic
         try:
             data = load_final(f)
             EnvConfig(**data["env"]), RewardConfig(**data["reward"])  # a file from another version or edited by hand
-            [data["obs_layout"][k] for k in LAYOUT_KEYS], [data["architecture"][k] for k in ("obs_size", "hidden", "n_actions")]
+            [data["obs_layout"][k] for k in OBS_LAYOUT_KEYS], [data["architecture"][k] for k in ("obs_size", "hidden", "n_actions")]
         except (FileNotFoundError, CheckpointError) as exc:
             raise EvaluationError(str(exc)) from exc
         except (KeyError, TypeError, ValueError) as exc:
@@ -143,11 +143,11 @@ def load_pools(sources: list, rotation_weight: float | None = None) -> tuple[dic
     by_size: dict[int, list] = {}
     layout_ref = env_ref = None
     for f, data in loaded:
-        layout = {k: data["obs_layout"][k] for k in LAYOUT_KEYS}
+        layout = {k: data["obs_layout"][k] for k in OBS_LAYOUT_KEYS}
         if layout_ref is None:
             layout_ref = (f, layout, data["architecture"])
         elif layout != layout_ref[1] or data["architecture"] != layout_ref[2]:
-            diff = {k: (layout_ref[1][k], layout[k]) for k in LAYOUT_KEYS if layout_ref[1][k] != layout[k]}
+            diff = {k: (layout_ref[1][k], layout[k]) for k in OBS_LAYOUT_KEYS if layout_ref[1][k] != layout[k]}
             raise EvaluationError(f"{f} has another observation layout or network than {layout_ref[0]}: "
                                   f"{diff or 'architecture ' + str((layout_ref[2], data['architecture']))}")
         world = {k: v for k, v in data["env"].items() if k != "n_agents"}

@@ -30,7 +30,7 @@ from torchrl.modules import EGreedyModule, QValueModule
 from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 
 from ..env.geometry import N_ACTIONS
-from ..env.schema import require
+from ..errors import require
 from .dqn_update import FusedDQNUpdate
 from .qnet import PARAM_NAMES, StackedDuelingQNet
 from .replay import PerAgentSampler, SharedObservationStorage, transition

@@ -31,7 +31,7 @@ from torch import nn
 from torchrl.modules.models.multiagent import QMixer, VDNMixer
 from torchrl.objectives import QMixerLoss, ValueEstimators
 
-from ..env.schema import require
+from ..errors import require
 from .iql import AlgoConfig, IQLearners
 from .qnet import PARAM_NAMES, dueling_forward, flat, q_from_heads
 from .replay import JointSampler

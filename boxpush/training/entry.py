@@ -12,7 +12,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from ..env.schema import ConfigError
+from ..errors import ConfigError
 from .logging import command
 
 HYDRA_COPY = ".boxpush-hydra"  # the .hydra/ files of the start that the run's own files belong to

@@ -29,7 +29,7 @@ import signal
 import sys
 import threading
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
 import torch
@@ -39,8 +39,8 @@ from tqdm import tqdm
 from ..env import BoxPushEnv, EnvConfig, RewardConfig
 from ..env.boxpush_env import INFO_FLAGS, INFO_KEYS
 from ..env.episodes import run_episodes
-from ..env.schema import require
-from ..learners.iql import AlgoConfig, NumericalError
+from ..config import EVAL_SEED_OFFSET, RunConfig
+from ..learners.iql import NumericalError
 from ..learners.registry import make_learners
 from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet, greedy_actions
 from . import checkpoint as ckpt
@@ -50,64 +50,6 @@ from .resources import require_memory, training_memory
 # the env's per-step info summed over each episode, in the order of the accumulator's columns (``acc``,
 # which checkpoints store by position)
 SUMMED = INFO_KEYS + INFO_FLAGS
-
-
-@dataclass
-class TrainConfig:
-    n_seeds: int = 1
-    episodes: int = 16_000
-    eval_every_steps: int = 10_000
-    eval_episodes: int = 10
-    final_eval_episodes: int = 20
-    log_every_steps: int = 1_000
-    checkpoint_every_steps: int = 10_000
-    threads: int = 1
-    flush_denormal: bool = True
-    progress: bool = True
-    retire_finished: bool = True
-
-    def __post_init__(self) -> None:
-        require(self.n_seeds >= 1, f"train.n_seeds must be >= 1, got {self.n_seeds}")
-        require(self.episodes >= 1, f"train.episodes must be >= 1, got {self.episodes}")
-        require(self.eval_every_steps >= 0, f"train.eval_every_steps must be >= 0 (0: off), got {self.eval_every_steps}")
-        require(self.eval_episodes >= 1, f"train.eval_episodes must be >= 1, got {self.eval_episodes}")
-        require(self.final_eval_episodes >= 1, f"train.final_eval_episodes must be >= 1, got {self.final_eval_episodes}")
-        require(self.log_every_steps >= 1, f"train.log_every_steps must be >= 1, got {self.log_every_steps}")
-        require(self.checkpoint_every_steps >= 0, f"train.checkpoint_every_steps must be >= 0 (0: off), got {self.checkpoint_every_steps}")
-        require(self.threads >= 0, f"train.threads must be >= 0 (0: torch's default), got {self.threads}")
-
-
-EVAL_SEED_OFFSET = 1_000_003  # test worlds draw their start jitter apart from the training worlds
-SEED_MAX = 2**64 - 1 - EVAL_SEED_OFFSET  # torch seeds are < 2**64, and the test worlds add the offset
-
-
-def _non_finite(tree, prefix: str = "") -> list[str]:
-    """Keys of every float (or float in a list) that is inf or NaN."""
-    bad = []
-    for k, v in tree.items():
-        values = v if isinstance(v, (list, tuple)) else [v]
-        if isinstance(v, dict):
-            bad += _non_finite(v, f"{prefix}{k}.")
-        elif any(isinstance(x, float) and not math.isfinite(x) for x in values):
-            bad.append(f"{prefix}{k} ({v})")
-    return bad
-
-
-@dataclass
-class RunConfig:
-    """The whole run: what ``conf/config.yaml`` composes."""
-    env: EnvConfig
-    reward: RewardConfig
-    algo: AlgoConfig
-    train: TrainConfig
-    seed: int = 0
-    name: str = "run"
-
-    def __post_init__(self) -> None:
-        require(0 <= self.seed <= SEED_MAX, f"seed must be in [0, {SEED_MAX}] (torch takes seeds below 2**64 and the "
-                f"test worlds add {EVAL_SEED_OFFSET}), got {self.seed}")
-        bad = _non_finite(asdict(self))  # an infinite learning rate or weight only shows as NaN losses later
-        require(not bad, f"every number must be finite: {', '.join(bad)}")
 
 
 # Keys added after checkpoints already existed, with the behaviour those checkpoints ran with: resuming one
@@ -509,9 +451,7 @@ class Trainer:
             "params": {k: v.clone() for k, v in self.final.items()},  # [S, n, ...]
             "architecture": net.architecture(),
             "n_agents": self.n, "n_seeds": self.S, "seed": cfg.seed,
-            "obs_layout": {"obs_size": cfg.env.obs_size, "n_sectors": cfg.env.n_sectors, "include_beta": cfg.env.include_beta,
-                           "sensor_range": cfg.env.sensor_range, "angular_velocity_scale_deg": cfg.env.angular_velocity_scale_deg,
-                           "velocity_scale": cfg.env.velocity_scale},
+            "obs_layout": cfg.env.obs_layout(),
             "env": asdict(cfg.env), "reward": asdict(cfg.reward), "name": cfg.name, "algo": cfg.algo.name,
             "final_score": ev["score"], "final_success": ev["success"], "final_length": ev["length"],
             "final_eval_episodes": tc.final_eval_episodes,

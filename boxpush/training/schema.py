@@ -1,0 +1,33 @@
+"""Typed, validated settings of the training loop (``conf/train/``); the defaults equal ``conf/train/default.yaml``
+(tests/test_config.py), where each key is documented."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..errors import require
+
+
+@dataclass
+class TrainConfig:
+    n_seeds: int = 1
+    episodes: int = 16_000
+    eval_every_steps: int = 10_000
+    eval_episodes: int = 10
+    final_eval_episodes: int = 20
+    log_every_steps: int = 1_000
+    checkpoint_every_steps: int = 10_000
+    threads: int = 1
+    flush_denormal: bool = True
+    progress: bool = True
+    retire_finished: bool = True
+
+    def __post_init__(self) -> None:
+        require(self.n_seeds >= 1, f"train.n_seeds must be >= 1, got {self.n_seeds}")
+        require(self.episodes >= 1, f"train.episodes must be >= 1, got {self.episodes}")
+        require(self.eval_every_steps >= 0, f"train.eval_every_steps must be >= 0 (0: off), got {self.eval_every_steps}")
+        require(self.eval_episodes >= 1, f"train.eval_episodes must be >= 1, got {self.eval_episodes}")
+        require(self.final_eval_episodes >= 1, f"train.final_eval_episodes must be >= 1, got {self.final_eval_episodes}")
+        require(self.log_every_steps >= 1, f"train.log_every_steps must be >= 1, got {self.log_every_steps}")
+        require(self.checkpoint_every_steps >= 0, f"train.checkpoint_every_steps must be >= 0 (0: off), got {self.checkpoint_every_steps}")
+        require(self.threads >= 0, f"train.threads must be >= 0 (0: torch's default), got {self.threads}")
