@@ -193,6 +193,7 @@ def test_a_refused_resume_does_not_relabel_the_run(tmp_path, finished):
     run = sweep / "n2_s0_full_j0"
     shutil.copytree(finished, run)
     hydra_before = (run / ".hydra" / "config.yaml").read_text()
+    assert "${" not in hydra_before and "\nname: quick\n" in hydra_before  # saved resolved, as the run used it
     proc = run_py("train.py", *TINY, "reward=no_rotation", f"hydra.run.dir={run}")
     one_line_error(proc, "holds a run with another configuration", "reward.rotation: 0.1 -> 0.0")
     assert (run / ".hydra" / "config.yaml").read_text() == hydra_before  # what Hydra rewrote is put back

@@ -58,3 +58,34 @@ def test_a_one_replica_figure_draws_the_curve_without_a_band(tmp_path):
     assert len(band.get_paths()) == 0 or all(len(p.vertices) == 0 for p in band.get_paths())
     fig.savefig(tmp_path / "one.png")
     plt.close(fig)
+
+
+def test_cluster_bootstrap_covers_the_mean_when_replicas_differ():
+    """Cells of the transfer matrix: 100 episodes over 5 replicas whose true scores differ (between-replica
+    SD 10, within 5). The interval must cover the true mean about 95 % of the time; treating the episodes as
+    independent (each its own cluster) covers it far less often, which is why the cells use clusters."""
+    from boxpush.stats import cluster_bootstrap_ci
+
+    rng = np.random.default_rng(1)
+    covered = naive = 0
+    trials = 200
+    for t in range(trials):
+        replica_means = rng.normal(0.0, 10.0, 5)
+        replica = rng.integers(0, 5, 100)
+        x = rng.normal(replica_means[replica], 5.0)
+        low, high = cluster_bootstrap_ci(x, replica, seed=t)
+        covered += low <= 0.0 <= high
+        low, high = cluster_bootstrap_ci(x, np.arange(100), seed=t)
+        naive += low <= 0.0 <= high
+    assert 0.90 <= covered / trials <= 0.99, covered / trials
+    assert naive / trials < 0.6, naive / trials
+
+
+def test_cluster_bootstrap_of_one_replica_has_no_interval_and_is_reproducible():
+    from boxpush.stats import cluster_bootstrap_ci
+
+    assert all(math.isnan(v) for v in cluster_bootstrap_ci([1.0, 2.0, 3.0], [7, 7, 7]))
+    x, c = np.arange(12.0), np.repeat([0, 1, 2], 4)
+    low, high = cluster_bootstrap_ci(x, c, seed=3)
+    assert low < x.mean() < high and (low, high) == cluster_bootstrap_ci(x, c, seed=3)
+    assert low >= x.min() and high <= x.max()

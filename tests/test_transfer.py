@@ -137,6 +137,8 @@ def test_tiny_end_to_end_trains_two_sizes_and_writes_every_output(tmp_path):
     assert mean.shape == (2, 2, 3) and torch.tensor(data["se"]).shape == (2, 2, 3)
     assert data["protocol"]["train_sizes"] == [2, 3] and len(data["sources"]) == 2
     assert len((out / "transfer.csv").read_text().strip().splitlines()) == 1 + 2 * 2 * 3
+    low, high = torch.tensor(data["ci95_low"]), torch.tensor(data["ci95_high"])  # top 2 replicas: an interval
+    assert (low <= mean + 1e-9).all() and (mean <= high + 1e-9).all() and (low >= 0).all() and (high <= 100).all()
     # trained networks beat random ones on the diagonal (i = j = 2 and 3, no noise); an untrained
     # network is a fixed policy that can be lucky, so the random side pools 8 of them per size
     random = evaluate_transfer(TransferConfig(sources=[str(fake_run(tmp_path / "r2", 2, [0.0] * 8)),
@@ -154,12 +156,13 @@ def test_a_cell_depends_on_its_own_sources_and_seed_only(tmp_path):
     fake_run(tmp_path / "a", 2, [50.0, 60.0, 70.0])
     fake_run(tmp_path / "b", 1, [50.0, 60.0], seed=1)
     fake_run(tmp_path / "c", 3, [50.0, 60.0], seed=2)
-    cfg = dict(test_sizes=[2, 3], noise=[0.3, 1.0], episodes=8, seed=5)
+    cfg = dict(test_sizes=[2, 3], noise=[0.3, 1.0], episodes=8, seed=5, top_k=2)  # 2 kept: an interval per cell
     alone = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a")], **cfg), log=lambda *_: None)
     more = evaluate_transfer(TransferConfig(sources=[str(tmp_path / s) for s in "abc"], **cfg), log=lambda *_: None)
     assert more["protocol"]["train_sizes"] == [1, 2, 3]
     assert alone["mean"].gt(0).any(), "every episode scored 0: the comparison below would show nothing"
-    for key in ("mean", "se", "success"):
+    assert not alone["ci95_low"].isnan().any()
+    for key in ("mean", "se", "ci95_low", "ci95_high", "success"):
         assert torch.equal(more[key][:, 1], alone[key][:, 0]), key
     # the same holds for the other axes: a cell does not depend on which other test sizes or noise levels run
     part = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a")], **{**cfg, "test_sizes": [3], "noise": [1.0]}),

@@ -134,7 +134,7 @@ def transfer_claims(path: Path) -> dict:
     data = json.loads((path / "transfer.json").read_text())
     proto = data["protocol"]
     I, J, P = proto["train_sizes"], proto["test_sizes"], proto["noise"]
-    mean, se = np.array(data["mean"]), np.array(data["se"])  # [noise, i, j]
+    mean, se = np.array(data["mean"], float), np.array(data["se"], float)  # [noise, i, j]; null (one value): NaN
     cell = lambda k, i, j: (float(mean[k, I.index(i), J.index(j)]), float(se[k, I.index(i), J.index(j)]))
     out = {"noise": P, "train_sizes": I, "test_sizes": J, "episodes": proto["episodes"], "top_k": proto["top_k"],
            "replicas_available": proto["replicas_available"]}

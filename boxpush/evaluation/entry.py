@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
@@ -30,27 +31,28 @@ def write_outputs(result: dict, out: Path) -> list[Path]:
     from ..analysis.transfer_plots import fig5, heatmap
 
     p = result["protocol"]
-    mean, se, success = (result[k].numpy() for k in ("mean", "se", "success"))
+    cells = ("mean", "se", "ci95_low", "ci95_high", "success")
+    mean, se, low, high, success = (result[k].numpy() for k in cells)
     partial = out / ".partial"
     if partial.exists():
         shutil.rmtree(partial)
     partial.mkdir(parents=True)
     with open(partial / "transfer.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["noise", "train_size", "test_size", "mean_score", "se_score", "success_rate", "episodes"])
+        w.writerow(["noise", "train_size", "test_size", "mean_score", "se_score", "ci95_low", "ci95_high", "success_rate", "episodes"])
         for a, noise in enumerate(p["noise"]):
             for r, i in enumerate(p["train_sizes"]):
                 for c, j in enumerate(p["test_sizes"]):
-                    w.writerow([noise, i, j, f"{mean[a, r, c]:.4f}", f"{se[a, r, c]:.4f}", f"{success[a, r, c]:.4f}", p["episodes"]])
-    payload = {**{k: v for k, v in result.items() if k not in ("mean", "se", "success")},
-               "mean": mean.tolist(), "se": se.tolist(), "success": success.tolist(),
+                    w.writerow([noise, i, j, *(f"{x[a, r, c]:.4f}" for x in (mean, se, low, high, success)), p["episodes"]])
+    payload = {**{k: v for k, v in result.items() if k not in cells},
+               **{k: [[[None if np.isnan(x) else x for x in row] for row in m] for m in result[k].tolist()] for k in cells},
                "axes": "mean[noise][train_size][test_size]"}
     (partial / "transfer.json").write_text(json.dumps(payload, indent=2))
     span = lambda d: (f"{min(d.values())}" if min(d.values()) == max(d.values()) else f"{min(d.values())}–{max(d.values())}")
     counts = f"{p['episodes']} episodes per cell, top {span(p['top_k'])} of {span(p['replicas_available'])} replicas per i"
     for a, noise in enumerate(p["noise"]):
-        heatmap(mean[a], se[a], p["train_sizes"], p["test_sizes"], noise, counts, partial / f"heatmap_noise{noise:g}.png")
-    fig5(mean, se, p["train_sizes"], p["test_sizes"], p["noise"], counts, partial / "fig5.png")
+        heatmap(mean[a], low[a], high[a], p["train_sizes"], p["test_sizes"], noise, counts, partial / f"heatmap_noise{noise:g}.png")
+    fig5(mean, low, high, p["train_sizes"], p["test_sizes"], p["noise"], counts, partial / "fig5.png")
     written = []
     for f in sorted(partial.iterdir()):
         target = out / f.name

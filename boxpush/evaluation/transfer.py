@@ -13,7 +13,10 @@ Protocol (the paper's, made precise):
 4. Noise p: at every step each agent's action is replaced by a uniformly random one with probability p
    (p = 0.1 is the paper's "10 % random agent actions").
 5. The score of an episode is its goal reward (Eq. 9): 100·|sin α|·|cos β| on reaching the target, 0
-   otherwise. A cell reports the mean score over its M episodes and the standard error of that mean.
+   otherwise. A cell reports the mean score over its M episodes, the standard error of that mean (the
+   spread over test episodes only), and a 95 % interval from a two-stage bootstrap over the kept replicas
+   and their episodes (``stats.cluster_bootstrap_ci``): the replicas are the unit that was trained, so the
+   interval is what says whether two cells differ. NaN when only one replica is kept.
 
 Every random choice (replicas, networks, noise, start jitter) comes from ``seed`` and the cell's own
 (i, j, p), never from which other sizes, noise levels or runs are evaluated with it: a cell's numbers
@@ -38,7 +41,7 @@ from ..env.episodes import run_episodes
 from ..env.schema import OBS_LAYOUT_KEYS
 from ..errors import require
 from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet, greedy_actions
-from ..stats import mean_and_se
+from ..stats import cluster_bootstrap_ci, mean_and_se
 from ..training.checkpoint import FINAL, CheckpointError, load_final
 from ..training.resources import WORLD_BYTES, ResourceError, qnet_params, require_memory
 
@@ -203,7 +206,7 @@ def sample_teams(kept: torch.Tensor, i: int, j: int, episodes: int, gen: torch.G
     return replica, agents
 
 
-TEAMS, STARTS, NOISE = 0, 1, 2  # the random streams of a cell (``cell_seed``)
+TEAMS, STARTS, NOISE, BOOTSTRAP = 0, 1, 2, 3  # the random streams of a cell (``cell_seed``)
 
 
 def cell_seed(seed: int, stream: int, i: int, j: int, p: float = 0.0) -> int:
@@ -237,6 +240,7 @@ def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
     mean = torch.zeros(P, I, len(test_sizes), dtype=torch.float64)
     se = torch.zeros_like(mean)
     success = torch.zeros_like(mean)
+    ci = torch.zeros(2, P, I, len(test_sizes), dtype=torch.float64)  # [low/high, noise, i, j]
     for jj, j in enumerate(test_sizes):
         for ii, i in enumerate(train_sizes):
             teams = torch.Generator().manual_seed(cell_seed(cfg.seed, TEAMS, i, j))
@@ -251,7 +255,10 @@ def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
                 flips = torch.Generator().manual_seed(cell_seed(cfg.seed, NOISE, i, j, p))
                 res = run_episodes(env, policy, episodes_per_world=1, noise=p, generator=flips)
                 order = torch.argsort(res["world"])  # back into world order
-                mean[pp, ii, jj], se[pp, ii, jj] = mean_and_se(res["score"].double()[order])
+                score = res["score"].double()[order]
+                mean[pp, ii, jj], se[pp, ii, jj] = mean_and_se(score)
+                ci[:, pp, ii, jj] = torch.tensor(cluster_bootstrap_ci(score.numpy(), replica.numpy(),
+                                                                      seed=cell_seed(cfg.seed, BOOTSTRAP, i, j, p)))
                 success[pp, ii, jj] = res["success"].double()[order].mean()
         log(f"test team size j={j}: {P * I * M} episodes done")
     return {
@@ -262,5 +269,5 @@ def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
                      "score": "goal reward (Eq. 9), 0 when the target is not reached"},
         "sources": files,
         "kept_replicas": {str(i): [pools[i].origins[r] for r in kept[i].tolist()] for i in train_sizes},
-        "mean": mean, "se": se, "success": success,
+        "mean": mean, "se": se, "ci95_low": ci[0], "ci95_high": ci[1], "success": success,
     }

@@ -151,6 +151,9 @@ def _train_from_hydra(cfg: DictConfig) -> dict:
         if no_space(exc):
             fail(f"no space left on device in {run_dir}; the files already there are kept")
         raise
+    # Hydra saves the job's config with its interpolations (``name: ${hydra:runtime.choices.experiment}``),
+    # which resolve only inside Hydra; the copy a reader opens shows the values this run uses.
+    OmegaConf.save(cfg, run_dir / ".hydra" / "config.yaml", resolve=True)
     keep_hydra_files(run_dir)
     try:
         return trainer.run()
