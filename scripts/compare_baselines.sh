@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # docs/baselines.md end to end: IQL vs VDN vs QMIX at n = 4 and 8, 10 replicas x 1,500 episodes each, the
 # study's exploration schedule (experiment=study: ε over 15,000 steps), then final scores with intervals,
-# learning curves, and the n = 8 transfer row of VDN and IQL. About 35-45 min on 2 cores (planned from
-# per-step rates measured 2026-12-14: IQL / VDN / QMIX ≈ 9 / 13 / 12 ms per step at n = 8, S = 10).
+# learning curves, and the n = 8 transfer row of each method. About 80 min on 2 cores, measured 2026-12-14 (the
+# three jobs of a size run two at a time: n = 8 about 49 min, n = 4 28 min; the transfer rows a few minutes).
 # Usage: bash scripts/compare_baselines.sh [OUT_DIR]   (default docs/baselines; from the repository root,
 # with the virtualenv's python first on PATH, e.g. after `source .venv/bin/activate`)
 set -euo pipefail
