@@ -403,10 +403,9 @@ def test_ctrl_c_of_train_py_checkpoints_and_exits_with_one_line(tmp_path):
     ("train.n_seeds=1000000", "this run needs about"),  # terabytes: refused before any world is built
 ])
 def test_bad_input_stops_at_start_up_with_one_line_and_leaves_no_folder(tmp_path, override, message):
-    t0 = time.time()
     proc = run_py("train.py", *TINY, override, f"hydra.run.dir={tmp_path / 'run'}")
     one_line_error(proc, message)
-    assert time.time() - t0 < 60
+    assert "run folder:" not in proc.stdout, proc.stdout[-2000:]  # refused before the trainer started its loop
     assert not (tmp_path / "run").exists()
 
 
