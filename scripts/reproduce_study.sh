@@ -10,8 +10,9 @@
 #   fig4        n = 8, 8 replicas x 16,000 episodes, with and without R_rot (2 jobs side by side; ran in 84 min)
 #   fig4-report the ablation's numbers and figure into docs/reproduction/paper_length/
 #   fig5a       team sizes 10, 9, 1, 2; 10 replicas x 8,000 episodes each      (planned ~1.8 h)
-#   fig5b       team sizes 8, 7, 3, 4                                          (planned ~1.8 h)
-#   fig5c       team sizes 6, 5                                                (planned ~1 h)
+#   fig5b       team sizes 8, 7                                                (planned ~1.3 h)
+#   fig5c       team sizes 6, 5                                                (ran in 46 min)
+#   fig5d       team sizes 4, 3                                                (planned ~45 min)
 #   sensitivity n = 8 with env.on_wall=continue and with env.include_beta=false, side by side (planned ~1.2 h)
 # The earlier, shorter study (1,500 / 500 episodes, ε over 15,000 / 5,000 steps), as it was run in 2 h:
 #   short       its Fig. 4 and Fig. 5 sweeps, the transfer matrix, figures and report into docs/reproduction/
@@ -35,10 +36,13 @@ part() {
         python train.py -m $PAPER_SIZES 'env.n_agents=10,9,1,2' hydra.sweep.dir=$SWEEPS/paper_fig5 \
             'hydra.sweep.subdir=n${env.n_agents}_s${seed}_full' ;;
     fig5b)
-        python train.py -m $PAPER_SIZES 'env.n_agents=8,7,3,4' hydra.sweep.dir=$SWEEPS/paper_fig5 \
+        python train.py -m $PAPER_SIZES 'env.n_agents=8,7' hydra.sweep.dir=$SWEEPS/paper_fig5 \
             'hydra.sweep.subdir=n${env.n_agents}_s${seed}_full' ;;
     fig5c)
         python train.py -m $PAPER_SIZES 'env.n_agents=6,5' hydra.sweep.dir=$SWEEPS/paper_fig5 \
+            'hydra.sweep.subdir=n${env.n_agents}_s${seed}_full' ;;
+    fig5d)
+        python train.py -m $PAPER_SIZES 'env.n_agents=4,3' hydra.sweep.dir=$SWEEPS/paper_fig5 \
             'hydra.sweep.subdir=n${env.n_agents}_s${seed}_full' ;;
     sensitivity)  # two single runs, one per core (a multirun over both keys would train their product)
         mkdir -p $SWEEPS/paper_sensitivity
@@ -68,7 +72,7 @@ part() {
         python -m boxpush.analysis.report --runs $SWEEPS/fig4 $SWEEPS/fig5 --ablation $SWEEPS/fig4 --transfer "$OUT" \
             --out "$OUT" | tee "$OUT/report.txt" ;;
     *)
-        echo "reproduce_study.sh: unknown part '$1' (fig4, fig4-report, fig5a, fig5b, fig5c, sensitivity, short)" >&2
+        echo "reproduce_study.sh: unknown part '$1' (fig4, fig4-report, fig5a, fig5b, fig5c, fig5d, sensitivity, short)" >&2
         exit 2 ;;
     esac
 }

@@ -138,6 +138,7 @@ def test_tiny_end_to_end_trains_two_sizes_and_writes_every_output(tmp_path):
     assert data["protocol"]["train_sizes"] == [2, 3] and len(data["sources"]) == 2
     assert len((out / "transfer.csv").read_text().strip().splitlines()) == 1 + 2 * 2 * 3
     low, high = torch.tensor(data["ci95_low"]), torch.tensor(data["ci95_high"])  # top 2 replicas: an interval
+    assert torch.tensor(data["replica_episodes"]).sum(-1).eq(40).all()
     assert (low <= mean + 1e-9).all() and (mean <= high + 1e-9).all() and (low >= 0).all() and (high <= 100).all()
     # trained networks beat random ones on the diagonal (i = j = 2 and 3, no noise); an untrained
     # network is a fixed policy that can be lucky, so the random side pools 8 of them per size
@@ -162,6 +163,11 @@ def test_a_cell_depends_on_its_own_sources_and_seed_only(tmp_path):
     assert more["protocol"]["train_sizes"] == [1, 2, 3]
     assert alone["mean"].gt(0).any(), "every episode scored 0: the comparison below would show nothing"
     assert not alone["ci95_low"].isnan().any()
+    # the per-replica means, weighted by their episodes, give back each cell's mean
+    n = alone["replica_episodes"]                                   # [i, j, K]
+    assert (n.sum(-1) == 8).all() and alone["replica_mean"].shape == (2, 1, 2, 2)
+    pooled = (alone["replica_mean"].nan_to_num() * n).sum(-1) / 8
+    assert torch.allclose(pooled, alone["mean"], atol=1e-12)
     for key in ("mean", "se", "ci95_low", "ci95_high", "success"):
         assert torch.equal(more[key][:, 1], alone[key][:, 0]), key
     # the same holds for the other axes: a cell does not depend on which other test sizes or noise levels run

@@ -44,9 +44,11 @@ def write_outputs(result: dict, out: Path) -> list[Path]:
             for r, i in enumerate(p["train_sizes"]):
                 for c, j in enumerate(p["test_sizes"]):
                     w.writerow([noise, i, j, *(f"{x[a, r, c]:.4f}" for x in (mean, se, low, high, success)), p["episodes"]])
-    payload = {**{k: v for k, v in result.items() if k not in cells},
-               **{k: [[[None if np.isnan(x) else x for x in row] for row in m] for m in result[k].tolist()] for k in cells},
-               "axes": "mean[noise][train_size][test_size]"}
+    nulls = lambda t: np.where(np.isnan(t.numpy()), None, t.numpy()).tolist()  # JSON has no NaN
+    payload = {**{k: v for k, v in result.items() if k not in (*cells, "replica_mean", "replica_episodes")},
+               **{k: nulls(result[k]) for k in (*cells, "replica_mean")},
+               "replica_episodes": result["replica_episodes"].tolist(),
+               "axes": "mean, se, ci95_*, success: [noise][train_size][test_size]; replica_mean: [noise][train_size][test_size][kept replica]; replica_episodes: [train_size][test_size][kept replica]"}
     (partial / "transfer.json").write_text(json.dumps(payload, indent=2))
     span = lambda d: (f"{min(d.values())}" if min(d.values()) == max(d.values()) else f"{min(d.values())}–{max(d.values())}")
     counts = f"{p['episodes']} episodes per cell, top {span(p['top_k'])} of {span(p['replicas_available'])} replicas per i"

@@ -241,6 +241,11 @@ def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
     se = torch.zeros_like(mean)
     success = torch.zeros_like(mean)
     ci = torch.zeros(2, P, I, len(test_sizes), dtype=torch.float64)  # [low/high, noise, i, j]
+    # per kept replica (in ``kept_replicas`` order) its mean score and episode count in each cell, for
+    # replica-level inference over groups of cells (rows of different i share no replica); NaN: not kept / drawn
+    K = max(len(k) for k in kept.values())
+    replica_mean = torch.full((P, I, len(test_sizes), K), float("nan"), dtype=torch.float64)
+    replica_episodes = torch.zeros(I, len(test_sizes), K, dtype=torch.int64)  # the same at every noise level
     for jj, j in enumerate(test_sizes):
         for ii, i in enumerate(train_sizes):
             teams = torch.Generator().manual_seed(cell_seed(cfg.seed, TEAMS, i, j))
@@ -259,6 +264,11 @@ def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
                 mean[pp, ii, jj], se[pp, ii, jj] = mean_and_se(score)
                 ci[:, pp, ii, jj] = torch.tensor(cluster_bootstrap_ci(score.numpy(), replica.numpy(),
                                                                       seed=cell_seed(cfg.seed, BOOTSTRAP, i, j, p)))
+                slot = (replica[:, None] == kept[i][None, :]).double().argmax(1)  # episode -> place in kept list
+                count = torch.bincount(slot, minlength=len(kept[i]))
+                total = torch.zeros(len(kept[i]), dtype=torch.float64).index_add_(0, slot, score)
+                replica_mean[pp, ii, jj, : len(kept[i])] = torch.where(count > 0, total / count.clamp(min=1), float("nan"))
+                replica_episodes[ii, jj, : len(kept[i])] = count
                 success[pp, ii, jj] = res["success"].double()[order].mean()
         log(f"test team size j={j}: {P * I * M} episodes done")
     return {
@@ -270,4 +280,5 @@ def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
         "sources": files,
         "kept_replicas": {str(i): [pools[i].origins[r] for r in kept[i].tolist()] for i in train_sizes},
         "mean": mean, "se": se, "ci95_low": ci[0], "ci95_high": ci[1], "success": success,
+        "replica_mean": replica_mean, "replica_episodes": replica_episodes,
     }
