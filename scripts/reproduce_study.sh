@@ -13,6 +13,9 @@
 #   fig5b       team sizes 8, 7                                                (planned ~1.3 h)
 #   fig5c       team sizes 6, 5                                                (ran in 46 min)
 #   fig5d       team sizes 4, 3                                                (planned ~45 min)
+#   fig5-report the transfer matrix of the sizes trained so far (noise 0 and 0.1, top 5 of 10 replicas kept),
+#               the diagonal's noise curve (0, 0.05, 0.1, 0.2, 0.3) and the learning curves, into
+#               docs/reproduction/paper_fig5/ (a few minutes)
 #   sensitivity n = 8 with env.on_wall=continue and with env.include_beta=false, side by side (planned ~1.2 h)
 # The earlier, shorter study (1,500 / 500 episodes, ε over 15,000 / 5,000 steps), as it was run in 2 h:
 #   short       its Fig. 4 and Fig. 5 sweeps, the transfer matrix, figures and report into docs/reproduction/
@@ -44,6 +47,18 @@ part() {
     fig5d)
         python train.py -m $PAPER_SIZES 'env.n_agents=4,3' hydra.sweep.dir=$SWEEPS/paper_fig5 \
             'hydra.sweep.subdir=n${env.n_agents}_s${seed}_full' ;;
+    fig5-report)
+        OUT=docs/reproduction/paper_fig5
+        stamp "transfer matrix: every trained size on teams of 1-10, 100 episodes per cell, noise 0 and 0.1"
+        python evaluate.py "sources=[$SWEEPS/paper_fig5]" "noise=[0.0,0.1]" output_dir="$OUT/transfer"
+        stamp "the diagonal N_i^i under 0-30 % random actions"
+        for run in $SWEEPS/paper_fig5/n*_s0_full; do
+            i=${run##*/n}; i=${i%%_*}
+            python evaluate.py "sources=[$run]" "train_sizes=[$i]" "test_sizes=[$i]" "noise=[0.0,0.05,0.1,0.2,0.3]" \
+                output_dir="$OUT/noise_diagonal/n$i"
+        done
+        stamp "learning curves of every size"
+        python plot.py curves $SWEEPS/paper_fig5 --out "$OUT/curves_all_sizes.png" ;;
     sensitivity)  # two single runs, one per core (a multirun over both keys would train their product)
         mkdir -p $SWEEPS/paper_sensitivity
         python train.py $PAPER_SIZES env.n_agents=8 env.on_wall=continue \
@@ -72,7 +87,7 @@ part() {
         python -m boxpush.analysis.report --runs $SWEEPS/fig4 $SWEEPS/fig5 --ablation $SWEEPS/fig4 --transfer "$OUT" \
             --out "$OUT" | tee "$OUT/report.txt" ;;
     *)
-        echo "reproduce_study.sh: unknown part '$1' (fig4, fig4-report, fig5a, fig5b, fig5c, fig5d, sensitivity, short)" >&2
+        echo "reproduce_study.sh: unknown part '$1' (fig4, fig4-report, fig5a, fig5b, fig5c, fig5d, fig5-report, sensitivity, short)" >&2
         exit 2 ;;
     esac
 }

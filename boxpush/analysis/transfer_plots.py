@@ -15,8 +15,8 @@ def heatmap(mean: np.ndarray, low: np.ndarray, high: np.ndarray, train_sizes, te
             path: Path) -> None:
     """Rows = trained team size i, columns = tested team size j; each cell its mean and its 95 % interval over
     the kept replicas (``evaluation/transfer.py``); shared 0–100 colour scale; diagonal boxed."""
-    # at least 3.4 in tall: the colour bar's label needs that much for one or two training sizes
-    fig, ax = plt.subplots(figsize=(1.4 + 0.7 * len(test_sizes), max(3.4, 1.4 + 0.55 * len(train_sizes))), dpi=120)
+    # at least 4.4 × 3.6 in: the title's lines and the colour bar's label need that much for one or two sizes
+    fig, ax = plt.subplots(figsize=(max(4.4, 1.4 + 0.7 * len(test_sizes)), max(3.6, 1.6 + 0.55 * len(train_sizes))), dpi=120)
     im = ax.imshow(mean, vmin=0, vmax=100, cmap="viridis", aspect="auto")
     ax.set_xticks(range(len(test_sizes)), [str(j) for j in test_sizes])
     ax.set_yticks(range(len(train_sizes)), [str(i) for i in train_sizes])
@@ -30,7 +30,7 @@ def heatmap(mean: np.ndarray, low: np.ndarray, high: np.ndarray, train_sizes, te
             if train_sizes[r] == test_sizes[c]:
                 ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, fill=False, edgecolor="red", linewidth=1.5))
     fig.colorbar(im, ax=ax, label="mean score (0–100)")
-    ax.set_title(f"Transfer $N_i^j$ (mean, 95 % interval over replicas), {noise:.0%} random actions\n{counts}", fontsize=8)
+    ax.set_title(f"Transfer $N_i^j$, {noise:.0%} random actions\nmean and 95 % interval over replicas\n{counts}", fontsize=8)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
