@@ -20,7 +20,6 @@ from omegaconf.errors import OmegaConfBaseException
 
 from .env.schema import EnvConfig, RewardConfig
 from .errors import ConfigError, require
-from .evaluation.transfer import TransferConfig
 from .learners.iql import AlgoConfig
 from .learners.registry import ALGORITHMS
 from .training.schema import TrainConfig
@@ -61,6 +60,8 @@ class RunConfig:
 
 
 def register() -> None:
+    from .evaluation.transfer import TransferConfig  # here, not at the top: the trainer imports this module
+
     cs = ConfigStore.instance()
     cs.store(name="run_schema", node=RunConfig)
     cs.store(name="transfer_schema", node=TransferConfig)

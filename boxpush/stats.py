@@ -36,40 +36,34 @@ def standard_error(x, axis: int | None = None):
     return mean_and_se(x, axis)[1]
 
 
-def cluster_bootstrap_ci(values, clusters, confidence: float = 0.95, resamples: int = 10_000,
+def cluster_bootstrap_ci(values, clusters, confidence: float = 0.95, resamples: int = 4_000,
                          seed: int = 0) -> tuple[float, float]:
-    """Interval of the mean of ``values`` by a two-stage bootstrap over ``clusters``, expanded for few clusters.
+    """Interval of the mean of ``values`` when the values come in ``clusters`` (a transfer cell: its episodes,
+    clustered by the kept replica that played them).
 
-    Each resample draws as many clusters as there are, with replacement, then within each drawn cluster as
-    many of its values as it has, with replacement, and takes the mean of all values drawn. The interval so
-    carries the spread between clusters (for a transfer cell: its kept replicas, which the episodes share)
-    as well as within them; a plain bootstrap over episodes would treat a replica's episodes as independent
-    evidence. NaN for fewer than two clusters (one replica says nothing about the spread between replicas).
-
-    With K clusters the plain percentile interval is too narrow (in simulation with K = 5: 86 % coverage at
-    a nominal 95 %, against 30 % for a bootstrap over single episodes), so this is Hesterberg's *expanded*
-    percentile interval: the percentiles are taken at the level whose normal quantile is
-    √(K/(K−1))·t_{K−1}, which restores the nominal coverage (95 % in the same simulation, tests/test_stats.py).
-    Written here rather than with ``scipy.stats.bootstrap``, which resamples single observations only.
+    A cluster bootstrap: each resample draws as many clusters as there are, with replacement, keeping each
+    drawn cluster's values as they are, and takes the mean of all values drawn (so clusters weigh by their
+    size, as in the cell's mean). Its standard deviation over resamples is the standard error of the mean
+    between clusters, which already contains the spread within them through the cluster means; resampling
+    within clusters as well would count that spread twice. A plain bootstrap over single values would treat
+    a replica's episodes as independent evidence. The interval is mean ± t_{K−1} · √(K/(K−1)) · SE: with K
+    clusters the bootstrap's SE is low by √((K−1)/K) and normal quantiles are too narrow, and a percentile
+    interval expanded to that level would sit in tails too thin to resolve for K ≤ 4. In simulation
+    (tests/test_stats.py, K = 5) this covers the true mean 93–97 % of the time both when replicas differ
+    and when episode noise dominates, against 30 % for a bootstrap over single episodes. For equal cluster
+    sizes it is the t-interval over cluster means. NaN for fewer than two clusters (one replica says nothing
+    about the spread between replicas). Written here because ``scipy.stats.bootstrap`` resamples single
+    observations only.
     """
     x = np.asarray(values, dtype=np.float64)
     labels, which = np.unique(np.asarray(clusters), return_inverse=True)
     K = len(labels)
     if K < 2:
         return (float("nan"), float("nan"))
-    order = np.argsort(which, kind="stable")
-    x_sorted = x[order]
-    size = np.bincount(which, minlength=K)
-    start = np.concatenate([[0], np.cumsum(size)[:-1]])
-    rng = np.random.default_rng(seed)
-    picks = rng.integers(K, size=(resamples, K))                       # [B, K] clusters drawn
-    n = size[picks]                                                    # [B, K] values each contributes
-    slots = np.arange(size.max())                                      # [L]
-    draw = np.floor(rng.random((resamples, K, size.max())) * n[..., None]).astype(np.int64)
-    taken = slots < n[..., None]                                       # [B, K, L]: the first n slots count
-    drawn = np.where(taken, x_sorted[np.minimum(start[picks][..., None] + draw, len(x) - 1)], 0.0)
-    means = drawn.sum(axis=(1, 2)) / n.sum(axis=1)
-    t = stats.t.ppf(1 - (1 - confidence) / 2, K - 1)
-    tail = stats.norm.cdf(-np.sqrt(K / (K - 1)) * t) * 100            # percent in each tail
-    low, high = np.percentile(means, [tail, 100 - tail])
-    return float(low), float(high)
+    size = np.bincount(which, minlength=K).astype(np.float64)
+    total = np.bincount(which, weights=x, minlength=K)
+    picks = np.random.default_rng(seed).integers(K, size=(resamples, K))  # [B, K] clusters drawn
+    means = total[picks].sum(1) / size[picks].sum(1)
+    half = stats.t.ppf(1 - (1 - confidence) / 2, K - 1) * np.sqrt(K / (K - 1)) * means.std(ddof=1)
+    centre = x.mean()
+    return float(centre - half), float(centre + half)

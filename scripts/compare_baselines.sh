@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # docs/baselines.md end to end: IQL vs VDN vs QMIX at n = 4 and 8, 10 replicas x 1,500 episodes each, the
 # study's exploration schedule (experiment=study: ε over 15,000 steps), then final scores with intervals,
-# learning curves, and the n = 8 transfer row of each method. About 80 min on 2 cores, measured 2026-12-14 (the
-# three jobs of a size run two at a time: n = 8 about 49 min, n = 4 28 min; the transfer rows a few minutes).
+# learning curves, and the n = 8 transfer row of each method. About 80 min on 2 cores, from its two halves as they
+# ran on 2026-12-14 in two sessions (the three jobs of a size two at a time: n = 8 about 49 min, n = 4 28 min;
+# the transfer rows a few minutes).
 # Usage: bash scripts/compare_baselines.sh [OUT_DIR]   (default docs/baselines; from the repository root,
 # with the virtualenv's python first on PATH, e.g. after `source .venv/bin/activate`)
 set -euo pipefail

@@ -53,6 +53,7 @@ part() {
         python evaluate.py "sources=[$SWEEPS/paper_fig5]" "noise=[0.0,0.1]" output_dir="$OUT/transfer"
         stamp "the diagonal N_i^i under 0-30 % random actions"
         for run in $SWEEPS/paper_fig5/n*_s0_full; do
+            [ -f "$run/final_networks.pt" ] || continue  # a size still training or stopped early
             i=${run##*/n}; i=${i%%_*}
             python evaluate.py "sources=[$run]" "train_sizes=[$i]" "test_sizes=[$i]" "noise=[0.0,0.05,0.1,0.2,0.3]" \
                 output_dir="$OUT/noise_diagonal/n$i"
@@ -92,6 +93,6 @@ part() {
     esac
 }
 
-[ $# -ge 1 ] || { sed -n 2,20p "$0"; exit 2; }
+[ $# -ge 1 ] || { sed -n '2,/^set -euo/p' "$0" | sed '$d'; exit 2; }
 for p in "$@"; do part "$p"; done
 stamp "done"

@@ -60,25 +60,28 @@ def test_a_one_replica_figure_draws_the_curve_without_a_band(tmp_path):
     plt.close(fig)
 
 
-def test_cluster_bootstrap_covers_the_mean_when_replicas_differ():
-    """Cells of the transfer matrix: 100 episodes over 5 replicas whose true scores differ (between-replica
-    SD 10, within 5). The interval must cover the true mean about 95 % of the time; treating the episodes as
-    independent (each its own cluster) covers it far less often, which is why the cells use clusters."""
+@pytest.mark.parametrize("between_sd, within_sd", [(10.0, 5.0), (0.0, 30.0)])
+def test_cluster_bootstrap_covers_the_mean(between_sd, within_sd):
+    """Cells of the transfer matrix: 100 episodes drawn over 5 replicas. Whether the replicas' true scores
+    differ (between-replica SD 10, within 5) or not (episode noise only), the interval must cover the true
+    mean about 95 % of the time; treating the episodes as independent (each its own cluster) covers it far
+    less often when replicas differ, which is why the cells use clusters."""
     from boxpush.stats import cluster_bootstrap_ci
 
     rng = np.random.default_rng(1)
     covered = naive = 0
-    trials = 200
+    trials = 400
     for t in range(trials):
-        replica_means = rng.normal(0.0, 10.0, 5)
+        replica_means = rng.normal(0.0, between_sd, 5)
         replica = rng.integers(0, 5, 100)
-        x = rng.normal(replica_means[replica], 5.0)
+        x = rng.normal(replica_means[replica], within_sd)
         low, high = cluster_bootstrap_ci(x, replica, seed=t)
         covered += low <= 0.0 <= high
         low, high = cluster_bootstrap_ci(x, np.arange(100), seed=t)
         naive += low <= 0.0 <= high
-    assert 0.90 <= covered / trials <= 0.99, covered / trials
-    assert naive / trials < 0.6, naive / trials
+    assert 0.91 <= covered / trials <= 0.99, covered / trials
+    if between_sd > 0:
+        assert naive / trials < 0.6, naive / trials
 
 
 def test_cluster_bootstrap_of_one_replica_has_no_interval_and_is_reproducible():
@@ -88,4 +91,6 @@ def test_cluster_bootstrap_of_one_replica_has_no_interval_and_is_reproducible():
     x, c = np.arange(12.0), np.repeat([0, 1, 2], 4)
     low, high = cluster_bootstrap_ci(x, c, seed=3)
     assert low < x.mean() < high and (low, high) == cluster_bootstrap_ci(x, c, seed=3)
-    assert low >= x.min() and high <= x.max()
+    # equal cluster sizes: the t-interval over the cluster means (1.5, 5.5, 9.5), up to the bootstrap's noise
+    t_half = 4.303 * np.std([1.5, 5.5, 9.5], ddof=1) / np.sqrt(3)
+    assert (high - low) / 2 == pytest.approx(t_half, rel=0.05)

@@ -43,7 +43,7 @@ def fig5(mean: np.ndarray, low: np.ndarray, high: np.ndarray, train_sizes, test_
     cmap = plt.get_cmap("tab10")
     for p, ax in enumerate(axes[0]):
         for r, i in enumerate(train_sizes):
-            bars = np.nan_to_num(np.stack([mean[p, r] - low[p, r], high[p, r] - mean[p, r]]))  # none for one replica
+            bars = np.clip(np.nan_to_num(np.stack([mean[p, r] - low[p, r], high[p, r] - mean[p, r]])), 0, None)  # none for one replica
             ax.errorbar(test_sizes, mean[p, r], yerr=bars, marker="o", ms=3, capsize=2,
                         color=cmap(r % 10), label=f"TO{i}")
         ax.set_xlabel("test team size j")

@@ -43,7 +43,8 @@ def write_outputs(result: dict, out: Path) -> list[Path]:
         for a, noise in enumerate(p["noise"]):
             for r, i in enumerate(p["train_sizes"]):
                 for c, j in enumerate(p["test_sizes"]):
-                    w.writerow([noise, i, j, *(f"{x[a, r, c]:.4f}" for x in (mean, se, low, high, success)), p["episodes"]])
+                    w.writerow([noise, i, j, *("" if np.isnan(x[a, r, c]) else f"{x[a, r, c]:.4f}"  # NaN: one replica or episode
+                                               for x in (mean, se, low, high, success)), p["episodes"]])
     nulls = lambda t: np.where(np.isnan(t.numpy()), None, t.numpy()).tolist()  # JSON has no NaN
     payload = {**{k: v for k, v in result.items() if k not in (*cells, "replica_mean", "replica_episodes")},
                **{k: nulls(result[k]) for k in (*cells, "replica_mean")},

@@ -14,8 +14,8 @@ Protocol (the paper's, made precise):
    (p = 0.1 is the paper's "10 % random agent actions").
 5. The score of an episode is its goal reward (Eq. 9): 100·|sin α|·|cos β| on reaching the target, 0
    otherwise. A cell reports the mean score over its M episodes, the standard error of that mean (the
-   spread over test episodes only), and a 95 % interval from a two-stage bootstrap over the kept replicas
-   and their episodes (``stats.cluster_bootstrap_ci``): the replicas are the unit that was trained, so the
+   spread over test episodes only), and a 95 % interval from a bootstrap over the kept replicas, each with
+   the episodes it played (``stats.cluster_bootstrap_ci``): the replicas are the unit that was trained, so the
    interval is what says whether two cells differ. NaN when only one replica is kept.
 
 Every random choice (replicas, networks, noise, start jitter) comes from ``seed`` and the cell's own

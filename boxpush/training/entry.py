@@ -153,7 +153,14 @@ def _train_from_hydra(cfg: DictConfig) -> dict:
         raise
     # Hydra saves the job's config with its interpolations (``name: ${hydra:runtime.choices.experiment}``),
     # which resolve only inside Hydra; the copy a reader opens shows the values this run uses.
-    OmegaConf.save(cfg, run_dir / ".hydra" / "config.yaml", resolve=True)
+    saved = run_dir / ".hydra" / "config.yaml"
+    try:
+        OmegaConf.save(cfg, saved.with_name("config.yaml.tmp"), resolve=True)
+        saved.with_name("config.yaml.tmp").replace(saved)  # atomic: Hydra's file stays whole if this fails
+    except OSError as exc:
+        if no_space(exc):
+            fail(f"no space left on device in {run_dir}; the files already there are kept")
+        raise
     keep_hydra_files(run_dir)
     try:
         return trainer.run()
