@@ -262,8 +262,8 @@ def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
                 order = torch.argsort(res["world"])  # back into world order
                 score = res["score"].double()[order]
                 mean[pp, ii, jj], se[pp, ii, jj] = mean_and_se(score)
-                ci[:, pp, ii, jj] = torch.tensor(cluster_bootstrap_ci(score.numpy(), replica.numpy(),
-                                                                      seed=cell_seed(cfg.seed, BOOTSTRAP, i, j, p)))
+                low, high = cluster_bootstrap_ci(score.numpy(), replica.numpy(), seed=cell_seed(cfg.seed, BOOTSTRAP, i, j, p))
+                ci[:, pp, ii, jj] = torch.tensor([max(low, 0.0), min(high, 100.0)])  # a score lies in 0-100
                 slot = (replica[:, None] == kept[i][None, :]).double().argmax(1)  # episode -> place in kept list
                 count = torch.bincount(slot, minlength=len(kept[i]))
                 total = torch.zeros(len(kept[i]), dtype=torch.float64).index_add_(0, slot, score)
