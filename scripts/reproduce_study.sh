@@ -12,7 +12,7 @@
 #   fig5a       team sizes 10, 9, 1, 2; 10 replicas x 8,000 episodes each      (planned ~1.8 h)
 #   fig5b       team sizes 8, 7                                                (planned ~1.3 h)
 #   fig5c       team sizes 6, 5                                                (ran in 46 min)
-#   fig5d       team sizes 4, 3                                                (planned ~45 min)
+#   fig5d       team sizes 4, 3                                                (ran in 48 min)
 #   fig5-report the transfer matrix of the sizes trained so far (noise 0 and 0.1, top 5 of 10 replicas kept),
 #               the diagonal's noise curve (0, 0.05, 0.1, 0.2, 0.3) and the learning curves, into
 #               docs/reproduction/paper_fig5/ (a few minutes)
