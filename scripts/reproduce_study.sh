@@ -25,6 +25,12 @@ t0=$(date +%s)
 stamp() { echo "[$(( $(date +%s) - t0 )) s] $*"; }
 PAPER_SIZES="experiment=paper train.episodes=8000 train.n_seeds=10 reward=full hydra/launcher=local"
 
+fig5_sizes() {  # one Fig. 5 part: the given team sizes, two jobs at a time, into the one Fig. 5 sweep folder
+    stamp "Fig. 5 at the paper's schedule: team sizes $1, 10 replicas x 8,000 episodes each"
+    python train.py -m $PAPER_SIZES "env.n_agents=$1" hydra.sweep.dir=$SWEEPS/paper_fig5 \
+        'hydra.sweep.subdir=n${env.n_agents}_s${seed}_full'
+}
+
 part() {
     case "$1" in
     fig4)
@@ -35,18 +41,10 @@ part() {
         stamp "Fig. 4 numbers with intervals over replicas, the earlier study beside it"
         python -m boxpush.analysis.ablation $SWEEPS/paper_fig4 --then docs/reproduction/fig4_curves.csv \
             --out docs/reproduction/paper_length ;;
-    fig5a)
-        python train.py -m $PAPER_SIZES 'env.n_agents=10,9,1,2' hydra.sweep.dir=$SWEEPS/paper_fig5 \
-            'hydra.sweep.subdir=n${env.n_agents}_s${seed}_full' ;;
-    fig5b)
-        python train.py -m $PAPER_SIZES 'env.n_agents=8,7' hydra.sweep.dir=$SWEEPS/paper_fig5 \
-            'hydra.sweep.subdir=n${env.n_agents}_s${seed}_full' ;;
-    fig5c)
-        python train.py -m $PAPER_SIZES 'env.n_agents=6,5' hydra.sweep.dir=$SWEEPS/paper_fig5 \
-            'hydra.sweep.subdir=n${env.n_agents}_s${seed}_full' ;;
-    fig5d)
-        python train.py -m $PAPER_SIZES 'env.n_agents=4,3' hydra.sweep.dir=$SWEEPS/paper_fig5 \
-            'hydra.sweep.subdir=n${env.n_agents}_s${seed}_full' ;;
+    fig5a) fig5_sizes 10,9,1,2 ;;
+    fig5b) fig5_sizes 8,7 ;;
+    fig5c) fig5_sizes 6,5 ;;
+    fig5d) fig5_sizes 4,3 ;;
     fig5-report)
         OUT=docs/reproduction/paper_fig5
         stamp "transfer matrix: every trained size on teams of 1-10, 100 episodes per cell, noise 0 and 0.1"
