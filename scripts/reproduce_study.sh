@@ -14,8 +14,8 @@
 #   fig5c       team sizes 6, 5                                                (ran in 46 min)
 #   fig5d       team sizes 4, 3                                                (ran in 48 min)
 #   fig5-report the transfer matrix of the sizes trained so far (noise 0 and 0.1, top 5 of 10 replicas kept),
-#               the diagonal's noise curve (0, 0.05, 0.1, 0.2, 0.3) and the learning curves, into
-#               docs/reproduction/paper_fig5/ (a few minutes)
+#               the diagonal's noise curve (0, 0.05, 0.1, 0.2, 0.3), the learning curves and the claims'
+#               verdicts (claims.json, claims.md), into docs/reproduction/paper_fig5/ (a few minutes)
 #   sensitivity n = 8 with env.on_wall=continue and with env.include_beta=false, side by side (planned ~1.2 h)
 # The earlier, shorter study (1,500 / 500 episodes, ε over 15,000 / 5,000 steps), as it was run in 2 h:
 #   short       its Fig. 4 and Fig. 5 sweeps, the transfer matrix, figures and report into docs/reproduction/
@@ -57,7 +57,9 @@ part() {
                 output_dir="$OUT/noise_diagonal/n$i"
         done
         stamp "learning curves of every size"
-        python plot.py curves $SWEEPS/paper_fig5 --out "$OUT/curves_all_sizes.png" ;;
+        python plot.py curves $SWEEPS/paper_fig5 --out "$OUT/curves_all_sizes.png"
+        stamp "the seven claims by their tests stated in docs/reproduction.md"
+        python -m boxpush.analysis.fig5_claims "$OUT" | tee "$OUT/claims.md" ;;
     sensitivity)  # two single runs, one per core (a multirun over both keys would train their product)
         mkdir -p $SWEEPS/paper_sensitivity
         python train.py $PAPER_SIZES env.n_agents=8 env.on_wall=continue \
