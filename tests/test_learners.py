@@ -330,3 +330,49 @@ def test_a_memory_from_before_the_per_replica_layout_loads_as_the_same_transitio
     assert torch.equal(new["action"], old["action"])
     assert new["target"].isnan().any() == (update == "autograd")  # the fused update computes them on loading
     learners.update()
+
+
+@pytest.mark.parametrize("eps", [0.0, 0.3, 1.0])
+def test_act_takes_the_torchrl_policys_actions_from_the_same_draws(eps):
+    """``act`` skips the policy's tensordict chain; a seed must still give the same actions and leave the
+    random stream where the policy leaves it."""
+    learners = IQLearners(IQLConfig(eps_init=eps, eps_end=eps), (S, N), OBS)
+    td = BoxPushEnv(batch_size=S, n_agents=N).reset()
+    for trial in range(5):
+        td.set(("agents", "observation"), torch.randn(S, N, OBS))
+        torch.manual_seed(trial)
+        expected = learners.policy(td.clone())["agents", "action"]
+        after_policy = torch.rand(())
+        torch.manual_seed(trial)
+        acted = learners.act(td.clone())["agents", "action"]
+        assert acted.dtype == expected.dtype == torch.int64
+        assert torch.equal(acted, expected)
+        assert torch.equal(torch.rand(()), after_policy)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        assert torch.equal(learners.act(td.clone())["agents", "action"], learners.policy(td.clone())["agents", "action"])
+
+
+def test_fused_adam_step_is_adams_step_bit_for_bit():
+    from boxpush.learners.optim import fused_adam_step
+
+    torch.manual_seed(0)
+    make = lambda: [nn.Parameter(torch.randn(3, 5, 7)), nn.Parameter(torch.randn(3, 1, 7))]
+    a, b = make(), make()
+    for p, q in zip(a, b):
+        q.data.copy_(p.data)
+    opt_a = torch.optim.Adam(a, lr=1e-3, fused=True)
+    opt_b = torch.optim.Adam(b, lr=1e-3, fused=True)
+    for step in range(25):
+        grads = [torch.randn_like(p) * 10 ** (step % 5 - 2) for p in a]
+        for p, q, g in zip(a, b, grads):
+            p.grad, q.grad = g.clone(), g.clone()
+        opt_a.step()
+        if step == 1:  # from the second call on, the state exists and Adam.step must not be needed
+            opt_b.step = lambda *args, **kwargs: pytest.fail("fused_adam_step fell back to Adam.step")
+        fused_adam_step(opt_b)  # the first call, with no state yet, goes through Adam.step itself
+        for p, q in zip(a, b):
+            assert torch.equal(p, q)
+    for p, q in zip(a, b):
+        for key in ("exp_avg", "exp_avg_sq", "step"):
+            assert torch.equal(opt_a.state[p][key], opt_b.state[q][key]), key
+    assert opt_b.state_dict()["state"][0]["step"].item() == 25

@@ -41,6 +41,22 @@ class FusedDQNUpdate:
         self.qnet, self.target_params = qnet, target_params
         self.gamma, self.double_dqn = float(gamma), bool(double_dqn)
         self._buffers: dict[tuple, dict[str, torch.Tensor]] = {}
+        self._target: dict[str, torch.Tensor] | None = None
+
+    def target_changed(self) -> None:
+        """Say that the target parameters changed (a target copy, a loaded state): the flat views and
+        packed heads that :meth:`targets` keeps between copies are rebuilt on its next call."""
+        self._target = None
+
+    def _flat_target(self) -> dict[str, torch.Tensor]:
+        """The target parameters as flat ``[G, ...]`` views with the heads packed side by side, kept until
+        :meth:`target_changed`: the target networks change every ``target_update_steps`` env steps, and
+        fetching them from TorchRL's parameter container and packing their heads cost 0.3 ms per step."""
+        if self._target is None:
+            p = flat(self.target_params(), len(self.qnet.group_shape))
+            p["w_head"], p["b_head"] = torch.cat((p["wv"], p["wa"]), -1), torch.cat((p["bv"], p["ba"]), -1)
+            self._target = p
+        return self._target
 
     def _workspace(self, part: str, G: int, B: int, dtype: torch.dtype, keep: bool = True) -> dict[str, torch.Tensor]:
         """Preallocated tensors of one ``part`` of the update (``"forward"``, ``"target"``, ``"backward"``) for
@@ -70,7 +86,7 @@ class FusedDQNUpdate:
         network's (double DQN); ``[G, B]``."""
         G, B = reward.shape
         ws = self._workspace("target", G, B, next_x.dtype, keep)
-        q_next = q_from_heads(dueling_forward(flat(self.target_params(), len(self.qnet.group_shape)), next_x, ws))
+        q_next = q_from_heads(dueling_forward(self._flat_target(), next_x, ws))
         if self.double_dqn:
             va = dueling_forward(self._online()[1], next_x, ws)
             v_next = q_next.gather(-1, q_from_heads(va).argmax(-1, keepdim=True)).squeeze(-1)

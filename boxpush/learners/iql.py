@@ -3,7 +3,8 @@
 Pipeline of one learner group (all agents of all replicas at once, no loop over either):
 
 * acting:  ``TensorDictModule(qnet)`` → ``QValueModule`` (greedy) → ``EGreedyModule`` (ε 1.0 → 0.01 linear
-  over ``eps_steps`` env steps; its coin is drawn per agent and per world, so every agent explores alone);
+  over ``eps_steps`` env steps; its coin is drawn per agent and per world, so every agent explores alone),
+  the ``policy``; ``act`` takes the same actions from the same random draws without its tensordict chain;
 * memory:  a ``TensorDictReplayBuffer`` of ``buffer_size`` env steps, each stored once per replica (the
   agents of a replica share observation and reward; ``replay.py``); ``PerAgentSampler`` draws the 32 time
   indices of each agent of each replica independently and uniformly, so every agent learns from its own
@@ -26,12 +27,14 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.data import Categorical, TensorDictReplayBuffer
+from torchrl.envs.utils import ExplorationType, exploration_type
 from torchrl.modules import EGreedyModule, QValueModule
 from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 
 from ..env.geometry import N_ACTIONS
 from ..errors import require
 from .dqn_update import FusedDQNUpdate
+from .optim import fused_adam_step
 from .qnet import PARAM_NAMES, StackedDuelingQNet
 from .replay import PerAgentSampler, SharedObservationStorage, transition
 
@@ -164,9 +167,20 @@ class IQLearners:
         return max(c.eps_end, c.eps_init - (c.eps_init - c.eps_end) * step / c.eps_steps)
 
     def act(self, td: TensorDictBase) -> TensorDictBase:
-        """ε-greedy actions into ``("agents", "action")`` of an env tensordict ``[S, ...]``."""
+        """ε-greedy actions into ``("agents", "action")`` of an env tensordict ``[S, ...]``.
+
+        The actions of ``self.policy`` (TorchRL's ``QValueModule`` then ``EGreedyModule``), drawn from the same
+        random numbers in the same order (one coin per agent, then a random action per agent), so a seed gives
+        the same run either way (tested); computed without the modules' tensordict bookkeeping, which cost
+        0.3 ms of a 0.8 ms acting step at n = 8, S = 16. Only the action is written."""
+        agents = td.get("agents")
         with torch.no_grad():
-            return self.policy(td)
+            action = self.qnet(agents.get("observation")).argmax(-1)
+        if exploration_type() in (ExplorationType.RANDOM, None):  # as EGreedyModule: DETERMINISTIC is greedy
+            explore = torch.rand(action.shape) < self.explore.eps
+            action = torch.where(explore, torch.randint(0, N_ACTIONS, action.shape), action)
+        agents.set("action", action)
+        return td
 
     def observe(self, step: TensorDictBase) -> None:
         """Store one env step (``env.step`` output with ``next``), advance ε and the target counter."""
@@ -176,6 +190,8 @@ class IQLearners:
         # 0.505 after 125k steps) and misses the floor's step; setting ε from the step count is exact.
         self.explore.eps.fill_(self.epsilon_at(self.env_steps))
         self.target_sync.step()
+        if self.fused is not None and self.target_sync.counter == 0:
+            self.fused.target_changed()
         if self.stores_targets:
             # HardUpdate's counter restarts at 0 on the step it copies: then every stored target is stale
             self.store_targets(slice(None) if self.target_sync.counter == 0 else slot)
@@ -219,7 +235,7 @@ class IQLearners:
             # Sum (not mean) over agents and replicas: agent k's parameters only enter its own term, so its
             # gradient is exactly that of its own minibatch-mean loss, whatever S and n are.
             per_agent.sum().backward()
-        self.optimizer.step()
+        fused_adam_step(self.optimizer)
         return per_agent.detach()
 
     def autograd_loss(self, sample: TensorDictBase) -> torch.Tensor:
@@ -277,6 +293,8 @@ class IQLearners:
         self.explore.load_state_dict(state["explore"])
         self.env_steps = state["env_steps"]
         self.target_sync.load_state_dict(state["target_sync"])
+        if self.fused is not None:
+            self.fused.target_changed()
         storage = state["memory"]["_storage"]
         per_agent = storage["initialized"] and storage["_storage"]["observation"].ndim == 4
         if per_agent:  # a checkpoint from before the memory stored one copy per replica

@@ -19,9 +19,10 @@ groups (a minibatch, or several test worlds per replica).
 
 :meth:`StackedDuelingQNet.from_params` is the one way to rebuild networks from saved parameters (the
 trainer's final snapshot, a final-networks file, a transfer team), and :func:`greedy_actions` the greedy
-policy of evaluation, transfer and figures. Training acts through TorchRL's ``QValueModule`` and
-``EGreedyModule`` (``iql.py``), whose greedy action is the same argmax (tested); evaluation does not go
-through them because their tensordict bookkeeping made a transfer cell's forward 1.1-1.6x slower.
+policy of evaluation, transfer and figures. Training's policy is TorchRL's ``QValueModule`` and
+``EGreedyModule`` (``iql.py``), whose greedy action is the same argmax (tested); neither evaluation nor
+training's ``act`` goes through them, because their tensordict bookkeeping made a transfer cell's forward
+1.1-1.6x slower and an acting step at n = 8, S = 16 1.5x slower.
 """
 
 from __future__ import annotations
@@ -44,7 +45,8 @@ def dueling_forward(p: dict[str, torch.Tensor], x: torch.Tensor, out: dict[str, 
 
     ``out`` optionally holds preallocated ``h1``, ``h2``, ``va``, ``w_head``, ``b_head`` to write into (the
     training update keeps the post-ReLU activations ``h1``, ``h2`` for its backward pass). Differentiable
-    when ``out`` is None.
+    when ``out`` is None. With ``out``, ``p`` may hold the packed heads ``w_head`` ``[G, h2, 1 + actions]``
+    and ``b_head``, which are then used instead of packing ``wv``, ``wa``, ``bv``, ``ba`` again.
     """
     if out is None:
         # in-place ReLU on the fresh matmul outputs: autograd keeps only the result, one pass less over memory
@@ -58,9 +60,12 @@ def dueling_forward(p: dict[str, torch.Tensor], x: torch.Tensor, out: dict[str, 
         return torch.baddbmm(torch.cat((p["bv"], p["ba"]), -1), h, torch.cat((p["wv"], p["wa"]), -1))
     torch.baddbmm(p["b1"], x, p["w1"], out=out["h1"]).relu_()
     torch.baddbmm(p["b2"], out["h1"], p["w2"], out=out["h2"]).relu_()
-    torch.cat((p["wv"], p["wa"]), -1, out=out["w_head"])
-    torch.cat((p["bv"], p["ba"]), -1, out=out["b_head"])
-    return torch.baddbmm(out["b_head"], out["h2"], out["w_head"], out=out["va"])
+    if "w_head" in p:  # the heads already side by side (networks that do not change between calls)
+        w_head, b_head = p["w_head"], p["b_head"]
+    else:
+        w_head = torch.cat((p["wv"], p["wa"]), -1, out=out["w_head"])
+        b_head = torch.cat((p["bv"], p["ba"]), -1, out=out["b_head"])
+    return torch.baddbmm(b_head, out["h2"], w_head, out=out["va"])
 
 
 def q_from_heads(va: torch.Tensor) -> torch.Tensor:
