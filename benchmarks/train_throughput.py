@@ -22,7 +22,10 @@ count) that a column reaches, counting 2.68 MFLOP per agent-update (forward + ba
 at batch 32; the target network's forward is not counted): at the peak, one core would do about
 peak / 2.68 MFLOP agent-updates per second.
 
-Usage: ``python benchmarks/train_throughput.py [--configs 8x16 8x32] [--seconds 3] [--threads 1]``
+Each column is timed in ``--repeats`` rounds interleaved with the other columns, and its best round is
+reported: this VM's speed drifts by 10-30 % within seconds, and the best round is the least disturbed.
+
+Usage: ``python benchmarks/train_throughput.py [--configs 8x16 8x32] [--seconds 3] [--repeats 3] [--threads 1]``
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ from torch import nn
 
 from boxpush.env import BoxPushEnv
 from boxpush.learners.iql import IQLConfig, IQLearners
+from boxpush.learners.optim import fused_adam_step
 
 OBS, ACTIONS = 76, 6
 
@@ -118,10 +122,8 @@ class NaiveLearners:
                 tgt.load_state_dict(net.state_dict())
 
 
-def calls_per_second(fn, seconds: float, warmup: int) -> float:
-    """Rate of ``fn`` over at least ``seconds`` (and 3 calls), after ``warmup`` untimed calls."""
-    for _ in range(warmup):
-        fn()
+def calls_per_second(fn, seconds: float) -> float:
+    """Rate of ``fn`` over at least ``seconds`` (and 3 calls)."""
     count, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds or count < 3:
         fn()
@@ -129,8 +131,8 @@ def calls_per_second(fn, seconds: float, warmup: int) -> float:
     return count / (time.perf_counter() - t0)
 
 
-def bare_fused(S: int, n: int, seconds: float) -> float:
-    """Updates per second of the fused update alone (forward, backward, fused Adam) on a fixed minibatch."""
+def bare_fused(S: int, n: int):
+    """The fused update alone (forward, backward, fused Adam step as training runs it) on a fixed minibatch."""
     cfg = IQLConfig()
     learners = IQLearners(cfg, (S, n), OBS)
     G, B = S * n, cfg.batch_size
@@ -138,13 +140,13 @@ def bare_fused(S: int, n: int, seconds: float) -> float:
 
     def one_update():
         learners.fused(x, action, y=y)
-        learners.optimizer.step()
+        fused_adam_step(learners.optimizer)
 
-    return calls_per_second(one_update, seconds, warmup=3)
+    return one_update
 
 
-def peer(S: int, n: int, seconds: float) -> float:
-    """Updates per second of the bare update of TorchRL's ``MultiAgentMLP`` with the same layers."""
+def peer(S: int, n: int):
+    """The bare update of TorchRL's ``MultiAgentMLP`` with the same layers."""
     from torchrl.modules import MultiAgentMLP
 
     cfg, G = IQLConfig(), S * n
@@ -170,11 +172,12 @@ def peer(S: int, n: int, seconds: float) -> float:
         loss.backward()
         opt.step()
 
-    return calls_per_second(one_update, seconds, warmup=3)
+    return one_update
 
 
-def measure(S: int, n: int, seconds: float, kind: str) -> float:
-    """Env steps per second of the full training step (act, env, store, update)."""
+def training_step(S: int, n: int, kind: str):
+    """One full training step (act, env, store, update) of the ``kind`` loop, its memory already filled
+    past ``learning_starts``."""
     cfg = IQLConfig(update="autograd" if kind == "autograd" else "fused")
     env = BoxPushEnv(batch_size=S, n_agents=n, seed=0)
     td = env.reset()
@@ -199,13 +202,16 @@ def measure(S: int, n: int, seconds: float, kind: str) -> float:
             if learners.ready():
                 learners.update()
 
-    return calls_per_second(one_step, seconds, warmup=cfg.learning_starts + 3)
+    for _ in range(cfg.learning_starts + 3):
+        one_step()
+    return one_step
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--configs", nargs="+", default=["8x8", "8x16", "8x32", "1x100"], help="n_agents x n_seeds")
-    ap.add_argument("--seconds", type=float, default=3.0)
+    ap.add_argument("--seconds", type=float, default=3.0, help="timed seconds per column, over all rounds")
+    ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds per column; the best counts")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -221,8 +227,16 @@ def main() -> None:
     print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for spec in args.configs:
         n, S = (int(x) for x in spec.split("x"))
-        rate = {kind: measure(S, n, args.seconds, kind) for kind in ("fused", "autograd", "naive")}
-        rate["peer"], rate["bare"] = peer(S, n, args.seconds), bare_fused(S, n, args.seconds)
+        steps = {kind: training_step(S, n, kind) for kind in ("fused", "autograd", "naive")}
+        steps["peer"], steps["bare"] = peer(S, n), bare_fused(S, n)
+        for fn in steps.values():
+            fn()  # the first call allocates (workspaces, optimizer state)
+        # the VM's speed drifts within seconds: every column is timed in each of --repeats interleaved
+        # rounds, and its best round counts (the least disturbed one)
+        rate = {kind: 0.0 for kind in steps}
+        for _ in range(args.repeats):
+            for kind, fn in steps.items():
+                rate[kind] = max(rate[kind], calls_per_second(fn, args.seconds / args.repeats))
         updates = {k: v * S * n for k, v in rate.items()}
         cell = lambda k: f"{updates[k]:,.0f} ({rate[k] * S:,.0f})"
         pct = lambda k: f"{updates[k] * flop / peak:.0%}"

@@ -1,0 +1,32 @@
+"""The benchmark scripts run and print their tables (their numbers are measurements, not asserted)."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(*args: str) -> str:
+    done = subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return done.stdout
+
+
+def test_train_throughput_prints_every_column_for_each_config():
+    out = run("benchmarks/train_throughput.py", "--configs", "2x2", "--seconds", "0.3", "--repeats", "2")
+    (row,) = [line for line in out.splitlines() if line.startswith("| 2 | 2 |")]
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert len(cells) == 11
+    rates = [float(re.sub(r"[,x%]|\s*\(.*\)", "", c)) for c in cells[2:]]
+    assert all(r > 0 for r in rates), row
+
+
+def test_update_profile_accounts_for_the_update():
+    out = run("benchmarks/update_profile.py", "--config", "2x3", "--updates", "3", "--rows", "4")
+    assert "| _fused_adam_ |" in out or "| bmm |" in out
+    limit = re.search(r"physical limit .*: ([\d.]+) ms .* measured ([\d.]+) ms", out)
+    assert limit and 0 < float(limit.group(1)) and float(limit.group(2)) > 0, out[-800:]
+    for part in ("the batched matrix products", "the fused Adam step", "everything else"):
+        assert part in out
