@@ -9,10 +9,11 @@
 # Paper-length parts (Table 2 as written: ε annealed over 250,000 steps):
 #   fig4        n = 8, 8 replicas x 16,000 episodes, with and without R_rot (2 jobs side by side; ran in 84 min)
 #   fig4-report the ablation's numbers and figure into docs/reproduction/paper_length/
-#   fig5a       team sizes 10, 9, 1, 2; 10 replicas x 8,000 episodes each      (planned ~1.8 h)
+#   fig5a       team sizes 10, 9; 10 replicas x 8,000 episodes each            (planned ~1.6 h)
 #   fig5b       team sizes 8, 7                                                (planned ~1.3 h)
 #   fig5c       team sizes 6, 5                                                (ran in 46 min)
 #   fig5d       team sizes 4, 3                                                (ran in 48 min)
+#   fig5e       team sizes 2, 1                                                (planned ~45 min)
 #   fig5-report the transfer matrix of the sizes trained so far (noise 0 and 0.1, top 5 of 10 replicas kept),
 #               the diagonal's noise curve (0, 0.05, 0.1, 0.2, 0.3), the learning curves and the claims'
 #               verdicts (claims.json, claims.md), into docs/reproduction/paper_fig5/ (a few minutes)
@@ -41,10 +42,11 @@ part() {
         stamp "Fig. 4 numbers with intervals over replicas, the earlier study beside it"
         python -m boxpush.analysis.ablation $SWEEPS/paper_fig4 --then docs/reproduction/fig4_curves.csv \
             --out docs/reproduction/paper_length ;;
-    fig5a) fig5_sizes 10,9,1,2 ;;
+    fig5a) fig5_sizes 10,9 ;;
     fig5b) fig5_sizes 8,7 ;;
     fig5c) fig5_sizes 6,5 ;;
     fig5d) fig5_sizes 4,3 ;;
+    fig5e) fig5_sizes 2,1 ;;
     fig5-report)
         OUT=docs/reproduction/paper_fig5
         stamp "transfer matrix: every trained size on teams of 1-10, 100 episodes per cell, noise 0 and 0.1"
@@ -88,7 +90,7 @@ part() {
         python -m boxpush.analysis.report --runs $SWEEPS/fig4 $SWEEPS/fig5 --ablation $SWEEPS/fig4 --transfer "$OUT" \
             --out "$OUT" | tee "$OUT/report.txt" ;;
     *)
-        echo "reproduce_study.sh: unknown part '$1' (fig4, fig4-report, fig5a, fig5b, fig5c, fig5d, fig5-report, sensitivity, short)" >&2
+        echo "reproduce_study.sh: unknown part '$1' (fig4, fig4-report, fig5a, fig5b, fig5c, fig5d, fig5e, fig5-report, sensitivity, short)" >&2
         exit 2 ;;
     esac
 }

@@ -71,7 +71,9 @@ def test_verdicts_follow_the_stated_tests():
     verdicts = {c["claim"]: c["verdict"] for c in claims(synthetic(paper_like))}
     assert list(verdicts.values()) == ["partly"] + ["holds"] * 6  # the diagonal of i <= 4 misses 90
     reversed_ = {c["claim"]: c["verdict"] for c in claims(synthetic(lambda p, i, j: 100 - paper_like(p, i, j)))}
-    assert list(reversed_.values()) == ["does not hold"] * 7
+    assert [v.split(" (")[0] for v in reversed_.values()] == ["does not hold"] * 7
+    assert reversed_["upward transfer (j > i) stays high when i >= 4; i = 1, 2 barely scale up"] == \
+        "does not hold (only the first half holds)"  # the gap to the own diagonal flips sign too: +3
 
 
 def test_a_flat_matrix_rarely_passes_a_test():
@@ -80,7 +82,8 @@ def test_a_flat_matrix_rarely_passes_a_test():
     evidence, or an interval too narrow, passes far more often)."""
     passed = np.zeros(7)
     for seed in range(40):
-        passed += [c["verdict"] != "does not hold" for c in claims(synthetic(lambda p, i, j: 50.0, seed=seed))]
+        passed += [not c["verdict"].startswith("does not hold")
+                   for c in claims(synthetic(lambda p, i, j: 50.0, seed=seed))]
     assert passed.max() <= 3, passed
 
 

@@ -153,14 +153,17 @@ def claims(m: Matrix) -> list[dict]:
         gap[0, I.index(i), J.index(i)] -= 1 / len(pairs)
     up_vs_diag = ci(gap) if pairs else None
     up_vs_small = ci(contrast(up(range(4, 11)), up((1, 2))))
-    ok = (up_vs_diag is not None and up_vs_diag["ci95"][0] > -10 and up_vs_small is not None
-          and up_vs_small["ci95"][0] > 0)
+    near_diag = up_vs_diag is not None and up_vs_diag["ci95"][0] > -10
+    above_small = up_vs_small is not None and up_vs_small["ci95"][0] > 0
+    verdict = ("holds" if near_diag and above_small else
+               "does not hold (" + ("only the first half holds" if near_diag else "only the second half holds"
+                                    if above_small else "neither half holds") + ")")
     add("upward transfer (j > i) stays high when i >= 4; i = 1, 2 barely scale up",
         "upward cells of i >= 4 minus their own diagonal, interval above -10; upward mean of i >= 4 minus that "
         "of i <= 2, interval above 0",
         {"upward_i_ge_4": ci(up(range(4, 11))), "upward_i_le_2": ci(up((1, 2))),
          "upward_i_ge_4_minus_own_diagonal": up_vs_diag, "upward_i_ge_4_minus_i_le_2": up_vs_small},
-        "holds" if ok else "partly" if (up_vs_small is not None and up_vs_small["ci95"][0] > 0) else "does not hold")
+        verdict)
 
     down = lambda rows, k=0: group(m, [(i, j) for i in rows for j in J if j < i], k)
     d = ci(contrast(down(range(6, 11)), down(range(2, 5))))
