@@ -90,7 +90,10 @@ def test_a_flat_matrix_rarely_passes_a_test():
 def test_a_partial_matrix_says_so():
     partial = synthetic(paper_like, sizes=[3, 4, 5, 6])
     results = claims(partial)
-    assert all(c["verdict"].startswith("incomplete") for c in results)
+    verdicts = [c["verdict"] for c in results]
+    assert verdicts[0] == "incomplete (partly on trained sizes 3-6)"  # 5 and 6 reach 90, 3 and 4 do not
+    assert all(v.startswith("incomplete") for v in verdicts[:2] + verdicts[3:6])
+    assert verdicts[2] == verdicts[6] == "not tested (cells missing from the matrix, or an interval undefined)"
     assert results[0]["numbers"]["reaching_90"] == [5, 6]
 
 
@@ -109,3 +112,23 @@ def test_command_writes_every_number(tmp_path, capsys):
     (tmp_path / "transfer" / "transfer.json").write_text(json.dumps(data))
     assert main([str(tmp_path)]) == 2
     assert "no per-replica cell means" in capsys.readouterr().err
+
+
+def test_noise_levels_are_found_by_value_and_a_missing_one_is_not_tested():
+    m = synthetic(paper_like)
+    order = [1, 0]  # the same matrix with its noise levels listed as [0.1, 0]
+    flipped = Matrix([m.noise[k] for k in order], m.train_sizes, m.test_sizes, m.mean[order], m.replica_mean[order],
+                     m.replica_episodes)
+    assert [c["verdict"] for c in claims(flipped)] == [c["verdict"] for c in claims(m)]
+    one = Matrix([0.0], m.train_sizes, m.test_sizes, m.mean[:1], m.replica_mean[:1], m.replica_episodes)
+    verdicts = [c["verdict"] for c in claims(one)]
+    assert verdicts[4] == verdicts[5] == "not tested (no noise-0.1 level)"
+    assert verdicts[:4] + verdicts[6:] == ["partly"] + ["holds"] * 4
+
+
+def test_a_replica_without_episodes_in_a_cell_leaves_the_interval_defined():
+    m = synthetic(paper_like, episodes=3)
+    m.replica_episodes[4, 4, 0] = 0  # replica 0 of i = 5 never played N_5^5
+    m.replica_mean[:, 4, 4, 0] = np.nan
+    got = linear_ci(m, group(m, [(5, 5)], 0))
+    assert all(math.isfinite(b) for b in got["ci95"])

@@ -14,8 +14,9 @@ statistic's variance is the sum of one term per row. Each row's term comes from 
 row alone (its kept replicas drawn with replacement, each with the episodes it played in every cell of the
 row and at every noise level, as ``stats.cluster_bootstrap_ci`` does for one cell), scaled by K/(K − 1) for the
 bootstrap's small-K bias. The interval is the statistic ± t_df · SE with Welch–Satterthwaite's df from the
-per-row terms (K − 1 each): for one cell this is exactly the cell's interval in transfer.json, and for equal
-episode counts it is the Welch t-interval over replica means. Written here because no library bootstraps
+per-row terms (K − 1 each): for one cell this is the method of the cell's interval in transfer.json (up to the
+bootstrap's draws and that file's clipping to 0-100), and for equal episode counts it is the Welch t-interval
+over replica means. Written here because no library bootstraps
 clusters that are shared across several statistics.
 """
 
@@ -101,6 +102,11 @@ def linear_ci(m: Matrix, weights: np.ndarray, confidence: float = CONFIDENCE, re
         s = total[:, :, picks].sum(-1)                     # [P, J, B]
         cell = np.divide(s, c, out=np.full(s.shape, np.nan), where=c > 0)
         contrib = np.einsum("pj,pjb->b", w, np.where(w[..., None] != 0, cell, 0.0))
+        # a resample that drew only replicas without an episode in a weighted cell leaves it undefined (about
+        # K·(1 − 1/K)^M per cell with M episodes: 1e-9 at M = 100); such resamples are left out
+        contrib = contrib[np.isfinite(contrib)]
+        if len(contrib) < resamples // 2:
+            return {"value": point, "ci95": (math.nan, math.nan), "se": math.nan, "df": math.nan}
         var_terms.append(contrib.var(ddof=1) * K / (K - 1))
         dfs.append(K - 1)
     u = np.array(var_terms)
@@ -110,54 +116,69 @@ def linear_ci(m: Matrix, weights: np.ndarray, confidence: float = CONFIDENCE, re
     return {"value": point, "ci95": (point - half, point + half), "se": se, "df": df}
 
 
-def _row_drop_spearman(m: Matrix) -> dict:
-    """Spearman's ρ of i with each row's mean drop (over all test sizes) from the first noise level to the
-    last."""
-    drop = np.nanmean(m.mean[0] - m.mean[-1], axis=1)
-    rho = stats.spearmanr(m.train_sizes, drop)
-    return {"drop_by_i": {i: float(d) for i, d in zip(m.train_sizes, drop)}, "rho": float(rho.statistic),
-            "p": float(rho.pvalue)}
+def _sizes(sizes: list[int]) -> str:
+    """1-8, or 1, 2, 5 when there are gaps."""
+    contiguous = sizes == list(range(sizes[0], sizes[-1] + 1))
+    return f"{sizes[0]}-{sizes[-1]}" if contiguous and len(sizes) > 2 else ", ".join(map(str, sizes))
+
+
+def _tested(*stats) -> bool:
+    """Every statistic exists (its cells are in the matrix) and has a finite interval."""
+    return all(v is not None and all(math.isfinite(b) for b in v["ci95"]) for v in stats)
+
+
+UNTESTED = "not tested (cells missing from the matrix, or an interval undefined)"
 
 
 def claims(m: Matrix) -> list[dict]:
-    """The seven claims, each with its numbers and a verdict by the test stated in docs/reproduction.md.
-    A claim whose cells are not all in the matrix yet gets the verdict "incomplete"."""
+    """The seven claims, each with its numbers and a verdict by the test stated in docs/reproduction.md. The
+    noise levels are found by value (0 and 0.1), not by position. Without every size 1-10 trained and
+    tested, each verdict is marked "incomplete" with the sizes it rests on."""
     I, J = m.train_sizes, m.test_sizes
     full = set(range(1, 11)) <= set(I) and set(range(1, 11)) <= set(J)
+    if 0.0 not in m.noise:
+        raise ValueError(f"the matrix has no noise-0 level (noise {m.noise}); the claims are stated at noise 0")
+    k0 = m.noise.index(0.0)
+    k1 = m.noise.index(0.1) if 0.1 in m.noise else None
     ci = lambda w: None if w is None else linear_ci(m, w)
     out = []
 
     def add(claim, test, numbers, verdict):
-        out.append({"claim": claim, "test": test, "numbers": numbers,
-                    "verdict": verdict if full else f"incomplete ({verdict} on sizes {I[0]}-{I[-1]})"})
+        if not full and not verdict.startswith("not tested"):
+            verdict = f"incomplete ({verdict} on trained sizes {_sizes(I)})"
+        out.append({"claim": claim, "test": test, "numbers": numbers, "verdict": verdict})
 
-    diag = {i: ci(group(m, [(i, i)], 0)) for i in I if i in J}
+    diag = {i: ci(group(m, [(i, i)], k0)) for i in I if i in J}
     reach = [i for i, d in diag.items() if d["ci95"][1] >= 90]
-    verdict = "holds" if len(reach) == len(diag) else "partly" if 2 * len(reach) >= len(diag) else "does not hold"
+    verdict = (UNTESTED if not diag or not _tested(*diag.values()) else "holds" if len(reach) == len(diag)
+               else "partly" if 2 * len(reach) >= len(diag) else "does not hold")
     add("same-size score N_i^i above 90", "interval of every diagonal cell reaches 90 (partly: at least half)",
         {"diagonal": diag, "reaching_90": reach}, verdict)
 
-    rise = ci(contrast(group(m, [(i, i) for i in range(5, 11)], 0), group(m, [(i, i) for i in range(1, 5)], 0)))
+    rise = ci(contrast(group(m, [(i, i) for i in range(5, 11)], k0), group(m, [(i, i) for i in range(1, 5)], k0)))
     plateau = [diag[i]["value"] for i in range(5, 11) if i in diag]
     spread = max(plateau) - min(plateau) if plateau else math.nan
-    ok = rise is not None and rise["ci95"][0] > 0 and spread < 10
+    verdict = (UNTESTED if not _tested(rise) else
+               "holds" if rise["ci95"][0] > 0 and spread < 10 else "does not hold")
     add("N_i^i rises with i and plateaus from about i = 5",
         "mean(i = 5-10) - mean(i = 1-4) on the diagonal, interval above 0; diagonal over i = 5-10 within 10 points",
-        {"rise": rise, "plateau_spread": spread}, "holds" if ok else "does not hold")
+        {"rise": rise, "plateau_spread": spread}, verdict)
 
-    up = lambda rows, k=0: group(m, [(i, j) for i in rows for j in J if j > i], k)
+    up = lambda rows, k=k0: group(m, [(i, j) for i in rows for j in J if j > i], k)
     gap = m.zeros()  # mean over the upward cells of i >= 4 of N_i^j - N_i^i
     pairs = [(i, j) for i in I if i >= 4 and i in J for j in J if j > i]
     for i, j in pairs:
-        gap[0, I.index(i), J.index(j)] += 1 / len(pairs)
-        gap[0, I.index(i), J.index(i)] -= 1 / len(pairs)
+        gap[k0, I.index(i), J.index(j)] += 1 / len(pairs)
+        gap[k0, I.index(i), J.index(i)] -= 1 / len(pairs)
     up_vs_diag = ci(gap) if pairs else None
     up_vs_small = ci(contrast(up(range(4, 11)), up((1, 2))))
-    near_diag = up_vs_diag is not None and up_vs_diag["ci95"][0] > -10
-    above_small = up_vs_small is not None and up_vs_small["ci95"][0] > 0
-    verdict = ("holds" if near_diag and above_small else
-               "does not hold (" + ("only the first half holds" if near_diag else "only the second half holds"
-                                    if above_small else "neither half holds") + ")")
+    if not _tested(up_vs_diag, up_vs_small):
+        verdict = UNTESTED
+    else:
+        near_diag, above_small = up_vs_diag["ci95"][0] > -10, up_vs_small["ci95"][0] > 0
+        verdict = ("holds" if near_diag and above_small else
+                   "does not hold (" + ("only the first half holds" if near_diag else "only the second half holds"
+                                        if above_small else "neither half holds") + ")")
     add("upward transfer (j > i) stays high when i >= 4; i = 1, 2 barely scale up",
         "upward cells of i >= 4 minus their own diagonal, interval above -10; upward mean of i >= 4 minus that "
         "of i <= 2, interval above 0",
@@ -165,33 +186,38 @@ def claims(m: Matrix) -> list[dict]:
          "upward_i_ge_4_minus_own_diagonal": up_vs_diag, "upward_i_ge_4_minus_i_le_2": up_vs_small},
         verdict)
 
-    down = lambda rows, k=0: group(m, [(i, j) for i in rows for j in J if j < i], k)
+    down = lambda rows, k=k0: group(m, [(i, j) for i in rows for j in J if j < i], k)
     d = ci(contrast(down(range(6, 11)), down(range(2, 5))))
     add("downward transfer (j < i) holds for i = 5-10, weaker for i = 2-5",
         "downward mean of i = 6-10 minus that of i = 2-4 (disjoint groups), interval above 0",
         {"downward_i_6_10": ci(down(range(6, 11))), "downward_i_2_4": ci(down(range(2, 5))), "difference": d},
-        "holds" if d is not None and d["ci95"][0] > 0 else "does not hold")
+        UNTESTED if not _tested(d) else "holds" if d["ci95"][0] > 0 else "does not hold")
 
-    ud = {f"noise {p:g}": ci(contrast(up(I, k), down(I, k))) for k, p in enumerate(m.noise)}
-    ok = all(v is not None and v["ci95"][0] > 0 for v in ud.values()) and {0.0, 0.1} <= set(m.noise)
+    levels = {0.0: k0} if k1 is None else {0.0: k0, 0.1: k1}
+    ud = {f"noise {p:g}": ci(contrast(up(I, k), down(I, k))) for p, k in levels.items()}
+    verdict = ("not tested (no noise-0.1 level)" if k1 is None else UNTESTED if not _tested(*ud.values())
+               else "holds" if all(v["ci95"][0] > 0 for v in ud.values()) else "does not hold")
     add("upward beats downward", "upward mean minus downward mean, interval above 0 at noise 0 and 0.1",
-        {"upward_minus_downward": ud}, "holds" if ok else "does not hold")
+        {"upward_minus_downward": ud}, verdict)
 
-    if len(m.noise) >= 2:
-        rho = _row_drop_spearman(m)
-        verdict = "holds" if rho["rho"] < 0 and rho["p"] < 0.05 else "does not hold"
+    if k1 is None:
+        rho, verdict = None, "not tested (no noise-0.1 level)"
     else:
-        rho, verdict = None, "not tested (one noise level)"
+        drop = np.nanmean(m.mean[k0] - m.mean[k1], axis=1)  # each row's mean drop over its test sizes
+        test = stats.spearmanr(I, drop)
+        rho = {"drop_by_i": {i: float(x) for i, x in zip(I, drop)}, "rho": float(test.statistic), "p": float(test.pvalue)}
+        verdict = (UNTESTED if len(I) < 3 or not math.isfinite(rho["p"]) else
+                   "holds" if rho["rho"] < 0 and rho["p"] < 0.05 else "does not hold")
     add("larger teams resist random actions better",
-        f"Spearman rho of i with each row's mean drop from noise {m.noise[0]:g} to {m.noise[-1]:g}: negative at "
-        "p < 0.05", {"spearman": rho}, verdict)
+        "Spearman rho of i with each row's mean drop from noise 0 to 0.1: negative at p < 0.05",
+        {"spearman": rho}, verdict)
 
-    small = lambda rows: group(m, [(i, j) for i in rows for j in J if j <= 2], 0)
+    small = lambda rows: group(m, [(i, j) for i in rows for j in J if j <= 2], k0)
     t = ci(contrast(small(range(8, 11)), small(range(3, 8))))
     add('"too many agents" transfer poorly to small teams',
         "cells of i >= 8 at j <= 2 minus those of i = 3-7 at j <= 2, interval below 0",
         {"i_ge_8_at_j_le_2": ci(small(range(8, 11))), "i_3_7_at_j_le_2": ci(small(range(3, 8))), "difference": t},
-        "holds" if t is not None and t["ci95"][1] < 0 else "does not hold")
+        UNTESTED if not _tested(t) else "holds" if t["ci95"][1] < 0 else "does not hold")
     return out
 
 
@@ -201,6 +227,8 @@ def noise_curve(folder: Path) -> dict:
     for path in sorted(folder.glob("n*/transfer.json"), key=lambda p: int(p.parent.name[1:])):
         m = Matrix.load(path)
         (i,) = m.train_sizes
+        if i not in m.test_sizes:
+            raise ValueError(f"{path}: the diagonal's noise curve needs test size {i}, the file has {m.test_sizes}")
         curve[i] = {f"{p:g}": linear_ci(m, group(m, [(i, i)], k)) for k, p in enumerate(m.noise)}
     return curve
 
@@ -242,11 +270,11 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         m = Matrix.load(args.folder / "transfer" / "transfer.json")
+        results = claims(m)
+        curve = noise_curve(args.folder / "noise_diagonal") if (args.folder / "noise_diagonal").is_dir() else {}
     except (FileNotFoundError, ValueError, KeyError) as exc:
         print(f"boxpush: error: {exc}", file=sys.stderr)
         return 2
-    results = claims(m)
-    curve = noise_curve(args.folder / "noise_diagonal") if (args.folder / "noise_diagonal").is_dir() else {}
     out = args.out or args.folder / "claims.json"
     out.write_text(json.dumps({"train_sizes": m.train_sizes, "claims": results, "diagonal_noise_curve": curve},
                               indent=1, default=float) + "\n")

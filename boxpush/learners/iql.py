@@ -177,8 +177,8 @@ class IQLearners:
         with torch.no_grad():
             action = self.qnet(agents.get("observation")).argmax(-1)
         if exploration_type() in (ExplorationType.RANDOM, None):  # as EGreedyModule: DETERMINISTIC is greedy
-            explore = torch.rand(action.shape) < self.explore.eps
-            action = torch.where(explore, torch.randint(0, N_ACTIONS, action.shape), action)
+            explore = torch.rand(action.shape, device=action.device) < self.explore.eps
+            action = torch.where(explore, torch.randint(0, N_ACTIONS, action.shape, device=action.device), action)
         agents.set("action", action)
         return td
 

@@ -6,7 +6,9 @@ state, converting scalars, profiler hooks. :func:`fused_adam_step` calls the sam
 ``Adam.step`` ends in, on the optimizer's own state (moments and step counts stay in ``optimizer.state``,
 so checkpoints and ``load_state_dict`` are unchanged), and gives the same numbers bit for bit
 (``tests/test_learners.py``). Anything it does not cover (no state yet, AMSGrad, weight decay, a
-parameter without a gradient, a tensor learning rate) goes through ``optimizer.step()``.
+parameter without a gradient, a tensor learning rate or betas, step hooks, a GradScaler) goes through
+``optimizer.step()``. (It does not count calls for a learning-rate scheduler's order check; the learners
+use none.)
 """
 
 from __future__ import annotations
@@ -14,9 +16,18 @@ from __future__ import annotations
 import torch
 
 
+def _hooked(optimizer: torch.optim.Optimizer) -> bool:
+    """Step hooks (the optimizer's or global ones) or a GradScaler's state, which only ``step()`` honours."""
+    from torch.optim import optimizer as base
+
+    return bool(optimizer._optimizer_step_pre_hooks or optimizer._optimizer_step_post_hooks
+                or base._global_optimizer_pre_hooks or base._global_optimizer_post_hooks
+                or getattr(optimizer, "grad_scale", None) is not None or getattr(optimizer, "found_inf", None) is not None)
+
+
 def fused_adam_step(optimizer: torch.optim.Adam) -> None:
     (group,) = optimizer.param_groups if len(optimizer.param_groups) == 1 else (None,)
-    plain = (group is not None and group.get("fused") and not group["amsgrad"] and not group["maximize"]
+    plain = (group is not None and not _hooked(optimizer) and group.get("fused") and not group["amsgrad"] and not group["maximize"]
              and group["weight_decay"] == 0 and not group.get("capturable") and not group.get("differentiable")
              and not group.get("decoupled_weight_decay")
              and all(isinstance(v, float) for v in (group["lr"], *group["betas"])))
