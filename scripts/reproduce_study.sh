@@ -57,6 +57,7 @@ part() {
             i=${run##*/n}; i=${i%%_*}
             python evaluate.py "sources=[$run]" "train_sizes=[$i]" "test_sizes=[$i]" "noise=[0.0,0.05,0.1,0.2,0.3]" \
                 output_dir="$OUT/noise_diagonal/n$i"
+            rm -f "$OUT/noise_diagonal/n$i"/*.png  # a 1 x 1 matrix's figures show one number each: the claims table has them
         done
         stamp "learning curves of every size"
         python plot.py curves $SWEEPS/paper_fig5 --out "$OUT/curves_all_sizes.png"
