@@ -14,9 +14,10 @@
 #   fig5c       team sizes 6, 5                                                (ran in 46 min)
 #   fig5d       team sizes 4, 3                                                (ran in 48 min)
 #   fig5e       team sizes 2, 1                                                (planned ~45 min)
-#   fig5-report the transfer matrix of the sizes trained so far (noise 0 and 0.1, top 5 of 10 replicas kept),
-#               the diagonal's noise curve (0, 0.05, 0.1, 0.2, 0.3), the learning curves and the claims'
-#               verdicts (claims.json, claims.md), into docs/reproduction/paper_fig5/ (a few minutes)
+#   fig5-report the transfer matrix of the sizes trained so far (noise 0 and 0.1, top 5 of 10 replicas kept;
+#               rows of sizes not trained on this machine are kept from the committed transfer.json), the
+#               diagonal's noise curve (0, 0.05, 0.1, 0.2, 0.3), the learning curves (curves_n<sizes>.png) and
+#               the claims' verdicts (claims.json, claims.md), into docs/reproduction/paper_fig5/ (a few minutes)
 #   sensitivity n = 8 with env.on_wall=continue and with env.include_beta=false, side by side (planned ~1.2 h)
 # The earlier, shorter study (1,500 / 500 episodes, ε over 15,000 / 5,000 steps), as it was run in 2 h:
 #   short       its Fig. 4 and Fig. 5 sweeps, the transfer matrix, figures and report into docs/reproduction/
@@ -49,8 +50,12 @@ part() {
     fig5e) fig5_sizes 2,1 ;;
     fig5-report)
         OUT=docs/reproduction/paper_fig5
+        # outputs/ lives on one machine only: rows of sizes trained elsewhere (or before outputs/ was lost)
+        # are kept from the committed matrix, which records in protocol.rows_from where each row came from
+        EARLIER=()
+        [ -f "$OUT/transfer/transfer.json" ] && EARLIER=("add_rows_from=[$OUT/transfer/transfer.json]")
         stamp "transfer matrix: every trained size on teams of 1-10, 100 episodes per cell, noise 0 and 0.1"
-        python evaluate.py "sources=[$SWEEPS/paper_fig5]" "noise=[0.0,0.1]" output_dir="$OUT/transfer"
+        python evaluate.py "sources=[$SWEEPS/paper_fig5]" "noise=[0.0,0.1]" "${EARLIER[@]}" output_dir="$OUT/transfer"
         stamp "the diagonal N_i^i under 0-30 % random actions"
         for run in $SWEEPS/paper_fig5/n*_s0_full; do
             [ -f "$run/final_networks.pt" ] || continue  # a size still training or stopped early
@@ -59,8 +64,12 @@ part() {
                 output_dir="$OUT/noise_diagonal/n$i"
             rm -f "$OUT/noise_diagonal/n$i"/*.png  # a 1 x 1 matrix's figures show one number each: the claims table has them
         done
-        stamp "learning curves of every size"
-        python plot.py curves $SWEEPS/paper_fig5 --out "$OUT/curves_all_sizes.png"
+        # the curves need each run's episodes.csv: named by the sizes trained on this machine
+        sizes=$(for run in $SWEEPS/paper_fig5/n*_s0_full; do [ -f "$run/episodes.csv" ] && { i=${run##*/n}; echo "${i%%_*}"; }; done | sort -n | paste -sd_)
+        if [ -n "$sizes" ]; then
+            stamp "learning curves of sizes ${sizes//_/, }"
+            python plot.py curves $SWEEPS/paper_fig5 --out "$OUT/curves_n$sizes.png"
+        fi
         stamp "the seven claims by their tests stated in docs/reproduction.md"
         python -m boxpush.analysis.fig5_claims "$OUT" | tee "$OUT/claims.md" ;;
     sensitivity)  # two single runs, one per core (a multirun over both keys would train their product)

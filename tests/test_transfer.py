@@ -176,6 +176,48 @@ def test_a_cell_depends_on_its_own_sources_and_seed_only(tmp_path):
     assert torch.equal(part["mean"][0, 0, 0], alone["mean"][1, 0, 1])
 
 
+def test_rows_added_from_an_earlier_evaluation_are_the_rows_a_joint_evaluation_computes(tmp_path):
+    from boxpush.evaluation.entry import write_outputs
+
+    fake_run(tmp_path / "a", 1, [50.0, 60.0, 70.0, 80.0])
+    fake_run(tmp_path / "b", 2, [50.0, 60.0], seed=1)           # one kept replica: a shorter replica axis, padded
+    fake_run(tmp_path / "c", 3, [50.0, 60.0, 70.0, 80.0], seed=2)
+    cfg = dict(test_sizes=[1, 3], noise=[0.0, 0.5], episodes=8, seed=5)
+    quiet = lambda *_: None
+    joint = evaluate_transfer(TransferConfig(sources=[str(tmp_path / s) for s in "abc"], **cfg), log=quiet)
+    write_outputs(evaluate_transfer(TransferConfig(sources=[str(tmp_path / s) for s in "ac"], **cfg), log=quiet),
+                  tmp_path / "earlier")
+    earlier = str(tmp_path / "earlier" / "transfer.json")
+    said = []
+    merged = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "b")], add_rows_from=[earlier], **cfg), log=said.append)
+    assert merged["protocol"]["train_sizes"] == [1, 2, 3] and merged["replica_mean"].shape == joint["replica_mean"].shape
+    assert merged["replica_mean"][..., 1:, :].isnan().any() and not joint["ci95_low"][:, [0, 2]].isnan().any()
+    for key in ("mean", "se", "ci95_low", "ci95_high", "success", "replica_mean", "replica_episodes"):
+        torch.testing.assert_close(merged[key], joint[key], rtol=0, atol=0, equal_nan=True, msg=key)
+    as_json = lambda x: json.loads(json.dumps(x))
+    assert as_json(merged["kept_replicas"]) == as_json(joint["kept_replicas"])
+    assert merged["protocol"]["rows_from"] == {"1": earlier, "2": "evaluated", "3": earlier}
+    assert any("training size 1: row from" in line for line in said)
+    # a size evaluated here replaces the earlier file's row; the earlier file's other rows are kept
+    again = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a")], add_rows_from=[earlier], **cfg), log=said.append)
+    assert again["protocol"]["rows_from"]["1"] == "evaluated" and torch.equal(again["mean"], joint["mean"][:, [0, 2]])
+    # rows from another protocol, world or a second file with the same size are refused, before any work
+    for change, message in [({"episodes": 9}, "episodes = 8, this evaluation 9"), ({"noise": [0.0]}, "noise"),
+                            ({"seed": 6}, "seed")]:
+        with pytest.raises(EvaluationError, match=message):
+            evaluate_transfer(TransferConfig(sources=[str(tmp_path / "b")], add_rows_from=[earlier], **{**cfg, **change}), log=quiet)
+    fake_run(tmp_path / "wall", 2, [50.0, 60.0], on_wall="continue")
+    with pytest.raises(EvaluationError, match="another world.*on_wall"):
+        evaluate_transfer(TransferConfig(sources=[str(tmp_path / "wall")], add_rows_from=[earlier], **cfg), log=quiet)
+    with pytest.raises(EvaluationError, match="training size 1 is in both"):
+        evaluate_transfer(TransferConfig(sources=[str(tmp_path / "b")], add_rows_from=[earlier, earlier], **cfg), log=quiet)
+    (tmp_path / "old.json").write_text(json.dumps({"protocol": {"train_sizes": [1]}, "mean": [[[1.0]]]}))
+    with pytest.raises(EvaluationError, match="not a transfer.json of this version"):
+        evaluate_transfer(TransferConfig(sources=[str(tmp_path / "b")], add_rows_from=[str(tmp_path / "old.json")], **cfg), log=quiet)
+    with pytest.raises(EvaluationError, match="does not exist"):
+        evaluate_transfer(TransferConfig(sources=[str(tmp_path / "b")], add_rows_from=[str(tmp_path / "no.json")], **cfg), log=quiet)
+
+
 def test_only_omegaconf_errors_are_reported_as_bad_configuration(monkeypatch, capsys):
     from omegaconf import OmegaConf
     from omegaconf.errors import InterpolationKeyError

@@ -61,6 +61,7 @@ class TransferConfig:
     episodes: int = 100
     noise: list = field(default_factory=lambda: [0.0, 0.1])
     seed: int = 0
+    add_rows_from: list = field(default_factory=list)
     output_dir: str | None = None
 
     def __post_init__(self) -> None:
@@ -72,6 +73,8 @@ class TransferConfig:
         require(self.episodes >= 2, f"episodes must be >= 2 (a standard error needs two), got {self.episodes}")
         require(len(self.noise) > 0 and all(0 <= float(p) <= 1 for p in self.noise), f"noise levels must lie in [0, 1], got {list(self.noise)}")
         require(0 <= self.seed < 2**64, f"seed must be in [0, 2**64 - 1] (what torch takes), got {self.seed}")
+        require(all(str(f).endswith(".json") for f in self.add_rows_from),
+                f"add_rows_from takes transfer.json files of earlier evaluations, got {list(self.add_rows_from)}")
 
 
 def find_network_files(source: Path) -> list[Path]:
@@ -153,7 +156,7 @@ def load_pools(sources: list, rotation_weight: float | None = None) -> tuple[dic
             diff = {k: (layout_ref[1][k], layout[k]) for k in OBS_LAYOUT_KEYS if layout_ref[1][k] != layout[k]}
             raise EvaluationError(f"{f} has another observation layout or network than {layout_ref[0]}: "
                                   f"{diff or 'architecture ' + str((layout_ref[2], data['architecture']))}")
-        world = {k: v for k, v in data["env"].items() if k != "n_agents"}
+        world = world_of(data["env"])
         if env_ref is None:
             env_ref = (f, world)
         elif world != env_ref[1]:
@@ -220,7 +223,18 @@ def cell_seed(seed: int, stream: int, i: int, j: int, p: float = 0.0) -> int:
     return int(np.random.SeedSequence(int(seed), spawn_key=key).generate_state(1, np.uint64)[0])
 
 
+def world_of(env: dict) -> dict:
+    """The world a team was trained in: its env config without the team size (what transfer holds fixed)."""
+    return {k: v for k, v in env.items() if k != "n_agents"}
+
+
 def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
+    earlier = [read_rows(Path(f)) for f in cfg.add_rows_from]  # before any work: a bad file fails at once
+    result = evaluate_rows(cfg, log)
+    return add_rows(result, earlier, log) if earlier else result
+
+
+def evaluate_rows(cfg: TransferConfig, log=print) -> dict:
     pools, files = load_pools(cfg.sources, cfg.rotation_weight)
     train_sizes = sorted(int(i) for i in cfg.train_sizes) if cfg.train_sizes is not None else sorted(pools)
     missing = [i for i in train_sizes if i not in pools]
@@ -276,9 +290,88 @@ def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
                      "top_k": {str(i): len(kept[i]) for i in train_sizes},
                      "replicas_available": {str(i): len(pools[i].scores) for i in train_sizes},
                      "seed": cfg.seed, "rotation_weight": float(next(iter(pools.values())).reward.get("rotation", float("nan"))),
+                     "world": world_of(ref.env), "obs_layout": ref.layout,
                      "score": "goal reward (Eq. 9), 0 when the target is not reached"},
         "sources": files,
         "kept_replicas": {str(i): [pools[i].origins[r] for r in kept[i].tolist()] for i in train_sizes},
         "mean": mean, "se": se, "ci95_low": ci[0], "ci95_high": ci[1], "success": success,
         "replica_mean": replica_mean, "replica_episodes": replica_episodes,
     }
+
+
+# What must agree between an earlier evaluation and this one for its rows to be the rows this one would
+# compute: every cell's draws depend on the seed and the cell's (i, j, p) alone (``cell_seed``).
+SAME_PROTOCOL = ("test_sizes", "noise", "episodes", "seed", "rotation_weight", "score")
+ROW_TENSORS = ("mean", "se", "ci95_low", "ci95_high", "success", "replica_mean")  # [noise, i, ...]
+
+
+def read_rows(path: Path) -> dict:
+    """An earlier evaluation's transfer.json, as ``evaluate_rows`` returns it (tensors, NaN for null)."""
+    try:
+        data = json.loads(path.read_text())
+        p = data["protocol"]
+        [p[k] for k in (*SAME_PROTOCOL, "train_sizes", "top_k", "replicas_available")]
+        out = {**data, **{k: torch.tensor(np.array(data[k], dtype=np.float64)) for k in ROW_TENSORS},
+               "replica_episodes": torch.tensor(data["replica_episodes"], dtype=torch.int64)}
+    except FileNotFoundError:
+        raise EvaluationError(f"add_rows_from: {path} does not exist") from None
+    except (ValueError, KeyError, TypeError) as exc:
+        raise EvaluationError(f"add_rows_from: {path} is not a transfer.json of this version with per-replica "
+                              f"cell means ({type(exc).__name__}: {str(exc)[:120]})") from None
+    return {**out, "path": str(path)}
+
+
+def add_rows(result: dict, earlier: list[dict], log=print) -> dict:
+    """``result`` with the rows (training sizes) of earlier evaluations that it does not hold itself.
+
+    Rows of different training sizes share no random draw and no network, so a row evaluated before under the
+    same protocol is the row this evaluation would compute from the same runs; the protocol and the world
+    (where the earlier file records it) must agree, and two files may not both give a size evaluated neither
+    here nor elsewhere. ``protocol["rows_from"]`` records where each row came from.
+    """
+    p = result["protocol"]
+    origin = {i: "evaluated" for i in p["train_sizes"]}
+    rows = {i: (result, k) for k, i in enumerate(p["train_sizes"])}
+    for e in earlier:
+        q, where = e["protocol"], e["path"]
+        for key in SAME_PROTOCOL:
+            if q[key] != p[key]:
+                raise EvaluationError(f"add_rows_from: {where} has {key} = {q[key]}, this evaluation {p[key]}: "
+                                      "its rows would not be the ones this protocol computes")
+        for key in ("world", "obs_layout"):
+            if key not in q:
+                log(f"add_rows_from: {where} does not record its {key} (an older file); its rows are taken as given")
+            elif q[key] != (ours := json.loads(json.dumps(p[key]))):  # as JSON stores it: tuples are lists there
+                diff = {k: (q[key].get(k), ours.get(k)) for k in sorted(set(q[key]) | set(ours)) if q[key].get(k) != ours.get(k)}
+                raise EvaluationError(f"add_rows_from: {where} was evaluated on another {key}: {diff}")
+        for k, i in enumerate(q["train_sizes"]):
+            if origin.get(i) == "evaluated":
+                log(f"add_rows_from: training size {i} is evaluated here; the row in {where} is not used")
+            elif i in origin:
+                raise EvaluationError(f"add_rows_from: training size {i} is in both {origin[i]} and {where}")
+            else:
+                origin[i] = q.get("rows_from", {}).get(str(i), where)
+                rows[i] = (e, k)
+    sizes = sorted(rows)
+    K = max(src["replica_mean"].shape[-1] for src, _ in rows.values())
+    def stack(key, pad):
+        parts = []
+        for i in sizes:
+            src, k = rows[i]
+            t = src[key][:, k] if key in ROW_TENSORS else src[key][k]
+            if key in ("replica_mean", "replica_episodes") and t.shape[-1] < K:
+                t = torch.cat([t, torch.full((*t.shape[:-1], K - t.shape[-1]), pad, dtype=t.dtype)], -1)
+            parts.append(t)
+        return torch.stack(parts, 1 if key in ROW_TENSORS else 0)
+    merged = {key: stack(key, float("nan")) for key in ROW_TENSORS}
+    merged["replica_episodes"] = stack("replica_episodes", 0)
+    by = lambda key: {str(i): rows[i][0]["protocol"][key][str(i)] for i in sizes}
+    sources = list(dict.fromkeys([*result["sources"], *(f for e in earlier for f in e["sources"])]))
+    for i in sizes:
+        if origin[i] != "evaluated":
+            log(f"training size {i}: row from {origin[i]}")
+    return {**result, **merged,
+            "protocol": {**p, "train_sizes": sizes, "top_k": by("top_k"), "replicas_available": by("replicas_available"),
+                         "rows_from": {str(i): origin[i] for i in sizes}},
+            "sources": sources,
+            "kept_replicas": {str(i): rows[i][0]["kept_replicas"][str(i)] for i in sizes}}
