@@ -16,8 +16,9 @@
 #   fig5e       team sizes 2, 1                                                (planned ~45 min)
 #   fig5-report the transfer matrix of the sizes trained so far (noise 0 and 0.1, top 5 of 10 replicas kept;
 #               rows of sizes not trained on this machine are kept from the committed transfer.json), the
-#               diagonal's noise curve (0, 0.05, 0.1, 0.2, 0.3), the learning curves (curves_n<sizes>.png) and
-#               the claims' verdicts (claims.json, claims.md), into docs/reproduction/paper_fig5/ (a few minutes)
+#               diagonal's noise curve (0, 0.05, 0.1, 0.2, 0.3), the learning curves (curves_n<sizes>.png), the
+#               training table (training.csv: every replica's final score; rows of other sizes kept) and the
+#               claims' verdicts (claims.json, claims.md), into docs/reproduction/paper_fig5/ (a few minutes)
 #   sensitivity n = 8 with env.on_wall=continue and with env.include_beta=false, side by side (planned ~1.2 h)
 # The earlier, shorter study (1,500 / 500 episodes, ε over 15,000 / 5,000 steps), as it was run in 2 h:
 #   short       its Fig. 4 and Fig. 5 sweeps, the transfer matrix, figures and report into docs/reproduction/
@@ -54,6 +55,8 @@ part() {
         # are kept from the committed matrix, which records in protocol.rows_from where each row came from
         EARLIER=()
         [ -f "$OUT/transfer/transfer.json" ] && EARLIER=("add_rows_from=[$OUT/transfer/transfer.json]")
+        stamp "training table: every finished size's replicas and their final greedy scores"
+        python -m boxpush.analysis.training_table $SWEEPS/paper_fig5 --out "$OUT/training.csv"
         stamp "transfer matrix: every trained size on teams of 1-10, 100 episodes per cell, noise 0 and 0.1"
         python evaluate.py "sources=[$SWEEPS/paper_fig5]" "noise=[0.0,0.1]" "${EARLIER[@]}" output_dir="$OUT/transfer"
         stamp "the diagonal N_i^i under 0-30 % random actions"

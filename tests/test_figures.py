@@ -124,6 +124,34 @@ def test_report_quotes_the_runs_and_the_transfer_matrix(two_runs, tmp_path):
     assert report(["--runs", str(two_runs[0]), "--out", str(out)]) == 2  # no n = 8 pair: one clear line
 
 
+def test_training_table_holds_each_replicas_final_score_and_keeps_rows_of_runs_not_given(two_runs, tmp_path, capsys):
+    import csv
+    import json
+
+    from boxpush.analysis.training_table import main as table
+
+    out = tmp_path / "training.csv"
+    assert table([*map(str, two_runs), "--out", str(out), "--window", "5"]) == 0
+    rows = list(csv.DictReader(open(out)))
+    assert [(r["n_agents"], float(r["rotation"])) for r in rows] == [("2", 0.1), ("2", 0.0)]
+    for run, row in zip(two_runs, rows):
+        scores = json.loads((run / "result.json").read_text())["final_scores"]
+        assert json.loads(row["final_scores"]) == pytest.approx(scores, abs=1e-4)
+        assert float(row["final_score_mean"]) == pytest.approx(np.mean(scores))
+        assert float(row["best_half_mean"]) == pytest.approx(max(scores))  # 2 replicas: the better one
+        assert float(row["final_score_min"]) == pytest.approx(min(scores))
+        low, high = float(row["final_score_ci95_low"]), float(row["final_score_ci95_high"])
+        assert min(scores) - 1e-9 <= low <= np.mean(scores) <= high <= max(scores) + 1e-9
+    # a later call with one run rewrites its row and keeps the other's
+    first = out.read_text()
+    assert table([str(two_runs[0]), "--out", str(out), "--window", "5"]) == 0
+    assert out.read_text() == first and "kept from" in capsys.readouterr().out
+    (tmp_path / "other.csv").write_text("a,b\n1,2\n")
+    assert table([str(two_runs[0]), "--out", str(tmp_path / "other.csv")]) == 2
+    assert "not a training table" in capsys.readouterr().err
+    assert table([str(tmp_path), "--out", str(out)]) == 2
+
+
 def video_frames(n=7, h=48, w=64):
     """Frames a codec keeps apart: a flat colour per frame and a white square that moves right."""
     frames = []
