@@ -20,6 +20,8 @@
 #               training table (training.csv: every replica's final score; rows of other sizes kept) and the
 #               claims' verdicts (claims.json, claims.md), into docs/reproduction/paper_fig5/ (a few minutes)
 #   sensitivity n = 8 with env.on_wall=continue and with env.include_beta=false, side by side (planned ~1.2 h)
+#   sensitivity-report  each variant's row i = 8 of the matrix and its training table, and how far each moves
+#               the headline numbers from the Fig. 5 study's n = 8, into docs/reproduction/paper_sensitivity/
 # The earlier, shorter study (1,500 / 500 episodes, ε over 15,000 / 5,000 steps), as it was run in 2 h:
 #   short       its Fig. 4 and Fig. 5 sweeps, the transfer matrix, figures and report into docs/reproduction/
 set -euo pipefail
@@ -84,6 +86,17 @@ part() {
             hydra.run.dir=$SWEEPS/paper_sensitivity/n8_no_beta > $SWEEPS/paper_sensitivity/no_beta.log 2>&1 &
         no_beta=$!
         wait $on_wall; wait $no_beta ;;
+    sensitivity-report)
+        OUT=docs/reproduction/paper_sensitivity
+        for name in on_wall_continue no_beta; do
+            run=$SWEEPS/paper_sensitivity/n8_$name
+            stamp "$name: row i = 8 of the transfer matrix in its own world (noise 0 and 0.1), its training table"
+            python evaluate.py "sources=[$run]" "noise=[0.0,0.1]" output_dir="$OUT/$name/transfer"
+            python -m boxpush.analysis.training_table "$run" --out "$OUT/$name/training.csv"
+        done
+        stamp "each variant's headline numbers against the Fig. 5 study's n = 8"
+        python -m boxpush.analysis.sensitivity docs/reproduction/paper_fig5 on_wall_continue=$OUT/on_wall_continue \
+            no_beta=$OUT/no_beta --size 8 --out $OUT/sensitivity.json | tee $OUT/sensitivity.md ;;
     short)
         OUT=docs/reproduction
         # train.retire_finished=false: the replicas step in lockstep to the end, as they did when this study was
@@ -103,7 +116,7 @@ part() {
         python -m boxpush.analysis.report --runs $SWEEPS/fig4 $SWEEPS/fig5 --ablation $SWEEPS/fig4 --transfer "$OUT" \
             --out "$OUT" | tee "$OUT/report.txt" ;;
     *)
-        echo "reproduce_study.sh: unknown part '$1' (fig4, fig4-report, fig5a, fig5b, fig5c, fig5d, fig5e, fig5-report, sensitivity, short)" >&2
+        echo "reproduce_study.sh: unknown part '$1' (fig4, fig4-report, fig5a, fig5b, fig5c, fig5d, fig5e, fig5-report, sensitivity, sensitivity-report, short)" >&2
         exit 2 ;;
     esac
 }
