@@ -70,7 +70,7 @@ part() {
             rm -f "$OUT/noise_diagonal/n$i"/*.png  # a 1 x 1 matrix's figures show one number each: the claims table has them
         done
         # the curves need each run's episodes.csv: named by the sizes trained on this machine
-        sizes=$(for run in $SWEEPS/paper_fig5/n*_s0_full; do [ -f "$run/episodes.csv" ] && { i=${run##*/n}; echo "${i%%_*}"; }; done | sort -n | paste -sd_)
+        sizes=$(for run in $SWEEPS/paper_fig5/n*_s0_full; do [ -f "$run/episodes.csv" ] || continue; i=${run##*/n}; echo "${i%%_*}"; done | sort -n | paste -sd_)
         if [ -n "$sizes" ]; then
             stamp "learning curves of sizes ${sizes//_/, }"
             python plot.py curves $SWEEPS/paper_fig5 --out "$OUT/curves_n$sizes.png"

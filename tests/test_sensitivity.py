@@ -24,7 +24,8 @@ def folder(path, rows, shift=0.0, seed=0, K=5, episodes=20, scores=None, **proto
     replica_mean = base[None, None, :, None] + shift + rng.normal(0, 3, size=(1, I, 1, K)) + rng.normal(0, 1, size=(P, I, J, K))
     replica_mean[1] -= 2.0  # 10 % random actions cost 2 points in every cell
     data = {"protocol": {"train_sizes": rows, "test_sizes": TEST_SIZES, "noise": [0.0, 0.1], "episodes": K * episodes,
-                         "seed": 0, **protocol},
+                         "seed": 0, "rotation_weight": 0.1, "score": "goal reward",
+                         "top_k": {str(i): K for i in rows}, "replicas_available": {str(i): 2 * K for i in rows}, **protocol},
             "mean": replica_mean.mean(-1).tolist(), "replica_mean": replica_mean.tolist(),
             "replica_episodes": np.full((I, J, K), episodes).tolist()}
     (path / "transfer").mkdir(parents=True)
@@ -62,7 +63,7 @@ def test_each_statistic_and_its_difference_to_the_baseline(tmp_path):
     # the shift of -6 is found in every level statistic
     for s in ("N_i^i", "upward mean (j > i)", "downward mean (j < i)"):
         lo, hi = res[s]["variant_minus_baseline"]["ci95"]
-        assert hi < 0 and lo < -6 < hi + 6, (s, lo, hi)
+        assert lo < -6 < hi < 0, (s, lo, hi)
     greedy = res["final greedy score, all replicas"]["variant_minus_baseline"]
     ref = difference([70.0, 65, 80, 90, 60, 72, 81, 50, 85, 66], [80.0, 85, 90, 95, 70, 88, 91, 60, 99, 75])
     assert greedy["difference"] == pytest.approx(ref["difference"]) and greedy["welch_p"] == pytest.approx(ref["welch_p"])
@@ -75,6 +76,8 @@ def test_a_baseline_without_replica_scores_or_another_protocol(tmp_path, capsys)
     assert "n/a (baseline's replicas not recorded)" in capsys.readouterr().out
     other, _ = folder(tmp_path / "other", [8], episodes=21)
     assert main([str(base), f"v={other}"]) == 2 and "episodes = 105, the baseline's 100" in capsys.readouterr().err
+    fewer, _ = folder(tmp_path / "fewer", [8], K=4, episodes=25)
+    assert main([str(base), f"v={fewer}"]) == 2 and "top_k of size 8 = 4, the baseline's 5" in capsys.readouterr().err
     seven, _ = folder(tmp_path / "seven", [7])
     assert main([str(base), f"v={seven}"]) == 2 and "no row of training size 8" in capsys.readouterr().err
     assert main([str(base), str(var)]) == 2 and "NAME=FOLDER" in capsys.readouterr().err

@@ -176,7 +176,7 @@ def test_a_cell_depends_on_its_own_sources_and_seed_only(tmp_path):
     assert torch.equal(part["mean"][0, 0, 0], alone["mean"][1, 0, 1])
 
 
-def test_rows_added_from_an_earlier_evaluation_are_the_rows_a_joint_evaluation_computes(tmp_path):
+def test_rows_added_from_an_earlier_evaluation_are_the_rows_a_joint_evaluation_computes(tmp_path, monkeypatch):
     from boxpush.evaluation.entry import write_outputs
 
     fake_run(tmp_path / "a", 1, [50.0, 60.0, 70.0, 80.0])
@@ -197,13 +197,31 @@ def test_rows_added_from_an_earlier_evaluation_are_the_rows_a_joint_evaluation_c
     as_json = lambda x: json.loads(json.dumps(x))
     assert as_json(merged["kept_replicas"]) == as_json(joint["kept_replicas"])
     assert merged["protocol"]["rows_from"] == {"1": earlier, "2": "evaluated", "3": earlier}
+    assert merged["sources"] == joint["sources"]
     assert any("training size 1: row from" in line for line in said)
     # a size evaluated here replaces the earlier file's row; the earlier file's other rows are kept
     again = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a")], add_rows_from=[earlier], **cfg), log=said.append)
     assert again["protocol"]["rows_from"]["1"] == "evaluated" and torch.equal(again["mean"], joint["mean"][:, [0, 2]])
-    # rows from another protocol, world or a second file with the same size are refused, before any work
+    # a merged file used again: its rows keep the file they were evaluated in
+    write_outputs(merged, tmp_path / "merged")
+    twice = str(tmp_path / "merged" / "transfer.json")
+    chain = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "c")], add_rows_from=[twice], **cfg), log=quiet)
+    assert chain["protocol"]["rows_from"] == {"1": earlier, "2": twice, "3": "evaluated"}
+    torch.testing.assert_close(chain["replica_mean"], joint["replica_mean"], rtol=0, atol=0, equal_nan=True)
+    assert "world_unchecked" not in chain["protocol"]
+    # a file that does not record its world (an older one): its rows are marked, in every later merge too
+    old = json.loads(Path(earlier).read_text())
+    del old["protocol"]["world"]
+    (tmp_path / "old_world.json").write_text(json.dumps(old))
+    unchecked = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "b")], add_rows_from=[str(tmp_path / "old_world.json")],
+                                                 **cfg), log=said.append)
+    assert unchecked["protocol"]["world_unchecked"] == [1, 3] and any("does not record its world" in x for x in said)
+    # rows from another protocol, world, top_k rule or a second file with the same size are refused before
+    # the first cell is played
+    import boxpush.evaluation.transfer as transfer
+    monkeypatch.setattr(transfer, "run_episodes", lambda *a, **k: pytest.fail("a cell was played before the refusal"))
     for change, message in [({"episodes": 9}, "episodes = 8, this evaluation 9"), ({"noise": [0.0]}, "noise"),
-                            ({"seed": 6}, "seed")]:
+                            ({"seed": 6}, "seed"), ({"top_k": 1}, "keeps 2 of 4 replicas of size 1; this evaluation's top_k=1 keeps 1")]:
         with pytest.raises(EvaluationError, match=message):
             evaluate_transfer(TransferConfig(sources=[str(tmp_path / "b")], add_rows_from=[earlier], **{**cfg, **change}), log=quiet)
     fake_run(tmp_path / "wall", 2, [50.0, 60.0], on_wall="continue")

@@ -33,7 +33,7 @@ import numpy as np
 from .fig5_claims import Matrix, fmt, linear_ci
 from .inference import bootstrap_ci, difference
 
-SAME = ("test_sizes", "noise", "episodes", "seed")
+SAME = ("test_sizes", "noise", "episodes", "seed", "rotation_weight", "score")  # and the row's kept replicas
 STATISTICS = ("N_i^i", "upward mean (j > i)", "downward mean (j < i)", "row change, 10 % random actions")
 
 
@@ -92,10 +92,12 @@ def compare(baseline: Path, variants: dict[str, Path], size: int) -> dict:
     out = {"size": size, "baseline": str(baseline), "variants": {}}
     for name, folder in variants.items():
         var, protocol = row_of(folder / "transfer" / "transfer.json", size)
-        for key in SAME:
-            if protocol[key] != base_protocol[key]:
-                raise ValueError(f"{folder}: {key} = {protocol[key]}, the baseline's {base_protocol[key]}: "
-                                 "the rows would not be measured alike")
+        row = lambda q, key: q[key][str(size)]
+        for key, ours, theirs in [*((k, protocol[k], base_protocol[k]) for k in SAME),
+                                  *((f"{k} of size {size}", row(protocol, k), row(base_protocol, k))
+                                    for k in ("top_k", "replicas_available"))]:
+            if ours != theirs:
+                raise ValueError(f"{folder}: {key} = {ours}, the baseline's {theirs}: the rows would not be measured alike")
         m = stack(base, var)
         wb, wv = weights(m, size, 0), weights(m, size, 1)
         numbers = {}

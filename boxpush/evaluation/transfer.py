@@ -229,12 +229,19 @@ def world_of(env: dict) -> dict:
 
 
 def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
-    earlier = [read_rows(Path(f)) for f in cfg.add_rows_from]  # before any work: a bad file fails at once
-    result = evaluate_rows(cfg, log)
-    return add_rows(result, earlier, log) if earlier else result
+    """The matrix of ``cfg``'s sources, with the rows of ``cfg.add_rows_from`` it does not evaluate itself."""
+    earlier = [read_rows(Path(f)) for f in cfg.add_rows_from]  # a missing or foreign file fails at once
+    plan = {}
+
+    def check(protocol):  # after the runs are loaded, before the first cell: a mismatch costs no evaluation
+        plan.update(plan_rows(protocol, cfg.top_k, earlier, log))
+
+    result = evaluate_rows(cfg, log, before_cells=check if earlier else None)
+    return add_rows(result, earlier, plan, log) if earlier else result
 
 
-def evaluate_rows(cfg: TransferConfig, log=print) -> dict:
+def evaluate_rows(cfg: TransferConfig, log=print, before_cells=None) -> dict:
+    """The matrix of ``cfg``'s sources alone; ``before_cells(protocol)`` is called once the protocol is known."""
     pools, files = load_pools(cfg.sources, cfg.rotation_weight)
     train_sizes = sorted(int(i) for i in cfg.train_sizes) if cfg.train_sizes is not None else sorted(pools)
     missing = [i for i in train_sizes if i not in pools]
@@ -257,6 +264,14 @@ def evaluate_rows(cfg: TransferConfig, log=print) -> dict:
     ci = torch.zeros(2, P, I, len(test_sizes), dtype=torch.float64)  # [low/high, noise, i, j]
     # per kept replica (in ``kept_replicas`` order) its mean score and episode count in each cell, for
     # replica-level inference over groups of cells (rows of different i share no replica); NaN: not kept / drawn
+    protocol = {"train_sizes": train_sizes, "test_sizes": test_sizes, "noise": noise, "episodes": M,
+                "top_k": {str(i): len(kept[i]) for i in train_sizes},
+                "replicas_available": {str(i): len(pools[i].scores) for i in train_sizes},
+                "seed": cfg.seed, "rotation_weight": float(next(iter(pools.values())).reward.get("rotation", float("nan"))),
+                "world": world_of(ref.env), "obs_layout": ref.layout,
+                "score": "goal reward (Eq. 9), 0 when the target is not reached"}
+    if before_cells is not None:
+        before_cells(protocol)
     K = max(len(k) for k in kept.values())
     replica_mean = torch.full((P, I, len(test_sizes), K), float("nan"), dtype=torch.float64)
     replica_episodes = torch.zeros(I, len(test_sizes), K, dtype=torch.int64)  # the same at every noise level
@@ -286,12 +301,7 @@ def evaluate_rows(cfg: TransferConfig, log=print) -> dict:
                 success[pp, ii, jj] = res["success"].double()[order].mean()
         log(f"test team size j={j}: {P * I * M} episodes done")
     return {
-        "protocol": {"train_sizes": train_sizes, "test_sizes": test_sizes, "noise": noise, "episodes": M,
-                     "top_k": {str(i): len(kept[i]) for i in train_sizes},
-                     "replicas_available": {str(i): len(pools[i].scores) for i in train_sizes},
-                     "seed": cfg.seed, "rotation_weight": float(next(iter(pools.values())).reward.get("rotation", float("nan"))),
-                     "world": world_of(ref.env), "obs_layout": ref.layout,
-                     "score": "goal reward (Eq. 9), 0 when the target is not reached"},
+        "protocol": protocol,
         "sources": files,
         "kept_replicas": {str(i): [pools[i].origins[r] for r in kept[i].tolist()] for i in train_sizes},
         "mean": mean, "se": se, "ci95_low": ci[0], "ci95_high": ci[1], "success": success,
@@ -321,23 +331,25 @@ def read_rows(path: Path) -> dict:
     return {**out, "path": str(path)}
 
 
-def add_rows(result: dict, earlier: list[dict], log=print) -> dict:
-    """``result`` with the rows (training sizes) of earlier evaluations that it does not hold itself.
+def plan_rows(p: dict, top_k_rule: int | None, earlier: list[dict], log=print) -> dict:
+    """Which earlier file gives each training size this evaluation (protocol ``p``) does not evaluate itself.
 
     Rows of different training sizes share no random draw and no network, so a row evaluated before under the
-    same protocol is the row this evaluation would compute from the same runs; the protocol and the world
-    (where the earlier file records it) must agree, and two files may not both give a size evaluated neither
-    here nor elsewhere. ``protocol["rows_from"]`` records where each row came from.
+    same protocol is the row this evaluation would compute from the same runs. Refused: another test sizes,
+    noise, episodes, seed, C_r or score; another world or observation layout (where the file records them:
+    rows of files that do not are listed in ``world_unchecked``); a row whose kept replicas follow another
+    top_k rule; a size given by two files. Returns ``{"rows": {i: (file index, row index)}, "origin": {i:
+    where the row was evaluated}, "world_unchecked": [sizes]}``.
     """
-    p = result["protocol"]
     origin = {i: "evaluated" for i in p["train_sizes"]}
-    rows = {i: (result, k) for k, i in enumerate(p["train_sizes"])}
-    for e in earlier:
+    rows, unchecked = {}, []
+    for n, e in enumerate(earlier):
         q, where = e["protocol"], e["path"]
         for key in SAME_PROTOCOL:
             if q[key] != p[key]:
                 raise EvaluationError(f"add_rows_from: {where} has {key} = {q[key]}, this evaluation {p[key]}: "
                                       "its rows would not be the ones this protocol computes")
+        recorded = all(key in q for key in ("world", "obs_layout"))
         for key in ("world", "obs_layout"):
             if key not in q:
                 log(f"add_rows_from: {where} does not record its {key} (an older file); its rows are taken as given")
@@ -347,31 +359,52 @@ def add_rows(result: dict, earlier: list[dict], log=print) -> dict:
         for k, i in enumerate(q["train_sizes"]):
             if origin.get(i) == "evaluated":
                 log(f"add_rows_from: training size {i} is evaluated here; the row in {where} is not used")
-            elif i in origin:
+                continue
+            if i in origin:
                 raise EvaluationError(f"add_rows_from: training size {i} is in both {origin[i]} and {where}")
-            else:
-                origin[i] = q.get("rows_from", {}).get(str(i), where)
-                rows[i] = (e, k)
+            available, kept = q["replicas_available"][str(i)], q["top_k"][str(i)]
+            expected = max(1, available // 2) if top_k_rule is None else top_k_rule
+            if kept != expected:
+                raise EvaluationError(f"add_rows_from: {where} keeps {kept} of {available} replicas of size {i}; "
+                                      f"this evaluation's top_k={top_k_rule} keeps {expected}")
+            earlier_origin = q.get("rows_from", {}).get(str(i), "evaluated")  # a file that merged rows itself
+            origin[i] = where if earlier_origin == "evaluated" else earlier_origin
+            rows[i] = (n, k)
+            if not recorded or i in q.get("world_unchecked", []):
+                unchecked.append(i)
+    return {"rows": rows, "origin": origin, "world_unchecked": sorted(unchecked)}
+
+
+def add_rows(result: dict, earlier: list[dict], plan: dict, log=print) -> dict:
+    """``result`` with the rows ``plan_rows`` chose from the earlier files: the matrix a joint evaluation of
+    all these sizes gives (each row's replica axis cut to its kept replicas, then padded to the widest)."""
+    p = result["protocol"]
+    rows = {i: (result, k) for k, i in enumerate(p["train_sizes"])}
+    rows.update({i: (earlier[n], k) for i, (n, k) in plan["rows"].items()})
     sizes = sorted(rows)
-    K = max(src["replica_mean"].shape[-1] for src, _ in rows.values())
+    kept = {i: rows[i][0]["kept_replicas"][str(i)] for i in sizes}
+    K = max(len(v) for v in kept.values())
+
     def stack(key, pad):
         parts = []
         for i in sizes:
             src, k = rows[i]
             t = src[key][:, k] if key in ROW_TENSORS else src[key][k]
-            if key in ("replica_mean", "replica_episodes") and t.shape[-1] < K:
+            if key in ("replica_mean", "replica_episodes"):
+                t = t[..., : len(kept[i])]
                 t = torch.cat([t, torch.full((*t.shape[:-1], K - t.shape[-1]), pad, dtype=t.dtype)], -1)
             parts.append(t)
         return torch.stack(parts, 1 if key in ROW_TENSORS else 0)
+
     merged = {key: stack(key, float("nan")) for key in ROW_TENSORS}
     merged["replica_episodes"] = stack("replica_episodes", 0)
     by = lambda key: {str(i): rows[i][0]["protocol"][key][str(i)] for i in sizes}
-    sources = list(dict.fromkeys([*result["sources"], *(f for e in earlier for f in e["sources"])]))
-    for i in sizes:
-        if origin[i] != "evaluated":
-            log(f"training size {i}: row from {origin[i]}")
-    return {**result, **merged,
-            "protocol": {**p, "train_sizes": sizes, "top_k": by("top_k"), "replicas_available": by("replicas_available"),
-                         "rows_from": {str(i): origin[i] for i in sizes}},
-            "sources": sources,
-            "kept_replicas": {str(i): rows[i][0]["kept_replicas"][str(i)] for i in sizes}}
+    added = [f for i in plan["rows"] for f, _ in kept[i]]  # the files of an added row's kept replicas
+    for i in sorted(plan["rows"]):
+        log(f"training size {i}: row from {plan['origin'][i]}")
+    protocol = {**p, "train_sizes": sizes, "top_k": by("top_k"), "replicas_available": by("replicas_available"),
+                "rows_from": {str(i): plan["origin"][i] for i in sizes}}
+    if plan["world_unchecked"]:
+        protocol["world_unchecked"] = plan["world_unchecked"]
+    return {**result, **merged, "protocol": protocol, "sources": sorted(set(result["sources"]) | set(added)),
+            "kept_replicas": kept}
