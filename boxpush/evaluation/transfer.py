@@ -262,8 +262,6 @@ def evaluate_rows(cfg: TransferConfig, log=print, before_cells=None) -> dict:
     se = torch.zeros_like(mean)
     success = torch.zeros_like(mean)
     ci = torch.zeros(2, P, I, len(test_sizes), dtype=torch.float64)  # [low/high, noise, i, j]
-    # per kept replica (in ``kept_replicas`` order) its mean score and episode count in each cell, for
-    # replica-level inference over groups of cells (rows of different i share no replica); NaN: not kept / drawn
     protocol = {"train_sizes": train_sizes, "test_sizes": test_sizes, "noise": noise, "episodes": M,
                 "top_k": {str(i): len(kept[i]) for i in train_sizes},
                 "replicas_available": {str(i): len(pools[i].scores) for i in train_sizes},
@@ -272,6 +270,8 @@ def evaluate_rows(cfg: TransferConfig, log=print, before_cells=None) -> dict:
                 "score": "goal reward (Eq. 9), 0 when the target is not reached"}
     if before_cells is not None:
         before_cells(protocol)
+    # per kept replica (in ``kept_replicas`` order) its mean score and episode count in each cell, for
+    # replica-level inference over groups of cells (rows of different i share no replica); NaN: not kept / drawn
     K = max(len(k) for k in kept.values())
     replica_mean = torch.full((P, I, len(test_sizes), K), float("nan"), dtype=torch.float64)
     replica_episodes = torch.zeros(I, len(test_sizes), K, dtype=torch.int64)  # the same at every noise level
