@@ -9,17 +9,17 @@
 # Paper-length parts (Table 2 as written: ε annealed over 250,000 steps):
 #   fig4        n = 8, 8 replicas x 16,000 episodes, with and without R_rot (2 jobs side by side; ran in 84 min)
 #   fig4-report the ablation's numbers and figure into docs/reproduction/paper_length/
-#   fig5a       team sizes 10, 9; 10 replicas x 8,000 episodes each            (planned ~1.6 h)
-#   fig5b       team sizes 8, 7                                                (planned ~1.3 h)
+#   fig5a       team sizes 10, 9; 10 replicas x 8,000 episodes each            (ran in 58 min)
+#   fig5b       team sizes 8, 7                                                (ran in 71 min)
 #   fig5c       team sizes 6, 5                                                (ran in 46 min)
 #   fig5d       team sizes 4, 3                                                (ran in 48 min)
-#   fig5e       team sizes 2, 1                                                (planned ~45 min)
+#   fig5e       team sizes 2, 1                                                (ran in 27 min)
 #   fig5-report the transfer matrix of the sizes trained so far (noise 0 and 0.1, top 5 of 10 replicas kept;
 #               rows of sizes not trained on this machine are kept from the committed transfer.json), the
 #               diagonal's noise curve (0, 0.05, 0.1, 0.2, 0.3), the learning curves (curves_n<sizes>.png), the
 #               training table (training.csv: every replica's final score; rows of other sizes kept) and the
 #               claims' verdicts (claims.json, claims.md), into docs/reproduction/paper_fig5/ (a few minutes)
-#   sensitivity n = 8 with env.on_wall=continue and with env.include_beta=false, side by side (planned ~1.2 h)
+#   sensitivity n = 8 with env.on_wall=continue and with env.include_beta=false, side by side (ran in 79 / 72 min)
 #   sensitivity-report  each variant's row i = 8 of the matrix and its training table, and how far each moves
 #               the headline numbers from the Fig. 5 study's n = 8, into docs/reproduction/paper_sensitivity/
 # The earlier, shorter study (1,500 / 500 episodes, ε over 15,000 / 5,000 steps), as it was run in 2 h:
