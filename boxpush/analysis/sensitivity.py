@@ -16,8 +16,8 @@ changed (``scripts/reproduce_study.sh sensitivity``). Per variant, beside the ba
   difference with ``inference.difference`` (bootstrap interval, Welch's p, Hedges' g, the smallest
   difference the design detects with 80 % power) where both folders record every replica's score.
 
-A variant is tested in its own world (the world it was trained in), on the baseline's test sizes, noise levels,
-episodes and seed; anything else is refused. Writes every number to ``--out`` and prints a Markdown table.
+A variant is tested in its own world (the world it was trained in), under the baseline's protocol (test sizes,
+noise levels, episodes, seed, C_r, score, and the row's kept and available replicas); another is refused. Writes every number to ``--out`` and prints a Markdown table.
 """
 
 from __future__ import annotations
