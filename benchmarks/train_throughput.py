@@ -3,18 +3,21 @@ multi-agent network, in the same run.
 
 For each (n agents, S replicas), one thread:
 
-* fused:     the real training step (``IQLearners`` + ``BoxPushEnv``, ``algo.update=fused``, the default):
-             act, env step, store (with the step's TD targets), one update of all S × n agents.
+* native:    the real training step (``IQLearners`` + ``BoxPushEnv``, ``algo.update=native``, what the default
+             ``auto`` picks where a C compiler builds its kernel): act, env step, store (with the step's TD
+             targets), one update of all S × n agents, network by network in compiled C (``native.py``).
+* fused:     the same step with ``algo.update=fused`` (``auto``'s fallback): the update in PyTorch operators
+             over all networks at once (``dqn_update.py``).
 * autograd:  the same step with ``algo.update=autograd``: TorchRL's ``DQNLoss`` and autograd on the same
-             stacked networks and memory (the reference the fused update is tested against).
+             stacked networks and memory (the reference the other updates are tested against).
 * naive:     the obvious implementation: one ``nn.Module`` dueling DQN, one Adam and one target network
              per agent, a Python loop over the S × n agents for acting and for the update; the same env.
 * peer:      the bare update (online and target forward, squared TD error, backward, fused Adam; no env or
              replay) of TorchRL's ``MultiAgentMLP`` (vmap over the S × n agents, ``share_params=False``) with
              the same layers (76-64-128-7, the 7 outputs combined as V + A − mean(A)).
-* bare:      the bare fused update (forward, backward, fused Adam on a fixed minibatch with stored targets;
-             no env, no replay, no TorchRL): what the fused loop would reach if acting, stepping the worlds
-             and storing cost nothing.
+* bare:      the bare native and fused updates (forward, backward, Adam on a fixed minibatch with stored
+             targets; no env, no replay, no TorchRL): what each loop would reach if acting, stepping the
+             worlds and storing cost nothing.
 
 It prints agent-updates/s (counted over all replicas), replica-steps/s, the speed-ups over the naive loop,
 and the share of this machine's float32 matmul peak (a 2048² matmul, measured here with the same thread
@@ -131,16 +134,20 @@ def calls_per_second(fn, seconds: float) -> float:
     return count / (time.perf_counter() - t0)
 
 
-def bare_fused(S: int, n: int):
-    """The fused update alone (forward, backward, fused Adam step as training runs it) on a fixed minibatch."""
-    cfg = IQLConfig()
+def bare(S: int, n: int, update: str):
+    """The ``update`` alone (forward, backward, Adam step as training runs it) on a fixed minibatch."""
+    cfg = IQLConfig(update=update)
     learners = IQLearners(cfg, (S, n), OBS)
     G, B = S * n, cfg.batch_size
     x, action, y = torch.randn(G, B, OBS), torch.randint(0, ACTIONS, (G, B)), torch.randn(G, B)
+    rows = torch.arange(G * B).view(G, B)
 
     def one_update():
-        learners.fused(x, action, y=y)
-        fused_adam_step(learners.optimizer)
+        if update == "native":
+            learners.native(x, rows, action, y)
+        else:
+            learners.fused(x, action, y=y)
+            fused_adam_step(learners.optimizer)
 
     return one_update
 
@@ -178,7 +185,7 @@ def peer(S: int, n: int):
 def training_step(S: int, n: int, kind: str):
     """One full training step (act, env, store, update) of the ``kind`` loop, its memory already filled
     past ``learning_starts``."""
-    cfg = IQLConfig(update="autograd" if kind == "autograd" else "fused")
+    cfg = IQLConfig(update="fused" if kind == "naive" else kind)
     env = BoxPushEnv(batch_size=S, n_agents=n, seed=0)
     td = env.reset()
     if kind == "naive":
@@ -222,13 +229,13 @@ def main() -> None:
     print(f"torch threads={args.threads}; float32 matmul peak {peak / 1e9:.1f} GFLOP/s; {flop / 1e6:.2f} MFLOP per agent-update "
           f"(at the peak: {peak / flop:,.0f} agent-updates/s)")
     print("agent-updates/s (replica-steps/s); × naive: speed-up over the naive loop; % peak: share of the matmul peak")
-    print("| n | S | fused loop | autograd loop | naive loop | fused × naive | autograd × naive | fused % peak "
-          "| peer: MultiAgentMLP bare update | bare fused update | bare fused % peak |")
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("| n | S | native loop | fused loop | autograd loop | naive loop | native × naive | fused × naive | autograd × naive "
+          "| native % peak | peer: MultiAgentMLP bare update | bare native update | bare fused update | bare native % peak |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for spec in args.configs:
         n, S = (int(x) for x in spec.split("x"))
-        steps = {kind: training_step(S, n, kind) for kind in ("fused", "autograd", "naive")}
-        steps["peer"], steps["bare"] = peer(S, n), bare_fused(S, n)
+        steps = {kind: training_step(S, n, kind) for kind in ("native", "fused", "autograd", "naive")}
+        steps["peer"], steps["bare native"], steps["bare fused"] = peer(S, n), bare(S, n, "native"), bare(S, n, "fused")
         for fn in steps.values():
             fn()  # the first call allocates (workspaces, optimizer state)
         # the VM's speed drifts within seconds: every column is timed in each of --repeats interleaved
@@ -240,9 +247,10 @@ def main() -> None:
         updates = {k: v * S * n for k, v in rate.items()}
         cell = lambda k: f"{updates[k]:,.0f} ({rate[k] * S:,.0f})"
         pct = lambda k: f"{updates[k] * flop / peak:.0%}"
-        print(f"| {n} | {S} | {cell('fused')} | {cell('autograd')} | {cell('naive')} | "
-              f"{rate['fused'] / rate['naive']:.1f}x | {rate['autograd'] / rate['naive']:.1f}x | {pct('fused')} | "
-              f"{updates['peer']:,.0f} | {updates['bare']:,.0f} | {pct('bare')} |", flush=True)
+        x_naive = lambda k: f"{rate[k] / rate['naive']:.1f}x"
+        print(f"| {n} | {S} | {cell('native')} | {cell('fused')} | {cell('autograd')} | {cell('naive')} | "
+              f"{x_naive('native')} | {x_naive('fused')} | {x_naive('autograd')} | {pct('native')} | "
+              f"{updates['peer']:,.0f} | {updates['bare native']:,.0f} | {updates['bare fused']:,.0f} | {pct('bare native')} |", flush=True)
 
 
 if __name__ == "__main__":

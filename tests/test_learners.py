@@ -82,10 +82,12 @@ def reference_target(cell, online, target, gamma, double_dqn):
         return cell["next", "reward"] + gamma * (1 - cell["next", "terminated"].float()) * nv
 
 
-@pytest.mark.parametrize("update", ["fused", "autograd"])
+@pytest.mark.parametrize("update", ["native", "fused", "autograd"])
 @pytest.mark.parametrize("double_dqn", [False, True])
 def test_vectorized_update_equals_per_agent_reference(update, double_dqn):
     learners = filled_learners(IQLConfig(double_dqn=double_dqn, target_update_steps=1000, update=update))
+    if learners.native is not None:
+        learners.native.write_grads = True  # training never reads them; here they are what is checked
     learners.update()  # make online and target networks differ
     net, gamma = learners.qnet, learners.cfg.gamma
     target = {k.split(".")[-1]: v for k, v in learners.loss.target_value_network_params.flatten_keys().items()}
@@ -108,11 +110,18 @@ def test_vectorized_update_equals_per_agent_reference(update, double_dqn):
     assert adam_before  # Adam had state, i.e. this was a genuine second step
 
 
-def test_25_consecutive_fused_updates_equal_per_agent_torch_learners():
+@pytest.mark.parametrize("update,atol", [("fused", 1e-5), ("native", 5e-5)])
+def test_25_consecutive_updates_equal_per_agent_torch_learners(update, atol):
     """The whole learning rule against the obvious implementation: one ``nn.Linear`` dueling net, one target
     copy and one Adam per agent, fed the same minibatches, over 25 updates spanning three target copies
-    and terminal transitions: the parameters agree to float32 rounding after every update."""
-    cfg = IQLConfig(target_update_steps=10, buffer_size=80)
+    and terminal transitions: the parameters agree to float32 rounding after every update.
+
+    ``atol``: Adam divides each gradient by the root of its running square, so a gradient of the size of
+    float32 rounding (3e-9 beside 0.06 in the same tensor) moves its parameter by up to lr = 1e-3 whatever
+    its sign; two orders of float32 additions part there first. The native kernel sums in another order
+    than PyTorch's: its gradients agree to 1e-7 (test above), its parameters after 25 steps to 3e-5
+    (1/40 of one step), under 5e-5; a wrong term, target or copy moves them by a whole step."""
+    cfg = IQLConfig(target_update_steps=10, buffer_size=80, update=update)
     learners = filled_learners(cfg, steps=75)  # the memory wraps around during the updates
     net = learners.qnet
     cells = [(r, k) for r in range(S) for k in range(N)]
@@ -143,8 +152,8 @@ def test_25_consecutive_fused_updates_equal_per_agent_torch_learners():
             adams[c].step()
             ref = online[c]
             for layer, tag in ((ref.l1, "1"), (ref.l2, "2"), (ref.v, "v"), (ref.a, "a")):
-                assert torch.allclose(layer.weight.T, getattr(net, f"w{tag}").detach()[c], rtol=1e-4, atol=1e-5), (c, tag)
-                assert torch.allclose(layer.bias, getattr(net, f"b{tag}").detach()[c][0], rtol=1e-4, atol=1e-5), (c, tag)
+                assert torch.allclose(layer.weight.T, getattr(net, f"w{tag}").detach()[c], rtol=1e-4, atol=atol), (c, tag)
+                assert torch.allclose(layer.bias, getattr(net, f"b{tag}").detach()[c][0], rtol=1e-4, atol=atol), (c, tag)
     assert copies >= 2 and terminal > 0
 
 
@@ -164,6 +173,7 @@ def test_stored_targets_equal_targets_computed_from_the_sample(steps):
 @pytest.mark.parametrize("steps", [40, 130])  # storage partly filled, and wrapped around
 def test_memory_stores_each_step_once_and_serves_every_agent_its_own_draws(steps):
     learners = filled_learners(IQLConfig(buffer_size=100), steps=steps)
+    learners.complete_targets()  # (the native update leaves the newest step's targets to the next update)
     storage = learners.memory.storage
     stored = storage._storage  # [steps, S]: one copy of the shared observation per replica
     assert stored.batch_size == (100, S) and len(storage) == min(steps, 100) and stored["observation"].shape[-1] == OBS
@@ -376,3 +386,34 @@ def test_fused_adam_step_is_adams_step_bit_for_bit():
         for key in ("exp_avg", "exp_avg_sq", "step"):
             assert torch.equal(opt_a.state[p][key], opt_b.state[q][key]), key
     assert opt_b.state_dict()["state"][0]["step"].item() == 25
+
+
+def test_native_training_steps_follow_the_fused_ones():
+    """The native loop as training runs it (acting through the compiled forward, the newest step's targets
+    computed inside the update, minibatches read from the memory in place) against the fused loop from the
+    same seed, over 30 steps with target copies: the same actions and losses up to float32 rounding, and
+    every stored target as the fused update would store it."""
+    runs = {}
+    for update in ("fused", "native"):
+        learners = filled_learners(IQLConfig(update=update, target_update_steps=9, buffer_size=50), steps=35)
+        env = BoxPushEnv(batch_size=S, n_agents=N, seed=7)
+        td, actions, losses, pending = env.reset(), [], [], 0
+        torch.manual_seed(11)
+        for _ in range(30):
+            learners.act(td)
+            actions.append(td["agents", "action"].clone())
+            out, td = env.step_and_maybe_reset(td)
+            learners.observe(out)
+            pending += learners._pending_target is not None
+            losses.append(learners.update())
+        runs[update] = learners, torch.stack(actions), torch.stack(losses), pending
+    (fused, fused_actions, fused_losses, _), (native, native_actions, native_losses, pending) = runs["fused"], runs["native"]
+    assert pending >= 25  # the newest step's targets were left to the update on every step but the copies
+    assert torch.equal(native_actions, fused_actions)
+    assert torch.allclose(native_losses, fused_losses, rtol=1e-3, atol=1e-6)
+    stored = native.memory.storage._storage
+    nxt = stored["next"]
+    recomputed = native.fused.stored_targets(nxt["observation"], nxt["reward"], nxt["terminated"])
+    assert not stored["target"].isnan().any()
+    assert torch.allclose(stored["target"], recomputed, rtol=1e-5, atol=1e-6)
+    assert torch.allclose(stored["target"], fused.memory.storage._storage["target"], rtol=1e-4, atol=1e-5)

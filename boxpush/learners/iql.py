@@ -33,12 +33,13 @@ from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 
 from ..env.geometry import N_ACTIONS
 from ..errors import require
+from . import native
 from .dqn_update import FusedDQNUpdate
 from .optim import fused_adam_step
 from .qnet import PARAM_NAMES, StackedDuelingQNet
 from .replay import PerAgentSampler, SharedObservationStorage, transition
 
-UPDATES = ("fused", "autograd")
+UPDATES = ("auto", "native", "fused", "autograd")
 
 
 @dataclass
@@ -85,11 +86,21 @@ class IQLConfig(AlgoConfig):
     """Independent Q-learning (the paper's method): ``conf/algo/iql.yaml``."""
     name: str = "iql"
     double_dqn: bool = False
-    update: str = "fused"
+    update: str = "auto"
 
     def __post_init__(self) -> None:
         super().__post_init__()
         require(self.update in UPDATES, f"algo.update must be one of {', '.join(UPDATES)}, got {self.update!r}")
+        if self.update == "native":
+            reason = native.unavailable_reason(self.hidden)
+            require(not reason, f"algo.update=native is not available here: {reason} (algo.update=auto falls back to fused)")
+
+    def resolved_update(self) -> str:
+        """The update ``update`` names here: ``auto`` is ``native`` where its kernel builds for these layer
+        sizes, else ``fused`` (the same algorithm in PyTorch operators)."""
+        if self.update == "auto":
+            return "fused" if native.unavailable_reason(self.hidden) else "native"
+        return self.update
 
 
 class NumericalError(RuntimeError):
@@ -113,10 +124,15 @@ class IQLearners:
         self.memory = TensorDictReplayBuffer(
             storage=SharedObservationStorage(cfg.buffer_size), sampler=self._sampler(), batch_size=cfg.batch_size,
         )
-        fused = isinstance(cfg, IQLConfig) and cfg.update == "fused"
+        # which update computes the loss and its gradients: "native", "fused" or "autograd"
+        self.update_kind = cfg.resolved_update() if isinstance(cfg, IQLConfig) else "autograd"
+        fused = self.update_kind in ("fused", "native")
+        # FusedDQNUpdate also computes the TD targets the native update reads
         self.fused = FusedDQNUpdate(self.qnet, self._target_params, cfg.gamma, cfg.double_dqn) if fused else None
-        # the fused update reads each stored step's TD targets from the memory (FusedDQNUpdate.stored_targets)
+        self.native = native.NativeDQNUpdate(self.qnet, self.optimizer) if self.update_kind == "native" else None
+        # the fused and native updates read each stored step's TD targets from the memory (FusedDQNUpdate.stored_targets)
         self.stores_targets = fused and not cfg.double_dqn
+        self._pending_target = None  # the slot whose targets the next native update computes first
         self.env_steps = 0
 
     def _build_acting(self) -> None:
@@ -175,7 +191,13 @@ class IQLearners:
         0.3 ms of a 0.8 ms acting step at n = 8, S = 16. Only the action is written."""
         agents = td.get("agents")
         with torch.no_grad():
-            action = self.qnet(agents.get("observation")).argmax(-1)
+            obs = agents.get("observation")
+            if self.native is not None:  # the same Q-values from the compiled forward, one network at a time
+                G = self.qnet.n_groups
+                q = native.dueling_q(self.qnet.params(), self.qnet.architecture(), obs.contiguous(), torch.arange(G).view(G, 1))
+                action = q.view(*obs.shape[:-1], -1).argmax(-1)
+            else:
+                action = self.qnet(obs).argmax(-1)
         if exploration_type() in (ExplorationType.RANDOM, None):  # as EGreedyModule: DETERMINISTIC is greedy
             explore = torch.rand(action.shape, device=action.device) < self.explore.eps
             action = torch.where(explore, torch.randint(0, N_ACTIONS, action.shape, device=action.device), action)
@@ -194,15 +216,41 @@ class IQLearners:
             self.fused.target_changed()
         if self.stores_targets:
             # HardUpdate's counter restarts at 0 on the step it copies: then every stored target is stale
-            self.store_targets(slice(None) if self.target_sync.counter == 0 else slot)
+            if self.target_sync.counter == 0:
+                self.store_targets(slice(None))
+            elif self.native is not None and self.ready():
+                self.complete_targets()  # (a step whose update did not come)
+                self._pending_target = slot  # the native update computes it first, while each network is in cache
+            else:
+                self.store_targets(slot)
+
+    def complete_targets(self) -> None:
+        """Compute the newest step's TD targets now if the native update has not yet: with
+        ``algo.update=native`` they stay NaN in the memory from :meth:`observe` to the next :meth:`update`,
+        which computes them network by network while each is in cache. :meth:`sample` and
+        :meth:`state_dict` call this first; so must any other reader of ``memory``."""
+        if self._pending_target is not None:
+            slot, self._pending_target = self._pending_target, None
+            self.store_targets(slot)
 
     def store_targets(self, slots) -> None:
         """(Re)compute the TD targets of the stored steps ``slots`` with the current target networks."""
+        if isinstance(slots, slice):
+            self._pending_target = None
         store = self.memory.storage._storage  # [steps, S]
         if isinstance(slots, slice):
             slots = torch.arange(len(self.memory))
         nxt = store.get("next")
-        y = self.fused.stored_targets(nxt.get("observation")[slots], nxt.get("reward")[slots], nxt.get("terminated")[slots])
+        next_obs, reward, terminated = nxt.get("observation")[slots], nxt.get("reward")[slots], nxt.get("terminated")[slots]
+        if self.native is None:
+            y = self.fused.stored_targets(next_obs, reward, terminated)
+        else:  # FusedDQNUpdate.stored_targets' numbers from the compiled forward of the target networks
+            S, n = self.group_shape
+            m = next_obs.shape[0]
+            rows = (torch.arange(m).view(1, 1, m) * S + torch.arange(S).view(S, 1, 1)).expand(S, n, m).reshape(S * n, m)
+            q = native.dueling_q(self._target_params(), self.qnet.architecture(), next_obs.contiguous(), rows)
+            v_next = q.amax(-1).view(S, n, m).permute(2, 0, 1)  # [m, S, n]
+            y = torch.addcmul(reward.unsqueeze(-1), (~terminated).to(reward.dtype).unsqueeze(-1), v_next, value=self.cfg.gamma)
         store.get("target")[slots] = y
 
     def ready(self) -> bool:
@@ -210,6 +258,7 @@ class IQLearners:
 
     def sample(self, keys=SharedObservationStorage.KEYS) -> TensorDictBase:
         """A minibatch of every agent, ``[S, n, batch]`` (each cell drawn independently), holding ``keys``."""
+        self.complete_targets()
         storage = self.memory.storage
         index, _ = self.memory.sampler.sample(storage, self.cfg.batch_size)
         return storage.gather(index, keys)
@@ -217,17 +266,17 @@ class IQLearners:
     def update(self, sample: TensorDictBase | None = None) -> torch.Tensor:
         """One gradient step of every agent (on ``sample``, default a fresh draw); returns the per-agent loss
         ``[S, n]`` (detached)."""
+        if self.native is not None:
+            return self._native_update(sample)
         if sample is None:
             sample = self.sample(("observation", "action", "target") if self.stores_targets else SharedObservationStorage.KEYS)
-        if self.cfg.update == "fused":
+        if self.update_kind == "fused":
             G, B = self.qnet.n_groups, sample.batch_size[-1]
             x, action = sample.get("observation").view(G, B, -1), sample.get("action").view(G, B)
             if self.stores_targets:
                 per_agent = self.fused(x, action, y=sample.get("target").view(G, B))
             else:
-                nxt = sample.get("next")
-                per_agent = self.fused(x, action, next_x=nxt.get("observation").view(G, B, -1),
-                                       reward=nxt.get("reward").view(G, B), terminated=nxt.get("terminated").view(G, B))
+                per_agent = self.fused(x, action, **self._next(sample))
             per_agent = per_agent.view(self.group_shape)
         else:
             per_agent = self.autograd_loss(sample)
@@ -237,6 +286,54 @@ class IQLearners:
             per_agent.sum().backward()
         fused_adam_step(self.optimizer)
         return per_agent.detach()
+
+    def _next(self, sample: TensorDictBase) -> dict[str, torch.Tensor]:
+        """A sample's next observations, rewards and flags as ``FusedDQNUpdate`` takes them, ``[G, B, ...]``."""
+        G, B = self.qnet.n_groups, sample.batch_size[-1]
+        nxt = sample.get("next")
+        return {"next_x": nxt.get("observation").view(G, B, -1), "reward": nxt.get("reward").view(G, B),
+                "terminated": nxt.get("terminated").view(G, B)}
+
+    def _native_update(self, sample: TensorDictBase | None) -> torch.Tensor:
+        """The native update reads a fresh draw (the same draws as :meth:`sample`) from the memory in place:
+        observations by row, stored targets by cell, after computing the newest step's targets if
+        :meth:`observe` left them to it. A given ``sample`` is read from its own tensors."""
+        G = self.qnet.n_groups
+        if sample is not None:
+            self.complete_targets()
+            B = sample.batch_size[-1]
+            y = sample.get("target").reshape(G, B) if self.stores_targets else self.fused.targets(**self._next(sample))
+            return self.native(sample.get("observation").contiguous(), torch.arange(G * B).view(G, B),
+                               sample.get("action").reshape(G, B).contiguous(), y.contiguous()).view(self.group_shape)
+        storage = self.memory.storage
+        index, _ = self.memory.sampler.sample(storage, self.cfg.batch_size)  # [S, n, B]
+        store = storage._storage  # [steps, S]
+        S, n, B = index.shape
+        replica, agent = torch.arange(S).view(S, 1, 1), torch.arange(n).view(1, n, 1)
+        rows = index * S + replica  # into the memory's [steps · S] observations
+        cells = (rows * n + agent).view(G, B)  # into its [steps · S · n] actions and targets
+        action = store.get("action").view(-1).index_select(0, cells.view(-1)).view(G, B)
+        rows = rows.view(G, B)
+        if not self.stores_targets:  # double DQN: targets from this draw's next steps
+            nxt = storage.gather(index, (("next", "observation"), ("next", "reward"), ("next", "terminated")))
+            y = self.fused.targets(**self._next(nxt))
+            return self.native(store.get("observation"), rows, action, y.contiguous()).view(self.group_shape)
+        newest = None
+        if self._pending_target is not None:
+            slot = torch.as_tensor(self._pending_target).reshape(-1)
+            self._pending_target = None
+            if slot.numel() != 1:  # (one env step is one slot; anything else goes the general way)
+                self.store_targets(slot)
+            else:
+                t = int(slot)
+                nxt = store.get("next")
+                new_row = t * S + torch.arange(S).repeat_interleave(n)  # network (r, k) reads replica r's row
+                not_done = (~nxt.get("terminated")[t]).to(torch.float32).repeat_interleave(n)
+                newest = {"params": self._target_params(), "obs": nxt.get("observation"), "row": new_row,
+                          "cell": t * S * n + torch.arange(S * n), "reward": nxt.get("reward")[t].repeat_interleave(n),
+                          "discount": self.cfg.gamma * not_done}
+        return self.native(store.get("observation"), rows, action, store.get("target"), cells=cells,
+                           newest=newest).view(self.group_shape)
 
     def autograd_loss(self, sample: TensorDictBase) -> torch.Tensor:
         """Per-agent mean loss ``[S, n]`` from TorchRL's ``DQNLoss``, with its autograd graph."""
@@ -248,6 +345,7 @@ class IQLearners:
 
     # ------------------------------------------------------------------ checkpointing
     def state_dict(self) -> dict:
+        self.complete_targets()
         return {
             "loss": self.loss.state_dict(),  # online and target parameters
             "optimizer": self.optimizer.state_dict(),

@@ -1,0 +1,414 @@
+/* One DQN update of many independent dueling networks (boxpush/learners/native.py), network by network.
+
+For each network g: the forward of its minibatch, the squared TD error against the given targets, the
+backward written out, and Adam on its parameters, all before the next network is touched. One network's
+activations and gradients (~150 KB at Table 2's sizes) stay in L2 from the first product to the Adam step,
+where the PyTorch update writes each of them for all networks at once and reads them back (memory traffic
+was most of its time: docs/benchmarks.md). The arithmetic is the fused update's (dqn_update.py) in another
+order of float32 additions; tests/test_learners.py holds both to a per-agent PyTorch reference.
+
+Written with GCC vector extensions (16 floats), not intrinsics: -march=native maps them to AVX-512 where
+the CPU has it and to pairs of AVX2 registers elsewhere. Widths: the two hidden layers must be multiples
+of 16 (the Python side checks); observation size, batch and action count are free.
+
+Layouts (row-major, float32 unless said): parameters of network g at g * size in each of the eight
+tensors (w1 [O, H1], b1 [H1], w2 [H1, H2], b2 [H2], wv [H2, 1], bv [1], wa [H2, A], ba [A]), Adam's two
+moments likewise; observations: rows of `obs` (O floats each), row `rows[g * B + b]` is sample b of network
+g; action (int64) and target [G, B]. */
+
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+#ifdef __AVX512F__
+#include <immintrin.h>
+#endif
+
+typedef float v16 __attribute__((vector_size(64)));
+typedef int32_t i16 __attribute__((vector_size(64)));
+typedef float v16u __attribute__((vector_size(64), aligned(4), may_alias)); /* unaligned access */
+
+#define INLINE static inline __attribute__((always_inline))
+#ifdef __AVX512F__
+#define MR 8 /* rows per register tile: 8 x 32 floats = 16 accumulators of the 32 AVX-512 registers */
+#else
+#define MR 4 /* 16 AVX/AVX2 registers: 4 x 32 floats = 8 pairs */
+#endif
+
+INLINE v16 ld(const float *p) { return *(const v16u *)p; }
+INLINE void st(float *p, v16 v) { *(v16u *)p = v; }
+/* (not (v16){0} + x: that is a scalar add of 0, which IEEE does not let the compiler drop, before the broadcast) */
+INLINE v16 bc(float x) { return (v16){x, x, x, x, x, x, x, x, x, x, x, x, x, x, x, x}; }
+INLINE v16 keep_where_positive(v16 x, v16 gate) { return (v16)((i16)x & (gate > (v16){0})); }
+
+/* The bytes one network's update will touch next, fetched into cache one line per step of the products'
+   inner loops (the hardware prefetcher does not see them coming: they are another network's). */
+#define STREAM_MAX 128
+typedef struct {
+    const char *start[STREAM_MAX];
+    long bytes[STREAM_MAX];
+    int n, seg;
+    long off;
+} stream_t;
+
+INLINE void stream_add(stream_t *s, const void *p, long bytes) {
+    if (s->n < STREAM_MAX && bytes > 0) {
+        s->start[s->n] = p;
+        s->bytes[s->n++] = bytes;
+    }
+}
+
+INLINE void stream_next(stream_t *s) {
+    if (s->seg < s->n) {
+        __builtin_prefetch(s->start[s->seg] + s->off, 1, 3);
+        if ((s->off += 64) >= s->bytes[s->seg]) {
+            s->seg++;
+            s->off = 0;
+        }
+    }
+}
+
+/* One register tile of C [mr, 16 nv] (+)= A [mr, K] B [K, 16 nv]. A's element (i, k) is arow[i][k]
+   (trans = 0) or arow[k][i] (trans = 1): A is only ever broadcast, so any layout serves, and the
+   observations are read from the replay memory's rows in place. B's rows are contiguous (ldb apart).
+   On store: + bias (a row, or NULL), then ReLU (relu) or the ReLU mask of `gate` (its rows ldg apart). */
+INLINE void tile(const int mr, const int nv, int K, const float *const *arow, int a0, int trans,
+                 const float *B, long ldb, float *C, long ldc, const float *bias, int relu,
+                 const float *gate, long ldg, stream_t *pf) {
+    v16 acc[MR][2];
+#pragma GCC unroll 8
+    for (int i = 0; i < mr; i++)
+#pragma GCC unroll 2
+        for (int v = 0; v < nv; v++) acc[i][v] = bias ? ld(bias + 16 * v) : (v16){0};
+    for (int k = 0; k < K; k++) {
+        if (pf) stream_next(pf);
+        v16 b[2];
+#pragma GCC unroll 2
+        for (int v = 0; v < nv; v++) b[v] = ld(B + k * ldb + 16 * v);
+#pragma GCC unroll 8
+        for (int i = 0; i < mr; i++) {
+            v16 a = bc(trans ? arow[k][a0 + i] : arow[a0 + i][k]);
+#pragma GCC unroll 2
+            for (int v = 0; v < nv; v++) acc[i][v] += a * b[v];
+        }
+    }
+#pragma GCC unroll 8
+    for (int i = 0; i < mr; i++)
+#pragma GCC unroll 2
+        for (int v = 0; v < nv; v++) {
+            v16 x = acc[i][v];
+            if (relu) x = keep_where_positive(x, x);
+            if (gate) x = keep_where_positive(x, ld(gate + i * ldg + 16 * v));
+            st(C + i * ldc + 16 * v, x);
+        }
+}
+
+/* C [M, N] = A [M, K] B [K, N] (+ bias, ReLU or gate as in tile); N a multiple of 16. */
+static void gemm(int M, int N, int K, const float *const *arow, int trans, const float *B, long ldb,
+                 float *C, long ldc, const float *bias, int relu, const float *gate, long ldg, stream_t *pf) {
+    for (int j = 0; j < N; j += 32) {
+        const int wide = N - j >= 32;
+        const float *bj = B + j, *biasj = bias ? bias + j : NULL, *gj = gate ? gate + j : NULL;
+        float *cj = C + j;
+        int i = 0;
+#define TILE(mr, nv) tile(mr, nv, K, arow, i, trans, bj, ldb, cj + i * ldc, ldc, biasj, relu, gj ? gj + i * ldg : NULL, ldg, pf)
+        if (wide) {
+            for (; i + MR <= M; i += MR) TILE(MR, 2);
+            for (; i + 2 <= M; i += 2) TILE(2, 2);
+            for (; i < M; i++) TILE(1, 2);
+        } else {
+            for (; i + MR <= M; i += MR) TILE(MR, 1);
+            for (; i + 2 <= M; i += 2) TILE(2, 1);
+            for (; i < M; i++) TILE(1, 1);
+        }
+#undef TILE
+    }
+}
+
+/* Column sums of X [M, N] into out [N] (N a multiple of 16): a bias's gradient. */
+static void column_sums(int M, int N, const float *X, float *out) {
+    for (int j = 0; j < N; j += 16) {
+        v16 s = {0};
+        for (int i = 0; i < M; i++) s += ld(X + (long)i * N + j);
+        st(out + j, s);
+    }
+}
+
+/* out [N, M] = in [M, N] transposed, M and N multiples of 16: 16 x 16 blocks transposed in registers, in
+   four rounds of two-source shuffles that each swap one bit of the row index with the lane index (a
+   scalar loop of strided stores cost 7 % of the update). */
+static void transpose(int M, int N, const float *in, float *out) {
+    for (int i0 = 0; i0 < M; i0 += 16)
+        for (int j0 = 0; j0 < N; j0 += 16) {
+            v16 r[16];
+            for (int i = 0; i < 16; i++) r[i] = ld(in + (long)(i0 + i) * N + j0);
+#define ROUND(h)                                                                                        \
+    for (int i = 0; i < 16; i++)                                                                        \
+        if (!(i & h)) {                                                                                 \
+            const i16 lo = {LANES(h, 0)}, hi = {LANES(h, 1)};                                           \
+            const v16 a = r[i], b = r[i + h];                                                           \
+            r[i] = __builtin_shuffle(a, b, lo);                                                         \
+            r[i + h] = __builtin_shuffle(a, b, hi);                                                     \
+        }
+/* lane c of the new row i (upper = 0) or i + h (upper = 1): from a's lane c or b's (index 16 + c) */
+#define L(h, u, c) ((c) & (h) ? 16 + (c) - (u ? 0 : (h)) : (c) + (u ? (h) : 0))
+#define LANES(h, u) L(h, u, 0), L(h, u, 1), L(h, u, 2), L(h, u, 3), L(h, u, 4), L(h, u, 5), L(h, u, 6), L(h, u, 7), \
+                    L(h, u, 8), L(h, u, 9), L(h, u, 10), L(h, u, 11), L(h, u, 12), L(h, u, 13), L(h, u, 14), L(h, u, 15)
+            ROUND(8) ROUND(4) ROUND(2) ROUND(1)
+#undef ROUND
+#undef L
+#undef LANES
+            for (int j = 0; j < 16; j++) st(out + (long)(j0 + j) * M + i0, r[j]);
+        }
+}
+
+typedef struct {
+    float beta1, beta2, eps, step_size, bias_correction2_sqrt;
+} adam_t;
+
+/* torch.optim.Adam's step (no weight decay, no AMSGrad) on n values:
+   m = lerp(m, g, 1 - beta1); v = beta2 v + (1 - beta2) g^2; p -= step_size m / (sqrt(v) / bc2 + eps).
+   With AVX-512, sqrt(v) and the division come from the 14-bit reciprocal estimates refined by one Newton
+   step (a few float32 ulps, against one for IEEE sqrt and division): an exact sqrt and division took
+   1.8 cycles per value, more than half of the whole update's time beside the products. Values v below
+   FLT_MIN (zero, or subnormal) count as 0: sqrt(v) / bc2 is then below 4e-18, which vanishes beside eps
+   (torch's 1e-8) in float32 anyway. */
+static void adam(long n, float *restrict p, float *restrict m, float *restrict v, const float *restrict g,
+                 const adam_t *o) {
+    const float b2 = o->beta2, one_b1 = 1.0f - o->beta1, one_b2 = 1.0f - o->beta2;
+    const float step_size = o->step_size, inv_bc2 = 1.0f / o->bias_correction2_sqrt, eps = o->eps;
+    long i = 0;
+#if defined(__AVX512F__) && !defined(EXACT_ADAM)
+    const __m512 c_one_b1 = _mm512_set1_ps(one_b1), c_b2 = _mm512_set1_ps(b2), c_one_b2 = _mm512_set1_ps(one_b2);
+    const __m512 c_step = _mm512_set1_ps(step_size), c_inv_bc2 = _mm512_set1_ps(inv_bc2), c_eps = _mm512_set1_ps(eps);
+    const __m512 half = _mm512_set1_ps(0.5f), three_halves = _mm512_set1_ps(1.5f), two = _mm512_set1_ps(2.0f);
+    const __m512 tiny = _mm512_set1_ps(1.17549435e-38f);
+    for (; i + 16 <= n; i += 16) {
+        const __m512 gi = _mm512_loadu_ps(g + i), mo = _mm512_loadu_ps(m + i), vo = _mm512_loadu_ps(v + i);
+        const __m512 mi = _mm512_fmadd_ps(c_one_b1, _mm512_sub_ps(gi, mo), mo);
+        const __m512 vi = _mm512_fmadd_ps(c_b2, vo, _mm512_mul_ps(_mm512_mul_ps(c_one_b2, gi), gi));
+        _mm512_storeu_ps(m + i, mi);
+        _mm512_storeu_ps(v + i, vi);
+        __m512 r = _mm512_rsqrt14_ps(vi); /* r = r (3/2 - v r^2 / 2) */
+        r = _mm512_mul_ps(r, _mm512_fnmadd_ps(_mm512_mul_ps(half, vi), _mm512_mul_ps(r, r), three_halves));
+        const __m512 root = _mm512_maskz_mul_ps(_mm512_cmp_ps_mask(vi, tiny, _CMP_GE_OQ), vi, r);
+        const __m512 den = _mm512_fmadd_ps(root, c_inv_bc2, c_eps);
+        __m512 q = _mm512_rcp14_ps(den); /* q = q (2 - den q) */
+        q = _mm512_mul_ps(q, _mm512_fnmadd_ps(den, q, two));
+        _mm512_storeu_ps(p + i, _mm512_fnmadd_ps(_mm512_mul_ps(c_step, mi), q, _mm512_loadu_ps(p + i)));
+    }
+#endif
+    for (; i < n; i++) {
+        const float gi = g[i];
+        const float mi = m[i] + one_b1 * (gi - m[i]);
+        const float vi = b2 * v[i] + one_b2 * gi * gi;
+        m[i] = mi;
+        v[i] = vi;
+        p[i] -= step_size * mi / (sqrtf(vi) * inv_bc2 + eps);
+    }
+}
+
+/* Q [M, A] = V + A - mean(A) of one network (its eight parameter tensors at p[0..7]) for the observations
+   xrow[0..M-1]; h1, h2 [M, H1 | H2] with their row pointers, va [M, 16], wh [H2, 16] and bh [16] (whose
+   padding columns are 0) are scratch. */
+static void q_rows(int M, int O, int H1, int H2, int A, const float *const *p, const float *const *xrow,
+                   const float *const *h1row, const float *const *h2row, float *h1, float *h2, float *va,
+                   float *wh, float *bh, float *q, stream_t *pf) {
+    for (int j = 0; j < H2; j++) {
+        wh[(long)j * 16] = p[4][j];
+        for (int a = 0; a < A; a++) wh[(long)j * 16 + 1 + a] = p[6][(long)j * A + a];
+    }
+    bh[0] = p[5][0];
+    for (int a = 0; a < A; a++) bh[1 + a] = p[7][a];
+    gemm(M, H1, O, xrow, 0, p[0], H1, h1, H1, p[1], 1, NULL, 0, pf);
+    gemm(M, H2, H1, h1row, 0, p[2], H2, h2, H2, p[3], 1, NULL, 0, pf);
+    gemm(M, 16, H2, h2row, 0, wh, 16, va, 16, bh, 0, NULL, 0, pf);
+    for (int m = 0; m < M; m++) {
+        const float *row = va + (long)m * 16;
+        float mean = 0;
+        for (int a = 0; a < A; a++) mean += row[1 + a];
+        mean /= A;
+        for (int a = 0; a < A; a++) q[(long)m * A + a] = row[0] + row[1 + a] - mean; /* as q_from_heads */
+    }
+}
+
+/* Networks [g_lo, g_hi) of G: one update each. params / exp_avg / exp_avg_sq: the eight tensors in the
+   order w1 b1 w2 b2 wv bv wa ba; grad_out: eight tensors like them to receive the gradients, or NULLs. loss [G]: each network's mean squared TD error (before its step).
+   Needs 1 + A <= 16. Returns 0, or -1 if the scratch memory could not be allocated. */
+int boxpush_dqn_update(int g_lo, int g_hi, int B, int O, int H1, int H2, int A,
+                       float *const *params, float *const *exp_avg, float *const *exp_avg_sq,
+                       float *const *grad_out, const float *obs, const int64_t *rows, const int64_t *action,
+                       float *target, const int64_t *cells, float *const *tparams, const float *new_obs,
+                       const int64_t *new_row, const int64_t *new_cell, const float *new_reward,
+                       const float *new_discount, float *loss, float beta1, float beta2, float eps,
+                       float step_size, float bias_correction2_sqrt) {
+    const int NH = 1 + A; /* the heads [V | A], padded to 16 columns (one vector) with zeros */
+    const long size[8] = {(long)O * H1, H1, (long)H1 * H2, H2, H2, 1, (long)H2 * A, A};
+    long total = 0;
+    for (int t = 0; t < 8; t++) total += (size[t] + 15) / 16 * 16;
+    const long n_scratch = total + 16 * ((long)B * H1 * 2 + (long)B * H2 * 2 + (long)B * 16 * 3 +
+                                         (long)H2 * 16 * 3 + (long)H2 * H1 + 16 * 2) / 16;
+    float *scratch = aligned_alloc(64, n_scratch * sizeof(float) + 64 * 32);
+    const float **xrow = malloc(sizeof(float *) * B * 4);
+    if (!scratch || !xrow) {
+        free(scratch);
+        free(xrow);
+        return -1;
+    }
+    memset(scratch, 0, n_scratch * sizeof(float)); /* the heads' padding columns stay 0 */
+    const float **h1row = xrow + B, **h2row = xrow + 2 * B, **dvarow = xrow + 3 * B;
+    float *s = scratch; /* each array starts on its own cache line */
+#define TAKE(n) (s += (((n) + 15) / 16) * 16, s - (((n) + 15) / 16) * 16)
+    float *h1 = TAKE(B * H1), *h2 = TAKE(B * H2), *va = TAKE(B * 16), *dva = TAKE(B * 16);
+    float *dh2 = TAKE(B * H2), *dh1 = TAKE(B * H1), *w2_t = TAKE(H2 * H1);
+    float *wh = TAKE(H2 * 16), *wh_t = TAKE(16 * H2), *dwh = TAKE(H2 * 16), *bh = TAKE(16), *dbh = TAKE(16);
+    float *grad[8];
+    for (int t = 0; t < 8; t++) grad[t] = TAKE(size[t]);
+#undef TAKE
+    const adam_t opt = {beta1, beta2, eps, step_size, bias_correction2_sqrt};
+    for (int b = 0; b < B; b++) {
+        h1row[b] = h1 + (long)b * H1;
+        h2row[b] = h2 + (long)b * H2;
+        dvarow[b] = dva + (long)b * 16;
+    }
+
+    for (int g = g_lo; g < g_hi; g++) {
+        const float *w1 = params[0] + g * size[0], *b1 = params[1] + g * size[1];
+        const float *w2 = params[2] + g * size[2], *b2 = params[3] + g * size[3];
+        const float *wv = params[4] + g * size[4], *bv = params[5] + g * size[5];
+        const float *wa = params[6] + g * size[6], *ba = params[7] + g * size[7];
+        const int64_t *act = action + (long)g * B;
+        for (int b = 0; b < B; b++) xrow[b] = obs + rows[(long)g * B + b] * O;
+        /* to fetch while this network computes: its Adam moments (used last), then the next network's
+           parameters and observations (used first) */
+        stream_t pf = {.n = 0, .seg = 0, .off = 0};
+        for (int t = 0; t < 8; t++) {
+            stream_add(&pf, exp_avg[t] + g * size[t], sizeof(float) * size[t]);
+            stream_add(&pf, exp_avg_sq[t] + g * size[t], sizeof(float) * size[t]);
+        }
+        if (g + 1 < g_hi) {
+            for (int t = 0; t < 8; t++) stream_add(&pf, params[t] + (g + 1) * size[t], sizeof(float) * size[t]);
+            if (tparams[0]) {
+                for (int t = 0; t < 8; t++) stream_add(&pf, tparams[t] + (g + 1) * size[t], sizeof(float) * size[t]);
+                stream_add(&pf, new_obs + new_row[g + 1] * O, sizeof(float) * O);
+            }
+            for (int b = 0; b < B; b++) stream_add(&pf, obs + rows[(long)(g + 1) * B + b] * O, sizeof(float) * O);
+        }
+
+        if (tparams[0]) { /* the newest stored step's TD target under this network's target network, first:
+                             its own minibatch may hold that step */
+            const float *tp[8], *xnew[1] = {new_obs + new_row[g] * O};
+            for (int t = 0; t < 8; t++) tp[t] = tparams[t] + g * size[t];
+            float qn[16];
+            q_rows(1, O, H1, H2, A, tp, xnew, h1row, h2row, h1, h2, va, wh, bh, qn, NULL);
+            float best = qn[0];
+            for (int a = 1; a < A; a++) best = qn[a] > best ? qn[a] : best;
+            target[new_cell[g]] = new_reward[g] + new_discount[g] * best;
+        }
+
+        /* forward: h1 = relu(x w1 + b1), h2 = relu(h1 w2 + b2), [V | A] = h2 [wv | wa] + [bv | ba] */
+        /*@0*/ gemm(B, H1, O, xrow, 0, w1, H1, h1, H1, b1, 1, NULL, 0, &pf);
+        /*@1*/ gemm(B, H2, H1, h1row, 0, w2, H2, h2, H2, b2, 1, NULL, 0, &pf);
+        /*@2*/ for (int j = 0; j < H2; j++) {
+            wh[(long)j * 16] = wv[j];
+            for (int a = 0; a < A; a++) wh[(long)j * 16 + 1 + a] = wa[(long)j * A + a];
+        }
+        bh[0] = bv[0];
+        for (int a = 0; a < A; a++) bh[1 + a] = ba[a];
+        /*@3*/ gemm(B, 16, H2, h2row, 0, wh, 16, va, 16, bh, 0, NULL, 0, NULL);
+
+        /* loss: Q(s, a) = V + A_a - mean(A); delta = Q - y; dL/dQ = 2 delta / B; dV = dQ, dA_j = dQ ([j = a] - 1/A) */
+        /*@4*/ float sum_sq = 0;
+        for (int b = 0; b < B; b++) {
+            const float *row = va + (long)b * 16;
+            float mean = 0;
+            for (int a = 0; a < A; a++) mean += row[1 + a];
+            mean /= A;
+            const float y = cells ? target[cells[(long)g * B + b]] : target[(long)g * B + b];
+            const float delta = row[0] + row[1 + act[b]] - mean - y;
+            sum_sq += delta * delta;
+            const float dq = delta * (2.0f / B);
+            float *d = dva + (long)b * 16;
+            d[0] = dq;
+            for (int a = 0; a < A; a++) d[1 + a] = dq * (-1.0f / A);
+            d[1 + act[b]] += dq;
+        }
+        loss[g] = sum_sq / B;
+
+        /* backward. heads: d[wv | wa] = h2^T dva, d[bv | ba] = column sums of dva */
+        /*@5*/ gemm(H2, 16, B, h2row, 1, dva, 16, dwh, 16, NULL, 0, NULL, 0, NULL);
+        column_sums(B, 16, dva, dbh);
+        /* d_h2 = dva [wv | wa]^T (the heads' rows: only the first 1 + A of the padded transpose), through h2's ReLU */
+        /*@6*/ transpose(H2, 16, wh, wh_t);
+        gemm(B, H2, NH, dvarow, 0, wh_t, H2, dh2, H2, NULL, 0, h2, H2, &pf);
+        column_sums(B, H2, dh2, grad[3]);
+        /* dw2 = h1^T d_h2 */
+        /*@7*/ gemm(H1, H2, B, h1row, 1, dh2, H2, grad[2], H2, NULL, 0, NULL, 0, &pf);
+        /* d_h1 = d_h2 w2^T, through h1's ReLU: w2 transposed first, so that the product reads it by rows */
+        /*@8*/ transpose(H1, H2, w2, w2_t);
+        for (int b = 0; b < B; b++) h2row[b] = dh2 + (long)b * H2; /* (rows of d_h2 for this product only) */
+        /*@9*/ gemm(B, H1, H2, h2row, 0, w2_t, H1, dh1, H1, NULL, 0, h1, H1, &pf);
+        for (int b = 0; b < B; b++) h2row[b] = h2 + (long)b * H2;
+        column_sums(B, H1, dh1, grad[1]);
+        /* dw1 = x^T d_h1 (the observations' own gradient is never needed) */
+        /*@10*/ gemm(O, H1, B, xrow, 1, dh1, H1, grad[0], H1, NULL, 0, NULL, 0, &pf);
+        /* the heads' gradients in the parameters' layouts */
+        /*@11*/ for (int j = 0; j < H2; j++) {
+            grad[4][j] = dwh[(long)j * 16];
+            for (int a = 0; a < A; a++) grad[6][(long)j * A + a] = dwh[(long)j * 16 + 1 + a];
+        }
+        grad[5][0] = dbh[0];
+        for (int a = 0; a < A; a++) grad[7][a] = dbh[1 + a];
+
+        if (grad_out[0])
+            for (int t = 0; t < 8; t++) memcpy(grad_out[t] + g * size[t], grad[t], sizeof(float) * size[t]);
+
+        /* Adam, while this network's parameters and gradients are still in cache */
+        /*@12*/ for (int t = 0; t < 8; t++)
+            adam(size[t], params[t] + g * size[t], exp_avg[t] + g * size[t], exp_avg_sq[t] + g * size[t], grad[t], &opt);
+        /*@13*/
+    }
+    free(scratch);
+    free(xrow);
+    return 0;
+}
+
+/* Q-values of networks [g_lo, g_hi) for M observations each: q [G, M, A] = V + A - mean(A) of network g at
+   obs[rows[g * M + m]]. The parameters as in boxpush_dqn_update. Acting (M = 1 per network), the TD
+   targets of a stored step (M = 1) or of the whole memory after a target copy, and evaluation's teams.
+   Returns 0, or -1 if the scratch memory could not be allocated. */
+int boxpush_dueling_q(int g_lo, int g_hi, int M, int O, int H1, int H2, int A, float *const *params,
+                      const float *obs, const int64_t *rows, float *q) {
+    const long size[8] = {(long)O * H1, H1, (long)H1 * H2, H2, H2, 1, (long)H2 * A, A};
+    const int chunk = M < 256 ? M : 256; /* rows at a time: bounds the activations for a whole memory */
+    float *scratch = aligned_alloc(64, sizeof(float) * (((long)chunk * (H1 + H2 + 16) + (long)H2 * 16 + 16 + 15) / 16 * 16));
+    const float **xrow = malloc(sizeof(float *) * chunk * 3);
+    if (!scratch || !xrow) {
+        free(scratch);
+        free(xrow);
+        return -1;
+    }
+    const float **h1row = xrow + chunk, **h2row = xrow + 2 * chunk;
+    float *h1 = scratch, *h2 = h1 + (long)chunk * H1, *va = h2 + (long)chunk * H2, *wh = va + (long)chunk * 16;
+    float *bh = wh + (long)H2 * 16;
+    memset(wh, 0, sizeof(float) * ((long)H2 * 16 + 16)); /* the heads' padding columns stay 0 */
+    for (int m = 0; m < chunk; m++) {
+        h1row[m] = h1 + (long)m * H1;
+        h2row[m] = h2 + (long)m * H2;
+    }
+    for (int g = g_lo; g < g_hi; g++) {
+        const float *p[8];
+        for (int t = 0; t < 8; t++) p[t] = params[t] + g * size[t];
+        stream_t pf = {.n = 0, .seg = 0, .off = 0};
+        if (g + 1 < g_hi)
+            for (int t = 0; t < 8; t++) stream_add(&pf, params[t] + (g + 1) * size[t], sizeof(float) * size[t]);
+        for (int m0 = 0; m0 < M; m0 += chunk) {
+            const int mc = M - m0 < chunk ? M - m0 : chunk;
+            for (int m = 0; m < mc; m++) xrow[m] = obs + rows[(long)g * M + m0 + m] * O;
+            q_rows(mc, O, H1, H2, A, p, xrow, h1row, h2row, h1, h2, va, wh, bh, q + ((long)g * M + m0) * A, &pf);
+        }
+    }
+    free(scratch);
+    free(xrow);
+    return 0;
+}

@@ -1,0 +1,232 @@
+"""The DQN update of all stacked agents as one compiled C loop over networks (``algo.update=native``).
+
+``dqn_kernel.c`` does for each network in turn what :class:`~boxpush.learners.dqn_update.FusedDQNUpdate`
+and ``torch._fused_adam_`` do for all networks at once: forward, squared TD error against the stored
+targets, backward, Adam. One network's activations and gradients stay in cache from its first product to
+its Adam step, and its minibatch is read from the replay memory's rows in place; the PyTorch update moves
+every activation and gradient of all networks through memory several times (docs/benchmarks.md has the
+profile). Same algorithm, other float32 rounding: tests/test_learners.py holds it to the per-agent
+PyTorch reference over consecutive updates.
+
+Why C and not a PyTorch extension: the kernel needs no PyTorch headers, so a plain ``cc`` builds it in
+about a second and ``ctypes`` calls it (which releases the GIL, so threads can share the networks).
+It is compiled on first use for this machine's CPU (``-march=native``) into ``~/.cache/boxpush`` (or
+``$BOXPUSH_CACHE``), under a name that hashes the source, the flags, the compiler and the CPU, so a
+cluster with mixed nodes keeps one build per CPU; concurrent jobs write it atomically.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import torch
+
+from .qnet import PARAM_NAMES
+
+SOURCE = Path(__file__).with_name("dqn_kernel.c")
+FLAGS = ("-O3", "-march=native", "-mprefer-vector-width=512", "-fno-math-errno", "-shared", "-fPIC")
+_P8 = ctypes.c_void_p * 8
+
+
+def _cpu_signature() -> str:
+    """What ``-march=native`` depends on: the CPU's model name and feature flags."""
+    try:
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+        wanted = [ln for ln in lines if ln.startswith(("model name", "flags", "Features", "CPU part"))]
+        return "\n".join(dict.fromkeys(wanted))
+    except OSError:
+        return platform.processor() or platform.machine()
+
+
+def _compiler() -> str | None:
+    return os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+
+
+@functools.lru_cache(maxsize=None)
+def _load() -> tuple[ctypes.CDLL | None, str]:
+    """The loaded kernel and ``""``, or ``None`` and why it is not available."""
+    cc = _compiler()
+    if cc is None:
+        return None, "no C compiler found (set CC or install cc/gcc/clang)"
+    try:
+        version = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30).stdout
+    except (OSError, subprocess.SubprocessError) as e:
+        return None, f"the C compiler {cc} does not run: {e}"
+    key = hashlib.sha256("\0".join([SOURCE.read_text(), *FLAGS, version, _cpu_signature()]).encode()).hexdigest()[:16]
+    cache = Path(os.environ.get("BOXPUSH_CACHE") or Path.home() / ".cache" / "boxpush")
+    lib = cache / f"dqn_kernel-{key}.so"
+    if not lib.exists():
+        try:
+            cache.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=cache, suffix=".so.tmp")
+            os.close(fd)
+            done = subprocess.run([cc, *FLAGS, "-o", tmp, str(SOURCE), "-lm"], capture_output=True, text=True, timeout=300)
+            if done.returncode:
+                os.unlink(tmp)
+                return None, f"{cc} could not build {SOURCE.name}: {done.stderr.strip().splitlines()[-1:] or done.returncode}"
+            os.replace(tmp, lib)  # atomic: another job may be building the same file
+        except (OSError, subprocess.SubprocessError) as e:
+            return None, f"building {SOURCE.name} failed: {e}"
+    try:
+        dll = ctypes.CDLL(str(lib))
+    except OSError as e:
+        return None, f"the built kernel does not load: {e}"
+    fn = dll.boxpush_dqn_update
+    fn.argtypes = ([ctypes.c_int] * 7 + [_P8] * 4 + [ctypes.c_void_p] * 5 + [_P8] + [ctypes.c_void_p] * 6
+                   + [ctypes.c_float] * 5)
+    fn.restype = ctypes.c_int
+    fn = dll.boxpush_dueling_q
+    fn.argtypes = [ctypes.c_int] * 7 + [_P8] + [ctypes.c_void_p] * 3
+    fn.restype = ctypes.c_int
+    return dll, ""
+
+
+def unavailable_reason(hidden=(64, 128), n_actions: int = 6) -> str:
+    """Why the native update cannot serve these layer sizes here, or ``""`` if it can."""
+    if any(int(h) % 16 for h in hidden):
+        return f"its kernel needs hidden widths that are multiples of 16, got {list(hidden)}"
+    if 1 + n_actions > 16:
+        return f"its kernel needs at most 15 actions, got {n_actions}"
+    return _load()[1]
+
+
+_pools: dict[int, ThreadPoolExecutor] = {}
+
+
+def _over_networks(fn, G: int, *args) -> None:
+    """``fn(g_lo, g_hi, *args)`` over networks [0, G), split over ``torch.get_num_threads()`` threads (the
+    networks are independent; ctypes releases the GIL)."""
+    threads = max(1, min(torch.get_num_threads(), G))
+    if threads == 1:
+        codes = [fn(0, G, *args)]
+    else:
+        pool = _pools.get(threads) or _pools.setdefault(threads, ThreadPoolExecutor(threads))
+        bounds = [G * i // threads for i in range(threads + 1)]
+        codes = list(pool.map(lambda i: fn(bounds[i], bounds[i + 1], *args), range(threads)))
+    if any(codes):
+        raise MemoryError("the native kernel could not allocate its scratch memory")
+
+
+def _check(*tensors: torch.Tensor) -> None:
+    if not all(t.is_contiguous() for t in tensors):
+        raise ValueError("the native kernels read contiguous tensors only")
+
+
+def _within(index: torch.Tensor, size: int, what: str) -> None:
+    """The C kernels do not check their indices: an index out of range stops here, not in a segfault."""
+    if index.numel() and (int(index.min()) < 0 or int(index.max()) >= size):
+        raise IndexError(f"{what} lies outside [0, {size})")
+
+
+@torch.no_grad()
+def dueling_q(params, architecture: dict, obs: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+    """Q-values ``[G, M, actions]`` of the G stacked networks ``params`` (name → ``[*group, ...]``, as
+    ``StackedDuelingQNet.params()``) for observations ``obs[rows[g, m]]`` (``obs`` ``[*, obs_size]``): the
+    forward of :func:`~boxpush.learners.qnet.dueling_forward` and ``q_from_heads``, one network at a time."""
+    fn = _load()[0].boxpush_dueling_q
+    tensors = [params[k].detach() for k in PARAM_NAMES]
+    obs = obs.reshape(-1, architecture["obs_size"])
+    _check(obs, rows, *tensors)
+    G, M = rows.shape
+    n_actions = architecture["n_actions"]
+    q = torch.empty(G, M, n_actions)
+    h1, h2 = architecture["hidden"]
+    _over_networks(fn, G, M, architecture["obs_size"], h1, h2, n_actions, _P8(*[t.data_ptr() for t in tensors]),
+                   obs.data_ptr(), rows.data_ptr(), q.data_ptr())
+    return q
+
+
+class NativeDQNUpdate:
+    """One step (loss, gradients, Adam) of every network of ``qnet`` under ``optimizer`` (a fused
+    ``torch.optim.Adam`` over exactly ``qnet``'s eight stacked parameters), the moments kept in the
+    optimizer's own state so that checkpoints, ``load_state_dict`` and a switch to another update are
+    unchanged. ``write_grads``: also leave each network's gradient in ``.grad`` (for tests; training does
+    not read it)."""
+
+    def __init__(self, qnet, optimizer: torch.optim.Adam):
+        reason = unavailable_reason(qnet.hidden, qnet.n_actions)
+        if reason:
+            raise RuntimeError(f"algo.update=native is not available: {reason}")
+        self.qnet, self.optimizer = qnet, optimizer
+        self.fn = _load()[0].boxpush_dqn_update
+        self.write_grads = False
+
+    def _state(self, params: list[torch.Tensor]) -> list[dict]:
+        """Adam's per-parameter state, created as ``Adam(fused=True)`` creates it on its first step."""
+        (group,) = self.optimizer.param_groups
+        if sorted(map(id, group["params"])) != sorted(map(id, params)):
+            raise RuntimeError("the native update needs an optimizer over exactly the Q-networks' parameters")
+        if group["weight_decay"] or group["amsgrad"] or group["maximize"] or not group.get("fused"):
+            raise RuntimeError("the native update implements fused Adam without weight decay, AMSGrad or maximize")
+        state = self.optimizer.state
+        for p in params:
+            if not state[p]:
+                state[p] = {"step": torch.zeros((), dtype=torch.float32),
+                            "exp_avg": torch.zeros_like(p, memory_format=torch.preserve_format),
+                            "exp_avg_sq": torch.zeros_like(p, memory_format=torch.preserve_format)}
+        return [state[p] for p in params]
+
+    @torch.no_grad()
+    def __call__(self, obs: torch.Tensor, rows: torch.Tensor, action: torch.Tensor, target: torch.Tensor,
+                 cells: torch.Tensor | None = None, newest: dict | None = None) -> torch.Tensor:
+        """Network g's sample b is the observation ``obs[rows[g, b]]`` (``obs`` ``[*, O]``, e.g. the replay
+        memory's rows), with ``action[g, b]`` and TD target ``target[g, b]``, or ``target.view(-1)[cells[g, b]]``
+        when ``cells`` is given (``target`` then being the memory's stored targets). Returns each network's
+        mean squared TD error ``[G]`` before its step.
+
+        ``newest``: first write the TD target of the newest stored step under network g's target network,
+        ``target.view(-1)[cell[g]] = reward[g] + discount[g] · max_a Q_target(obs[row[g]], a)``, from
+        ``{"params": target parameters (name → [*group, ...]), "obs", "row", "cell", "reward", "discount"}``:
+        the work of ``FusedDQNUpdate.stored_targets`` for one step, done while network g is in cache."""
+        q = self.qnet
+        params = [getattr(q, k) for k in PARAM_NAMES]
+        states = self._state(params)
+        G, B = rows.shape
+        obs = obs.reshape(-1, q.obs_size)
+        _check(obs, rows, action, target, *params, *(s[m] for s in states for m in ("exp_avg", "exp_avg_sq")))
+        if rows.dtype != torch.int64 or action.dtype != torch.int64 or obs.dtype != torch.float32:
+            raise TypeError("the native update takes float32 observations and int64 rows and actions")
+        _within(rows, len(obs), "a sample's row")
+        _within(action, q.n_actions, "an action")
+        if cells is not None:
+            _check(cells)
+            _within(cells, target.numel(), "a sample's target cell")
+        tparams, new = _P8(), [None] * 5
+        if newest is not None:
+            t = [newest["params"][k].detach() for k in PARAM_NAMES]
+            new_obs = newest["obs"].reshape(-1, q.obs_size)
+            parts = [newest[k].to(dtype).contiguous() for k, dtype in
+                     (("row", torch.int64), ("cell", torch.int64), ("reward", torch.float32), ("discount", torch.float32))]
+            _check(new_obs, *t)
+            _within(parts[0], len(new_obs), "the newest step's row")
+            _within(parts[1], target.numel(), "the newest step's target cell")
+            tparams = _P8(*[x.data_ptr() for x in t])
+            new = [new_obs.data_ptr(), *(x.data_ptr() for x in parts)]
+        (group,) = self.optimizer.param_groups
+        steps = [s["step"] for s in states]
+        torch._foreach_add_(steps, 1)  # as Adam does before its kernel
+        step = float(steps[0])
+        beta1, beta2 = group["betas"]
+        loss = torch.empty(G)
+        grads = [None] * 8
+        if self.write_grads:
+            for p in params:
+                if p.grad is None or p.grad.shape != p.shape:
+                    p.grad = torch.empty_like(p)
+            grads = [p.grad.data_ptr() for p in params]
+        args = (B, q.obs_size, q.hidden[0], q.hidden[1], q.n_actions,
+                _P8(*[p.data_ptr() for p in params]), _P8(*[s["exp_avg"].data_ptr() for s in states]),
+                _P8(*[s["exp_avg_sq"].data_ptr() for s in states]), _P8(*grads),
+                obs.data_ptr(), rows.data_ptr(), action.data_ptr(), target.data_ptr(),
+                None if cells is None else cells.data_ptr(), tparams, *new, loss.data_ptr(), beta1, beta2, group["eps"], group["lr"] / (1 - beta1**step), (1 - beta2**step) ** 0.5)
+        _over_networks(self.fn, G, *args)
+        return loss
