@@ -11,7 +11,12 @@ update's working set is). The sum of the floors is what this
 update would cost if every operator ran at the machine's limit; the measured total over it says how far the
 update is from the physical limit, and the table says where the gap is.
 
-Usage: ``python benchmarks/update_profile.py [--config 8x16] [--updates 50]``
+With ``--native``: the native update (``algo.update=native``, ``boxpush/learners/native.py``) instead, built
+with ``-DBOXPUSH_PROFILE`` so that its C loop counts the cycles of each part (time-stamp counter, summed
+over networks); each part against the matmul peak (products) or, for Adam, the copy bandwidth of its
+traffic (parameter and two moments read and written; its gradients never leave the cache).
+
+Usage: ``python benchmarks/update_profile.py [--config 8x16] [--updates 50] [--native]``
 """
 
 from __future__ import annotations
@@ -73,12 +78,79 @@ def work(name: str, shapes: list, params: int) -> tuple[float, float]:
     return float(out), FLOAT * (sum(numel(s) for s in tensors) + (0 if name.endswith("_") else out))
 
 
+# the native update's parts (the PHASE marks of dqn_kernel.c) and the products each does per network,
+# as (rows, inner, columns) of C [rows, columns] = A [rows, inner] B [inner, columns]
+NATIVE_PARTS = (
+    ("setup, the newest step's TD target", ()),
+    ("h1 = relu(x w1 + b1)", (("B", "O", "H1"),)),
+    ("h2 = relu(h1 w2 + b2)", (("B", "H1", "H2"),)),
+    ("heads [V | A] (padded to 16), loss", (("B", "H2", 16),)),
+    ("heads' gradients, d_h2", (("H2", "B", 16), ("B", "NH", "H2"))),
+    ("dw2 = h1^T d_h2", (("H1", "B", "H2"),)),
+    ("d_h1 = d_h2 w2^T (w2 transposed first)", (("B", "H2", "H1"),)),
+    ("dw1 = x^T d_h1", (("O", "B", "H1"),)),
+    ("gradients into the parameters' layouts", ()),
+    ("Adam (parameters and moments read and written)", ()),
+)
+
+
+def native_profile(args) -> None:
+    import ctypes
+
+    from boxpush.learners.native import NativeDQNUpdate
+
+    torch.set_num_threads(1)
+    torch.set_flush_denormal(True)
+    torch.manual_seed(0)
+    n, S = (int(v) for v in args.config.split("x"))
+    cfg = IQLConfig(update="fused")  # its learners' networks and Adam; the native update is built beside
+    learners = IQLearners(cfg, (S, n), OBS)
+    update = NativeDQNUpdate(learners.qnet, learners.optimizer, profile=True)
+    G, B = S * n, cfg.batch_size
+    x, action, y = torch.randn(G, B, OBS), torch.randint(0, 6, (G, B)), torch.randn(G, B)
+    rows = torch.arange(G * B).view(G, B)
+    params = sum(p.numel() for p in learners.qnet.parameters())
+    for _ in range(10):
+        update(x, rows, action, y)
+    cycles = (ctypes.c_double * 16).in_dll(update.lib, "boxpush_phase_cycles")
+    for i in range(16):
+        cycles[i] = 0.0
+    t0 = time.perf_counter()
+    for _ in range(args.updates):
+        update(x, rows, action, y)
+    wall = (time.perf_counter() - t0) / args.updates
+    peak, bandwidth, dram = machine()
+    counted = sum(cycles)
+    per_cycle = wall / counted * args.updates if counted else 0.0  # seconds per counted cycle, from the wall time
+    h1, h2 = cfg.hidden
+    dims = {"B": B, "O": OBS, "H1": h1, "H2": h2, "NH": 7}
+    print(f"n = {n}, S = {S}: {G} networks, {params:,} parameters; one thread; matmul peak {peak / 1e9:.0f} GFLOP/s, "
+          f"copy bandwidth {bandwidth / 1e9:.1f} GB/s in the last-level cache ({dram / 1e9:.1f} GB/s beyond it)")
+    print(f"native update: {wall * 1e3:.2f} ms per update of all networks (mean of {args.updates}), "
+          f"{G / wall:,.0f} agent-updates/s\n")
+    print("| part | ms | GFLOP/s | floor ms | ms / floor |")
+    print("|---|---:|---:|---:|---:|")
+    limit = 0.0
+    for i, (label, products) in enumerate(NATIVE_PARTS):
+        ms = cycles[i] * per_cycle / args.updates * 1e3
+        flop = G * sum(2.0 * math.prod(dims.get(d, d) for d in p) for p in products)
+        floor = flop / peak if products else (6 * FLOAT * params / bandwidth if label.startswith("Adam") else 0.0)
+        limit += floor
+        rate = f"{flop / ms / 1e6:.0f}" if products else "-"
+        print(f"| {label} | {ms:.3f} | {rate} | " + (f"{floor * 1e3:.3f} | {ms / floor / 1e3:.1f} |" if floor else "- | - |"))
+    print(f"\nphysical limit (products at the peak, Adam's traffic at the copy bandwidth, nothing else): "
+          f"{limit * 1e3:.2f} ms = {G / limit:,.0f} agent-updates/s; measured {wall * 1e3:.2f} ms ({wall / limit:.1f}x)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--config", default="8x16", help="n_agents x n_seeds")
     ap.add_argument("--updates", type=int, default=50)
     ap.add_argument("--rows", type=int, default=16, help="operators listed (the rest are summed in one line)")
+    ap.add_argument("--native", action="store_true", help="profile the native update's parts instead")
     args = ap.parse_args()
+    if args.native:
+        return native_profile(args)
     torch.set_num_threads(1)
     torch.set_flush_denormal(True)
     torch.manual_seed(0)

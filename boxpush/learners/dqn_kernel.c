@@ -1,20 +1,24 @@
 /* One DQN update of many independent dueling networks (boxpush/learners/native.py), network by network.
 
-For each network g: the forward of its minibatch, the squared TD error against the given targets, the
-backward written out, and Adam on its parameters, all before the next network is touched. One network's
-activations and gradients (~150 KB at Table 2's sizes) stay in L2 from the first product to the Adam step,
-where the PyTorch update writes each of them for all networks at once and reads them back (memory traffic
-was most of its time: docs/benchmarks.md). The arithmetic is the fused update's (dqn_update.py) in another
+boxpush_dqn_update, for each network g: the TD target of the newest stored step under g's target network
+(if asked), the forward of g's minibatch (its observations read from the replay memory's rows in place),
+the squared TD error, the backward written out, and Adam on g's parameters, all before the next network
+is touched; meanwhile the next network's parameters and this one's Adam moments are fetched into cache.
+One network's activations and gradients (~150 KB at Table 2's sizes) stay in L2 from the first product to
+the Adam step; the PyTorch update (dqn_update.py) writes each of them for all networks at once and reads
+them back, and memory traffic was most of its time (docs/benchmarks.md). boxpush_dueling_q: Q-values of
+every network for its own rows (acting, stored targets). The arithmetic is the fused update's in another
 order of float32 additions; tests/test_learners.py holds both to a per-agent PyTorch reference.
 
-Written with GCC vector extensions (16 floats), not intrinsics: -march=native maps them to AVX-512 where
-the CPU has it and to pairs of AVX2 registers elsewhere. Widths: the two hidden layers must be multiples
-of 16 (the Python side checks); observation size, batch and action count are free.
+Written with GCC vector extensions (16 floats), which -march=native maps to AVX-512 where the CPU has it
+and to pairs of AVX2 registers elsewhere; only Adam's reciprocal estimates are AVX-512 intrinsics, with an
+exact scalar loop elsewhere. The two hidden widths must be multiples of 16 and the actions at most 15 (the
+heads [V | A] are padded to one vector; the Python side checks); observation size and batch are free.
 
 Layouts (row-major, float32 unless said): parameters of network g at g * size in each of the eight
 tensors (w1 [O, H1], b1 [H1], w2 [H1, H2], b2 [H2], wv [H2, 1], bv [1], wa [H2, A], ba [A]), Adam's two
 moments likewise; observations: rows of `obs` (O floats each), row `rows[g * B + b]` is sample b of network
-g; action (int64) and target [G, B]. */
+g; action (int64) and target [G, B], or targets read at target[cells[g * B + b]]. */
 
 #include <math.h>
 #include <stdint.h>
@@ -22,6 +26,23 @@ g; action (int64) and target [G, B]. */
 #include <string.h>
 #ifdef __AVX512F__
 #include <immintrin.h>
+#endif
+
+/* -DBOXPUSH_PROFILE (benchmarks/update_profile.py --native): cycles of each part of the update, summed over
+   networks and calls into boxpush_phase_cycles (x86 time-stamp counter). */
+#ifdef BOXPUSH_PROFILE
+#include <x86intrin.h>
+double boxpush_phase_cycles[16];
+#define PHASE_START unsigned long long phase_last_ = __rdtsc()
+#define PHASE(i)                                                                                         \
+    do {                                                                                                 \
+        const unsigned long long now_ = __rdtsc();                                                       \
+        boxpush_phase_cycles[i] += (double)(now_ - phase_last_);                                         \
+        phase_last_ = now_;                                                                              \
+    } while (0)
+#else
+#define PHASE_START ((void)0)
+#define PHASE(i) ((void)0)
 #endif
 
 typedef float v16 __attribute__((vector_size(64)));
@@ -178,7 +199,7 @@ static void adam(long n, float *restrict p, float *restrict m, float *restrict v
     const float b2 = o->beta2, one_b1 = 1.0f - o->beta1, one_b2 = 1.0f - o->beta2;
     const float step_size = o->step_size, inv_bc2 = 1.0f / o->bias_correction2_sqrt, eps = o->eps;
     long i = 0;
-#if defined(__AVX512F__) && !defined(EXACT_ADAM)
+#ifdef __AVX512F__
     const __m512 c_one_b1 = _mm512_set1_ps(one_b1), c_b2 = _mm512_set1_ps(b2), c_one_b2 = _mm512_set1_ps(one_b2);
     const __m512 c_step = _mm512_set1_ps(step_size), c_inv_bc2 = _mm512_set1_ps(inv_bc2), c_eps = _mm512_set1_ps(eps);
     const __m512 half = _mm512_set1_ps(0.5f), three_halves = _mm512_set1_ps(1.5f), two = _mm512_set1_ps(2.0f);
@@ -233,15 +254,17 @@ static void q_rows(int M, int O, int H1, int H2, int A, const float *const *p, c
 }
 
 /* Networks [g_lo, g_hi) of G: one update each. params / exp_avg / exp_avg_sq: the eight tensors in the
-   order w1 b1 w2 b2 wv bv wa ba; grad_out: eight tensors like them to receive the gradients, or NULLs. loss [G]: each network's mean squared TD error (before its step).
+   order w1 b1 w2 b2 wv bv wa ba; grad_out: eight tensors like them to receive the gradients, or NULLs.
+   tparams (target parameters, or NULLs), new_*: the newest stored step, whose TD target is written first;
+   act_q [G, A] (or NULL): then, after Adam, the Q-values of that step's next observation. loss [G]: each network's mean squared TD error (before its step).
    Needs 1 + A <= 16. Returns 0, or -1 if the scratch memory could not be allocated. */
 int boxpush_dqn_update(int g_lo, int g_hi, int B, int O, int H1, int H2, int A,
                        float *const *params, float *const *exp_avg, float *const *exp_avg_sq,
                        float *const *grad_out, const float *obs, const int64_t *rows, const int64_t *action,
                        float *target, const int64_t *cells, float *const *tparams, const float *new_obs,
                        const int64_t *new_row, const int64_t *new_cell, const float *new_reward,
-                       const float *new_discount, float *loss, float beta1, float beta2, float eps,
-                       float step_size, float bias_correction2_sqrt) {
+                       const float *new_discount, float *act_q, float *loss, float beta1, float beta2,
+                       float eps, float step_size, float bias_correction2_sqrt) {
     const int NH = 1 + A; /* the heads [V | A], padded to 16 columns (one vector) with zeros */
     const long size[8] = {(long)O * H1, H1, (long)H1 * H2, H2, H2, 1, (long)H2 * A, A};
     long total = 0;
@@ -272,6 +295,7 @@ int boxpush_dqn_update(int g_lo, int g_hi, int B, int O, int H1, int H2, int A,
         dvarow[b] = dva + (long)b * 16;
     }
 
+    PHASE_START;
     for (int g = g_lo; g < g_hi; g++) {
         const float *w1 = params[0] + g * size[0], *b1 = params[1] + g * size[1];
         const float *w2 = params[2] + g * size[2], *b2 = params[3] + g * size[3];
@@ -306,19 +330,22 @@ int boxpush_dqn_update(int g_lo, int g_hi, int B, int O, int H1, int H2, int A,
             target[new_cell[g]] = new_reward[g] + new_discount[g] * best;
         }
 
+        PHASE(0);
         /* forward: h1 = relu(x w1 + b1), h2 = relu(h1 w2 + b2), [V | A] = h2 [wv | wa] + [bv | ba] */
-        /*@0*/ gemm(B, H1, O, xrow, 0, w1, H1, h1, H1, b1, 1, NULL, 0, &pf);
-        /*@1*/ gemm(B, H2, H1, h1row, 0, w2, H2, h2, H2, b2, 1, NULL, 0, &pf);
-        /*@2*/ for (int j = 0; j < H2; j++) {
+        gemm(B, H1, O, xrow, 0, w1, H1, h1, H1, b1, 1, NULL, 0, &pf);
+        PHASE(1);
+        gemm(B, H2, H1, h1row, 0, w2, H2, h2, H2, b2, 1, NULL, 0, &pf);
+        PHASE(2);
+        for (int j = 0; j < H2; j++) {
             wh[(long)j * 16] = wv[j];
             for (int a = 0; a < A; a++) wh[(long)j * 16 + 1 + a] = wa[(long)j * A + a];
         }
         bh[0] = bv[0];
         for (int a = 0; a < A; a++) bh[1 + a] = ba[a];
-        /*@3*/ gemm(B, 16, H2, h2row, 0, wh, 16, va, 16, bh, 0, NULL, 0, NULL);
+        gemm(B, 16, H2, h2row, 0, wh, 16, va, 16, bh, 0, NULL, 0, NULL);
 
         /* loss: Q(s, a) = V + A_a - mean(A); delta = Q - y; dL/dQ = 2 delta / B; dV = dQ, dA_j = dQ ([j = a] - 1/A) */
-        /*@4*/ float sum_sq = 0;
+        float sum_sq = 0;
         for (int b = 0; b < B; b++) {
             const float *row = va + (long)b * 16;
             float mean = 0;
@@ -334,26 +361,31 @@ int boxpush_dqn_update(int g_lo, int g_hi, int B, int O, int H1, int H2, int A,
             d[1 + act[b]] += dq;
         }
         loss[g] = sum_sq / B;
+        PHASE(3);
 
         /* backward. heads: d[wv | wa] = h2^T dva, d[bv | ba] = column sums of dva */
-        /*@5*/ gemm(H2, 16, B, h2row, 1, dva, 16, dwh, 16, NULL, 0, NULL, 0, NULL);
+        gemm(H2, 16, B, h2row, 1, dva, 16, dwh, 16, NULL, 0, NULL, 0, NULL);
         column_sums(B, 16, dva, dbh);
         /* d_h2 = dva [wv | wa]^T (the heads' rows: only the first 1 + A of the padded transpose), through h2's ReLU */
-        /*@6*/ transpose(H2, 16, wh, wh_t);
+        transpose(H2, 16, wh, wh_t);
         gemm(B, H2, NH, dvarow, 0, wh_t, H2, dh2, H2, NULL, 0, h2, H2, &pf);
         column_sums(B, H2, dh2, grad[3]);
+        PHASE(4);
         /* dw2 = h1^T d_h2 */
-        /*@7*/ gemm(H1, H2, B, h1row, 1, dh2, H2, grad[2], H2, NULL, 0, NULL, 0, &pf);
+        gemm(H1, H2, B, h1row, 1, dh2, H2, grad[2], H2, NULL, 0, NULL, 0, &pf);
+        PHASE(5);
         /* d_h1 = d_h2 w2^T, through h1's ReLU: w2 transposed first, so that the product reads it by rows */
-        /*@8*/ transpose(H1, H2, w2, w2_t);
+        transpose(H1, H2, w2, w2_t);
         for (int b = 0; b < B; b++) h2row[b] = dh2 + (long)b * H2; /* (rows of d_h2 for this product only) */
-        /*@9*/ gemm(B, H1, H2, h2row, 0, w2_t, H1, dh1, H1, NULL, 0, h1, H1, &pf);
+        gemm(B, H1, H2, h2row, 0, w2_t, H1, dh1, H1, NULL, 0, h1, H1, &pf);
         for (int b = 0; b < B; b++) h2row[b] = h2 + (long)b * H2;
         column_sums(B, H1, dh1, grad[1]);
+        PHASE(6);
         /* dw1 = x^T d_h1 (the observations' own gradient is never needed) */
-        /*@10*/ gemm(O, H1, B, xrow, 1, dh1, H1, grad[0], H1, NULL, 0, NULL, 0, &pf);
+        gemm(O, H1, B, xrow, 1, dh1, H1, grad[0], H1, NULL, 0, NULL, 0, &pf);
+        PHASE(7);
         /* the heads' gradients in the parameters' layouts */
-        /*@11*/ for (int j = 0; j < H2; j++) {
+        for (int j = 0; j < H2; j++) {
             grad[4][j] = dwh[(long)j * 16];
             for (int a = 0; a < A; a++) grad[6][(long)j * A + a] = dwh[(long)j * 16 + 1 + a];
         }
@@ -363,10 +395,18 @@ int boxpush_dqn_update(int g_lo, int g_hi, int B, int O, int H1, int H2, int A,
         if (grad_out[0])
             for (int t = 0; t < 8; t++) memcpy(grad_out[t] + g * size[t], grad[t], sizeof(float) * size[t]);
 
+        PHASE(8);
+
         /* Adam, while this network's parameters and gradients are still in cache */
-        /*@12*/ for (int t = 0; t < 8; t++)
+        for (int t = 0; t < 8; t++)
             adam(size[t], params[t] + g * size[t], exp_avg[t] + g * size[t], exp_avg_sq[t] + g * size[t], grad[t], &opt);
-        /*@13*/
+        PHASE(9);
+        if (act_q && tparams[0]) { /* Q of the newest step's next observation under the updated network, while
+                                      it is in cache: what the next act will most likely ask for */
+            const float *p[8], *xnew[1] = {new_obs + new_row[g] * O};
+            for (int t = 0; t < 8; t++) p[t] = params[t] + g * size[t];
+            q_rows(1, O, H1, H2, A, p, xnew, h1row, h2row, h1, h2, va, wh, bh, act_q + (long)g * A, NULL);
+        }
     }
     free(scratch);
     free(xrow);

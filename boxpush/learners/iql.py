@@ -11,11 +11,14 @@ Pipeline of one learner group (all agents of all replicas at once, no loop over 
   uniformly sampled replay memory, exactly as if it were alone;
 * learning: the squared TD(0) error against a target network (γ, optional double DQN), Adam, and
   ``HardUpdate`` copying the online into the target network every ``target_update_steps`` env steps. The
-  loss and its gradients come from :class:`FusedDQNUpdate` (forward and backward written out for the
-  stacked networks, ``algo.update=fused``) or from TorchRL's ``DQNLoss`` and autograd
-  (``algo.update=autograd``, the reference it is tested against); both give the same numbers up to float
-  rounding. The fused update reads the TD targets from the memory, where they are computed when a step is
-  stored and again after each target copy (double DQN computes them per update).
+  loss and its gradients come from ``native.py`` (one compiled C loop over the networks: forward,
+  backward and Adam of each while it is in cache, ``algo.update=native``), from :class:`FusedDQNUpdate`
+  (forward and backward written out in PyTorch operators for all stacked networks, ``algo.update=fused``)
+  or from TorchRL's ``DQNLoss`` and autograd (``algo.update=autograd``, the reference the others are
+  tested against); all give the same numbers up to float rounding, and ``auto`` picks native where its
+  kernel builds. The native and fused updates read the TD targets from the memory, where they are
+  computed when a step is stored (by the next native update, inside its loop) and again after each target
+  copy (double DQN computes them per update).
 """
 
 from __future__ import annotations
@@ -133,6 +136,7 @@ class IQLearners:
         # the fused and native updates read each stored step's TD targets from the memory (FusedDQNUpdate.stored_targets)
         self.stores_targets = fused and not cfg.double_dqn
         self._pending_target = None  # the slot whose targets the next native update computes first
+        self._act_q = None  # (next observations [S, obs], their Q-values [S, n, actions]) from the last native update
         self.env_steps = 0
 
     def _build_acting(self) -> None:
@@ -190,9 +194,14 @@ class IQLearners:
         the same run either way (tested); computed without the modules' tensordict bookkeeping, which cost
         0.3 ms of a 0.8 ms acting step at n = 8, S = 16. Only the action is written."""
         agents = td.get("agents")
+        cached, self._act_q = self._act_q, None
         with torch.no_grad():
             obs = agents.get("observation")
-            if self.native is not None:  # the same Q-values from the compiled forward, one network at a time
+            if cached is not None and obs.shape[:-1] == self.group_shape and torch.equal(obs, cached[0].unsqueeze(1).expand_as(obs)):
+                # the last native update computed these Q-values (same networks, same observations, same
+                # kernel): no episode restarted since
+                action = cached[1].argmax(-1)
+            elif self.native is not None:  # the same Q-values from the compiled forward, one network at a time
                 G = self.qnet.n_groups
                 q = native.dueling_q(self.qnet.params(), self.qnet.architecture(), obs.contiguous(), torch.arange(G).view(G, 1))
                 action = q.view(*obs.shape[:-1], -1).argmax(-1)
@@ -247,7 +256,7 @@ class IQLearners:
         else:  # FusedDQNUpdate.stored_targets' numbers from the compiled forward of the target networks
             S, n = self.group_shape
             m = next_obs.shape[0]
-            rows = (torch.arange(m).view(1, 1, m) * S + torch.arange(S).view(S, 1, 1)).expand(S, n, m).reshape(S * n, m)
+            rows = (torch.arange(m).view(1, 1, m) * S + torch.arange(S).view(S, 1, 1)).expand(S, n, m).reshape(S * n, m).contiguous()
             q = native.dueling_q(self._target_params(), self.qnet.architecture(), next_obs.contiguous(), rows)
             v_next = q.amax(-1).view(S, n, m).permute(2, 0, 1)  # [m, S, n]
             y = torch.addcmul(reward.unsqueeze(-1), (~terminated).to(reward.dtype).unsqueeze(-1), v_next, value=self.cfg.gamma)
@@ -266,6 +275,7 @@ class IQLearners:
     def update(self, sample: TensorDictBase | None = None) -> torch.Tensor:
         """One gradient step of every agent (on ``sample``, default a fresh draw); returns the per-agent loss
         ``[S, n]`` (detached)."""
+        self._act_q = None  # the networks change
         if self.native is not None:
             return self._native_update(sample)
         if sample is None:
@@ -332,8 +342,11 @@ class IQLearners:
                 newest = {"params": self._target_params(), "obs": nxt.get("observation"), "row": new_row,
                           "cell": t * S * n + torch.arange(S * n), "reward": nxt.get("reward")[t].repeat_interleave(n),
                           "discount": self.cfg.gamma * not_done}
-        return self.native(store.get("observation"), rows, action, store.get("target"), cells=cells,
-                           newest=newest).view(self.group_shape)
+        act_q = None if newest is None else torch.empty(G, N_ACTIONS)
+        loss = self.native(store.get("observation"), rows, action, store.get("target"), cells=cells, newest=newest, act_q=act_q)
+        if act_q is not None:  # for the next act, unless an episode restarts first (act compares the observations)
+            self._act_q = nxt.get("observation")[t].clone(), act_q.view(*self.group_shape, N_ACTIONS)
+        return loss.view(self.group_shape)
 
     def autograd_loss(self, sample: TensorDictBase) -> torch.Tensor:
         """Per-agent mean loss ``[S, n]`` from TorchRL's ``DQNLoss``, with its autograd graph."""
@@ -390,6 +403,7 @@ class IQLearners:
         self.optimizer.load_state_dict(state["optimizer"])
         self.explore.load_state_dict(state["explore"])
         self.env_steps = state["env_steps"]
+        self._pending_target = self._act_q = None  # (state_dict completed the targets it saved)
         self.target_sync.load_state_dict(state["target_sync"])
         if self.fused is not None:
             self.fused.target_changed()

@@ -52,8 +52,9 @@ def _compiler() -> str | None:
 
 
 @functools.lru_cache(maxsize=None)
-def _load() -> tuple[ctypes.CDLL | None, str]:
-    """The loaded kernel and ``""``, or ``None`` and why it is not available."""
+def _load(profile: bool = False) -> tuple[ctypes.CDLL | None, str]:
+    """The loaded kernel and ``""``, or ``None`` and why it is not available. ``profile``: the build that
+    counts each part's cycles (``benchmarks/update_profile.py --native``)."""
     cc = _compiler()
     if cc is None:
         return None, "no C compiler found (set CC or install cc/gcc/clang)"
@@ -61,7 +62,8 @@ def _load() -> tuple[ctypes.CDLL | None, str]:
         version = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30).stdout
     except (OSError, subprocess.SubprocessError) as e:
         return None, f"the C compiler {cc} does not run: {e}"
-    key = hashlib.sha256("\0".join([SOURCE.read_text(), *FLAGS, version, _cpu_signature()]).encode()).hexdigest()[:16]
+    flags = FLAGS + (("-DBOXPUSH_PROFILE",) if profile else ())
+    key = hashlib.sha256("\0".join([SOURCE.read_text(), *flags, version, _cpu_signature()]).encode()).hexdigest()[:16]
     cache = Path(os.environ.get("BOXPUSH_CACHE") or Path.home() / ".cache" / "boxpush")
     lib = cache / f"dqn_kernel-{key}.so"
     if not lib.exists():
@@ -69,7 +71,7 @@ def _load() -> tuple[ctypes.CDLL | None, str]:
             cache.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(dir=cache, suffix=".so.tmp")
             os.close(fd)
-            done = subprocess.run([cc, *FLAGS, "-o", tmp, str(SOURCE), "-lm"], capture_output=True, text=True, timeout=300)
+            done = subprocess.run([cc, *flags, "-o", tmp, str(SOURCE), "-lm"], capture_output=True, text=True, timeout=300)
             if done.returncode:
                 os.unlink(tmp)
                 return None, f"{cc} could not build {SOURCE.name}: {done.stderr.strip().splitlines()[-1:] or done.returncode}"
@@ -81,7 +83,7 @@ def _load() -> tuple[ctypes.CDLL | None, str]:
     except OSError as e:
         return None, f"the built kernel does not load: {e}"
     fn = dll.boxpush_dqn_update
-    fn.argtypes = ([ctypes.c_int] * 7 + [_P8] * 4 + [ctypes.c_void_p] * 5 + [_P8] + [ctypes.c_void_p] * 6
+    fn.argtypes = ([ctypes.c_int] * 7 + [_P8] * 4 + [ctypes.c_void_p] * 5 + [_P8] + [ctypes.c_void_p] * 7
                    + [ctypes.c_float] * 5)
     fn.restype = ctypes.c_int
     fn = dll.boxpush_dueling_q
@@ -152,12 +154,13 @@ class NativeDQNUpdate:
     unchanged. ``write_grads``: also leave each network's gradient in ``.grad`` (for tests; training does
     not read it)."""
 
-    def __init__(self, qnet, optimizer: torch.optim.Adam):
-        reason = unavailable_reason(qnet.hidden, qnet.n_actions)
+    def __init__(self, qnet, optimizer: torch.optim.Adam, profile: bool = False):
+        reason = unavailable_reason(qnet.hidden, qnet.n_actions) or _load(profile)[1]
         if reason:
             raise RuntimeError(f"algo.update=native is not available: {reason}")
         self.qnet, self.optimizer = qnet, optimizer
-        self.fn = _load()[0].boxpush_dqn_update
+        self.lib = _load(profile)[0]
+        self.fn = self.lib.boxpush_dqn_update
         self.write_grads = False
 
     def _state(self, params: list[torch.Tensor]) -> list[dict]:
@@ -177,7 +180,8 @@ class NativeDQNUpdate:
 
     @torch.no_grad()
     def __call__(self, obs: torch.Tensor, rows: torch.Tensor, action: torch.Tensor, target: torch.Tensor,
-                 cells: torch.Tensor | None = None, newest: dict | None = None) -> torch.Tensor:
+                 cells: torch.Tensor | None = None, newest: dict | None = None,
+                 act_q: torch.Tensor | None = None) -> torch.Tensor:
         """Network g's sample b is the observation ``obs[rows[g, b]]`` (``obs`` ``[*, O]``, e.g. the replay
         memory's rows), with ``action[g, b]`` and TD target ``target[g, b]``, or ``target.view(-1)[cells[g, b]]``
         when ``cells`` is given (``target`` then being the memory's stored targets). Returns each network's
@@ -186,7 +190,9 @@ class NativeDQNUpdate:
         ``newest``: first write the TD target of the newest stored step under network g's target network,
         ``target.view(-1)[cell[g]] = reward[g] + discount[g] · max_a Q_target(obs[row[g]], a)``, from
         ``{"params": target parameters (name → [*group, ...]), "obs", "row", "cell", "reward", "discount"}``:
-        the work of ``FusedDQNUpdate.stored_targets`` for one step, done while network g is in cache."""
+        the work of ``FusedDQNUpdate.stored_targets`` for one step, done while network g is in cache. With
+        it, ``act_q`` ``[G, actions]`` (optional) receives network g's Q-values of ``obs[row[g]]`` after its
+        step: what acting on the next step asks unless the episode restarted."""
         q = self.qnet
         params = [getattr(q, k) for k in PARAM_NAMES]
         states = self._state(params)
@@ -211,6 +217,9 @@ class NativeDQNUpdate:
             _within(parts[1], target.numel(), "the newest step's target cell")
             tparams = _P8(*[x.data_ptr() for x in t])
             new = [new_obs.data_ptr(), *(x.data_ptr() for x in parts)]
+        if act_q is not None:
+            if newest is None or act_q.shape != (G, q.n_actions) or not act_q.is_contiguous():
+                raise ValueError(f"act_q must be a contiguous [{G}, {q.n_actions}] tensor, and comes with newest")
         (group,) = self.optimizer.param_groups
         steps = [s["step"] for s in states]
         torch._foreach_add_(steps, 1)  # as Adam does before its kernel
@@ -227,6 +236,7 @@ class NativeDQNUpdate:
                 _P8(*[p.data_ptr() for p in params]), _P8(*[s["exp_avg"].data_ptr() for s in states]),
                 _P8(*[s["exp_avg_sq"].data_ptr() for s in states]), _P8(*grads),
                 obs.data_ptr(), rows.data_ptr(), action.data_ptr(), target.data_ptr(),
-                None if cells is None else cells.data_ptr(), tparams, *new, loss.data_ptr(), beta1, beta2, group["eps"], group["lr"] / (1 - beta1**step), (1 - beta2**step) ** 0.5)
+                None if cells is None else cells.data_ptr(), tparams, *new,
+                None if act_q is None else act_q.data_ptr(), loss.data_ptr(), beta1, beta2, group["eps"], group["lr"] / (1 - beta1**step), (1 - beta2**step) ** 0.5)
         _over_networks(self.fn, G, *args)
         return loss

@@ -352,8 +352,10 @@ class Trainer:
             # a finished run (e.g. a sweep job run again): nothing to do, report what it found
             self.log(f"already finished: {result_file}")
             return json.loads(result_file.read_text())
+        update = getattr(self.learners, "update_kind", None)
         self.log(f"team size n={n}, replicas S={S}, seed={cfg.seed}, reward: "
-                 f"C_d={cfg.reward.distance} C_r={cfg.reward.rotation}, episodes per replica: {tc.episodes:,}")
+                 f"C_d={cfg.reward.distance} C_r={cfg.reward.rotation}, episodes per replica: {tc.episodes:,}"
+                 + (f", update: {update}" if update else ""))
         td = self.env.observe() if self.resumed else self.env.reset()
         self._recent, self._recent_score = [], []
         bar = tqdm(total=S * tc.episodes, initial=int(self.episodes.clamp(max=tc.episodes).sum()), unit="ep",

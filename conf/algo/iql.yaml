@@ -15,7 +15,10 @@ eps_end: 0.01              # [paper] ε after annealing
 eps_steps: 250000          # [paper] linear annealing over this many env steps
 target_update_steps: 200   # [paper] hard target-network copy every 200 env steps
 double_dqn: false          # the paper's target is max_a Q_target(s', a) (Eq. 3); true: Double DQN
-update: fused              # how the loss and its gradients are computed (the same numbers up to float rounding):
-                           # fused = forward and backward written out for the stacked networks, TD targets stored
-                           # with the replay memory (boxpush/learners/dqn_update.py); autograd = TorchRL's DQNLoss
-                           # and autograd, the reference the fused update is tested against, several times slower
+update: auto               # how the loss and its gradients are computed (the same algorithm; the numbers agree up to
+                           # float32 rounding): native = one compiled C loop over the networks, forward, backward and
+                           # Adam of each while it is in cache (boxpush/learners/native.py; built with the machine's C
+                           # compiler on first use, cached in ~/.cache/boxpush); fused = the forward and backward
+                           # written out in PyTorch operators over all networks at once (dqn_update.py); autograd =
+                           # TorchRL's DQNLoss and autograd, the reference both are tested against, several times
+                           # slower; auto = native where its kernel builds, else fused
