@@ -13,8 +13,8 @@ update is from the physical limit, and the table says where the gap is.
 
 With ``--native``: the native update (``algo.update=native``, ``boxpush/learners/native.py``) instead, built
 with ``-DBOXPUSH_PROFILE`` so that its C loop counts the cycles of each part (time-stamp counter, summed
-over networks); each part against the matmul peak (products) or, for Adam, the copy bandwidth of its
-traffic (parameter and two moments read and written; its gradients never leave the cache).
+over networks); each part's products against the matmul peak, and Adam's traffic (parameter and two
+moments read and written; its gradients never leave the cache) as a rate.
 
 Usage: ``python benchmarks/update_profile.py [--config 8x16] [--updates 50] [--native]``
 """
@@ -84,7 +84,7 @@ NATIVE_PARTS = (
     ("setup, the newest step's TD target", ()),
     ("h1 = relu(x w1 + b1)", (("B", "O", "H1"),)),
     ("h2 = relu(h1 w2 + b2)", (("B", "H1", "H2"),)),
-    ("heads [V | A] (padded to 16), loss", (("B", "H2", 16),)),
+    ("heads [V, A] (padded to 16), loss", (("B", "H2", 16),)),
     ("heads' gradients, d_h2", (("H2", "B", 16), ("B", "NH", "H2"))),
     ("dw2 = h1^T d_h2", (("H1", "B", "H2"),)),
     ("d_h1 = d_h2 w2^T (w2 transposed first)", (("B", "H2", "H1"),)),
@@ -128,18 +128,23 @@ def native_profile(args) -> None:
           f"copy bandwidth {bandwidth / 1e9:.1f} GB/s in the last-level cache ({dram / 1e9:.1f} GB/s beyond it)")
     print(f"native update: {wall * 1e3:.2f} ms per update of all networks (mean of {args.updates}), "
           f"{G / wall:,.0f} agent-updates/s\n")
-    print("| part | ms | GFLOP/s | floor ms | ms / floor |")
-    print("|---|---:|---:|---:|---:|")
+    print("| part | ms | GFLOP/s | GB/s | floor ms | ms / floor |")
+    print("|---|---:|---:|---:|---:|---:|")
     limit = 0.0
     for i, (label, products) in enumerate(NATIVE_PARTS):
         ms = cycles[i] * per_cycle / args.updates * 1e3
         flop = G * sum(2.0 * math.prod(dims.get(d, d) for d in p) for p in products)
-        floor = flop / peak if products else (6 * FLOAT * params / bandwidth if label.startswith("Adam") else 0.0)
+        floor = flop / peak
         limit += floor
+        # Adam's bytes: parameter and both moments read and written (its gradients stay in cache); the
+        # moments were fetched during the products, so its time is not bounded by the copy bandwidth
+        traffic = 6 * FLOAT * params if label.startswith("Adam") else 0.0
         rate = f"{flop / ms / 1e6:.0f}" if products else "-"
-        print(f"| {label} | {ms:.3f} | {rate} | " + (f"{floor * 1e3:.3f} | {ms / floor / 1e3:.1f} |" if floor else "- | - |"))
-    print(f"\nphysical limit (products at the peak, Adam's traffic at the copy bandwidth, nothing else): "
-          f"{limit * 1e3:.2f} ms = {G / limit:,.0f} agent-updates/s; measured {wall * 1e3:.2f} ms ({wall / limit:.1f}x)")
+        rate_b = f"{traffic / ms / 1e6:.0f}" if traffic else "-"
+        print(f"| {label} | {ms:.3f} | {rate} | {rate_b} | " + (f"{floor * 1e3:.3f} | {ms / floor / 1e3:.1f} |" if floor else "- | - |"))
+    print(f"\nthe products at the matmul peak: {limit * 1e3:.2f} ms = {G / limit:,.0f} agent-updates/s; measured "
+          f"{wall * 1e3:.2f} ms ({wall / limit:.1f}x); Adam's traffic alone at the copy bandwidth would take "
+          f"{6 * FLOAT * params / bandwidth * 1e3:.2f} ms")
 
 
 def main() -> None:

@@ -18,7 +18,7 @@ def test_train_throughput_prints_every_column_for_each_config():
     out = run("benchmarks/train_throughput.py", "--configs", "2x2", "--seconds", "0.3", "--repeats", "2")
     (row,) = [line for line in out.splitlines() if line.startswith("| 2 | 2 |")]
     cells = [c.strip() for c in row.strip("|").split("|")]
-    assert len(cells) == 11
+    assert len(cells) == 14
     rates = [float(re.sub(r"[,x%]|\s*\(.*\)", "", c)) for c in cells[2:]]
     assert all(r > 0 for r in rates), row
 
@@ -30,3 +30,12 @@ def test_update_profile_accounts_for_the_update():
     assert limit and 0 < float(limit.group(1)) and float(limit.group(2)) > 0, out[-800:]
     for part in ("the batched matrix products", "the fused Adam step", "everything else"):
         assert part in out
+
+
+def test_update_profile_of_the_native_update_times_each_part():
+    out = run("benchmarks/update_profile.py", "--config", "2x3", "--updates", "3", "--native")
+    parts = re.findall(r"^\| ([^|]+) \| ([\d.]+) \|", out, re.M)
+    assert len(parts) == 10 and all(float(ms) >= 0 for _, ms in parts), out[-800:]
+    assert sum(float(ms) for _, ms in parts) > 0
+    limit = re.search(r"products at the matmul peak: ([\d.]+) ms .* measured ([\d.]+) ms", out)
+    assert limit and float(limit.group(1)) > 0 and float(limit.group(2)) > 0, out[-800:]

@@ -14,6 +14,12 @@ from boxpush.learners.qnet import PARAM_NAMES, StackedDuelingQNet, greedy_action
 
 S, N, OBS = 3, 4, 76
 
+# the native update needs a C compiler that builds its kernel (CI's image has gcc); elsewhere its tests skip
+from boxpush.learners import native as _native  # noqa: E402
+
+needs_native = pytest.mark.skipif(bool(_native.unavailable_reason()), reason=f"native kernel: {_native.unavailable_reason()}")
+NATIVE = pytest.param("native", marks=needs_native)
+
 
 def filled_learners(cfg=None, steps=60, seed=0):
     return helpers.filled_learners(cfg or IQLConfig(), (S, N), OBS, steps, seed)
@@ -82,7 +88,7 @@ def reference_target(cell, online, target, gamma, double_dqn):
         return cell["next", "reward"] + gamma * (1 - cell["next", "terminated"].float()) * nv
 
 
-@pytest.mark.parametrize("update", ["native", "fused", "autograd"])
+@pytest.mark.parametrize("update", [NATIVE, "fused", "autograd"])
 @pytest.mark.parametrize("double_dqn", [False, True])
 def test_vectorized_update_equals_per_agent_reference(update, double_dqn):
     learners = filled_learners(IQLConfig(double_dqn=double_dqn, target_update_steps=1000, update=update))
@@ -110,7 +116,7 @@ def test_vectorized_update_equals_per_agent_reference(update, double_dqn):
     assert adam_before  # Adam had state, i.e. this was a genuine second step
 
 
-@pytest.mark.parametrize("update,atol", [("fused", 1e-5), ("native", 5e-5)])
+@pytest.mark.parametrize("update,atol", [("fused", 1e-5), pytest.param("native", 5e-5, marks=needs_native)])
 def test_25_consecutive_updates_equal_per_agent_torch_learners(update, atol):
     """The whole learning rule against the obvious implementation: one ``nn.Linear`` dueling net, one target
     copy and one Adam per agent, fed the same minibatches, over 25 updates spanning three target copies
@@ -388,6 +394,7 @@ def test_fused_adam_step_is_adams_step_bit_for_bit():
     assert opt_b.state_dict()["state"][0]["step"].item() == 25
 
 
+@needs_native
 def test_native_training_steps_follow_the_fused_ones():
     """The native loop as training runs it (acting through the compiled forward, the newest step's targets
     computed inside the update, minibatches read from the memory in place) against the fused loop from the
@@ -417,3 +424,38 @@ def test_native_training_steps_follow_the_fused_ones():
     assert not stored["target"].isnan().any()
     assert torch.allclose(stored["target"], recomputed, rtol=1e-5, atol=1e-6)
     assert torch.allclose(stored["target"], fused.memory.storage._storage["target"], rtol=1e-4, atol=1e-5)
+
+
+@needs_native
+def test_without_a_compiler_auto_falls_back_to_fused_and_native_is_refused(monkeypatch, tmp_path):
+    from boxpush.env import ConfigError
+    from boxpush.learners import native
+
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    monkeypatch.setenv("BOXPUSH_CACHE", str(tmp_path))
+    native._load.cache_clear()
+    try:
+        assert "does not run" in native.unavailable_reason()
+        assert IQLConfig(update="auto").resolved_update() == "fused"
+        assert IQLearners(IQLConfig(), (2, 2), OBS).update_kind == "fused"
+        with pytest.raises(ConfigError, match="algo.update=native is not available here: the C compiler"):
+            IQLConfig(update="native")
+    finally:
+        monkeypatch.undo()
+        native._load.cache_clear()
+    # layer widths the kernel cannot serve: the same, whatever the compiler
+    assert IQLConfig(hidden=[64, 100]).resolved_update() == "fused"
+    with pytest.raises(ConfigError, match="multiples of 16"):
+        IQLConfig(hidden=[64, 100], update="native")
+    assert IQLConfig().resolved_update() == "native"  # this machine builds it (CI included)
+
+
+@pytest.mark.parametrize("update", [NATIVE, "fused"])
+def test_a_nan_in_the_memory_reaches_the_loss(update):
+    """The trainer stops a run on a non-finite loss: a NaN input must reach it (a ReLU that maps NaN to 0
+    would hide it in a dead unit while it spreads through Adam)."""
+    learners = filled_learners(IQLConfig(update=update), steps=40)
+    learners.complete_targets()
+    learners.memory.storage._storage["observation"][:, 1] = float("nan")  # every stored step of replica 1
+    loss = learners.update()
+    assert not loss[1].isfinite().any() and loss[[0, 2]].isfinite().all()

@@ -12,6 +12,8 @@ from pathlib import Path
 import pytest
 import torch
 
+from boxpush.learners import native
+
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["env.n_agents=2", "train.n_seeds=2", "train.episodes=40", "algo.eps_steps=600",
         "train.eval_every_steps=0", "train.final_eval_episodes=2", "train.log_every_steps=100", "train.progress=false"]
@@ -67,10 +69,11 @@ def final_state(run_dir: Path):
 def test_killed_run_resumes_to_identical_parameters_and_records(tmp_path):
     """SIGKILL at three moments, one of them half way through writing a checkpoint, then resume each time."""
     whole, broken = tmp_path / "whole", tmp_path / "broken"
-    args = [*TINY, "train.checkpoint_every_steps=150"]
+    # long enough that each kill lands before the run ends (the native update runs 1,000+ steps/s here)
+    args = [*TINY, "train.episodes=120", "train.checkpoint_every_steps=150"]
     train(*args, f"hydra.run.dir={whole}")
     total_steps = json.loads((whole / "result.json").read_text())["env_steps"]
-    assert total_steps > 900
+    assert total_steps > 2500
 
     cmd = [sys.executable, "train.py", *args, f"hydra.run.dir={broken}"]
     for attempt, (fault, delay) in enumerate([("", 0.7), ("kill-in-save:2", None), ("", 1.5)]):
@@ -98,6 +101,18 @@ def test_killed_run_resumes_to_identical_parameters_and_records(tmp_path):
     for name in p_whole:
         assert torch.equal(p_whole[name], p_broken[name]), name
     assert rec_whole == rec_broken  # no episode lost or recorded twice
+
+
+@pytest.mark.skipif(bool(native.unavailable_reason()), reason="the native kernel does not build here")
+def test_auto_records_the_update_it_picks_and_a_run_goes_on_with_the_one_it_began_with(tmp_path):
+    update_of = lambda run: json.loads((run / "run.json").read_text())["config"]["algo"]["update"]
+    new, old = tmp_path / "new", tmp_path / "old"
+    train(*TINY, "train.episodes=5", f"hydra.run.dir={new}")  # the default, algo.update=auto
+    assert update_of(new) == "native"  # this machine builds the kernel (CI's too)
+    first = train(*TINY, "train.episodes=5", "algo.update=fused", f"hydra.run.dir={old}")
+    again = train(*TINY, "train.episodes=5", f"hydra.run.dir={old}")  # auto now: the finished fused run stands
+    assert update_of(old) == "fused" and "update: fused" in first.stdout
+    assert "already finished" in again.stdout and update_of(old) == "fused"  # not refused as another configuration
 
 
 def test_resume_refuses_a_changed_configuration(tmp_path):

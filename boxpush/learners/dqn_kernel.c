@@ -61,6 +61,9 @@ INLINE void st(float *p, v16 v) { *(v16u *)p = v; }
 /* (not (v16){0} + x: that is a scalar add of 0, which IEEE does not let the compiler drop, before the broadcast) */
 INLINE v16 bc(float x) { return (v16){x, x, x, x, x, x, x, x, x, x, x, x, x, x, x, x}; }
 INLINE v16 keep_where_positive(v16 x, v16 gate) { return (v16)((i16)x & (gate > (v16){0})); }
+/* ReLU that keeps NaN, as torch.relu does (x > 0 is false for NaN): a NaN must reach the loss, where the
+   trainer's guard stops the run, not vanish into a dead unit */
+INLINE v16 relu_keep_nan(v16 x) { return (v16)((i16)x & ((x > (v16){0}) | (x != x))); }
 
 /* The bytes one network's update will touch next, fetched into cache one line per step of the products'
    inner loops (the hardware prefetcher does not see them coming: they are another network's). */
@@ -118,7 +121,7 @@ INLINE void tile(const int mr, const int nv, int K, const float *const *arow, in
 #pragma GCC unroll 2
         for (int v = 0; v < nv; v++) {
             v16 x = acc[i][v];
-            if (relu) x = keep_where_positive(x, x);
+            if (relu) x = relu_keep_nan(x);
             if (gate) x = keep_where_positive(x, ld(gate + i * ldg + 16 * v));
             st(C + i * ldc + 16 * v, x);
         }

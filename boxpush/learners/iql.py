@@ -128,7 +128,7 @@ class IQLearners:
             storage=SharedObservationStorage(cfg.buffer_size), sampler=self._sampler(), batch_size=cfg.batch_size,
         )
         # which update computes the loss and its gradients: "native", "fused" or "autograd"
-        self.update_kind = cfg.resolved_update() if isinstance(cfg, IQLConfig) else "autograd"
+        self.update_kind = cfg.resolved_update() if isinstance(cfg, IQLConfig) else getattr(cfg, "update", "autograd")
         fused = self.update_kind in ("fused", "native")
         # FusedDQNUpdate also computes the TD targets the native update reads
         self.fused = FusedDQNUpdate(self.qnet, self._target_params, cfg.gamma, cfg.double_dqn) if fused else None
@@ -192,7 +192,11 @@ class IQLearners:
         The actions of ``self.policy`` (TorchRL's ``QValueModule`` then ``EGreedyModule``), drawn from the same
         random numbers in the same order (one coin per agent, then a random action per agent), so a seed gives
         the same run either way (tested); computed without the modules' tensordict bookkeeping, which cost
-        0.3 ms of a 0.8 ms acting step at n = 8, S = 16. Only the action is written."""
+        0.3 ms of a 0.8 ms acting step at n = 8, S = 16. With the native update, the greedy part comes from
+        the Q-values that update computed for the newest step's next observation when ``td`` holds exactly
+        those observations (no episode restarted since), else from the compiled forward: the same numbers
+        (the same kernel on the same inputs), without reading every network's weights once more (1.0 →
+        0.2 ms per step). Only the action is written."""
         agents = td.get("agents")
         cached, self._act_q = self._act_q, None
         with torch.no_grad():
@@ -201,7 +205,7 @@ class IQLearners:
                 # the last native update computed these Q-values (same networks, same observations, same
                 # kernel): no episode restarted since
                 action = cached[1].argmax(-1)
-            elif self.native is not None:  # the same Q-values from the compiled forward, one network at a time
+            elif self.native is not None and obs.shape[:-1] == self.group_shape:  # the compiled forward, network by network
                 G = self.qnet.n_groups
                 q = native.dueling_q(self.qnet.params(), self.qnet.architecture(), obs.contiguous(), torch.arange(G).view(G, 1))
                 action = q.view(*obs.shape[:-1], -1).argmax(-1)
@@ -331,9 +335,8 @@ class IQLearners:
         newest = None
         if self._pending_target is not None:
             slot = torch.as_tensor(self._pending_target).reshape(-1)
-            self._pending_target = None
             if slot.numel() != 1:  # (one env step is one slot; anything else goes the general way)
-                self.store_targets(slot)
+                self.complete_targets()
             else:
                 t = int(slot)
                 nxt = store.get("next")
@@ -342,8 +345,9 @@ class IQLearners:
                 newest = {"params": self._target_params(), "obs": nxt.get("observation"), "row": new_row,
                           "cell": t * S * n + torch.arange(S * n), "reward": nxt.get("reward")[t].repeat_interleave(n),
                           "discount": self.cfg.gamma * not_done}
-        act_q = None if newest is None else torch.empty(G, N_ACTIONS)
+        act_q = None if newest is None else torch.empty(G, N_ACTIONS, dtype=torch.float32)
         loss = self.native(store.get("observation"), rows, action, store.get("target"), cells=cells, newest=newest, act_q=act_q)
+        self._pending_target = None  # (only now: a call that fails leaves them to complete_targets)
         if act_q is not None:  # for the next act, unless an episode restarts first (act compares the observations)
             self._act_q = nxt.get("observation")[t].clone(), act_q.view(*self.group_shape, N_ACTIONS)
         return loss.view(self.group_shape)

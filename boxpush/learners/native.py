@@ -11,7 +11,7 @@ PyTorch reference over consecutive updates.
 Why C and not a PyTorch extension: the kernel needs no PyTorch headers, so a plain ``cc`` builds it in
 about a second and ``ctypes`` calls it (which releases the GIL, so threads can share the networks).
 It is compiled on first use for this machine's CPU (``-march=native``) into ``~/.cache/boxpush`` (or
-``$BOXPUSH_CACHE``), under a name that hashes the source, the flags, the compiler and the CPU, so a
+``$BOXPUSH_CACHE``; a temporary folder where neither is writable), under a name that hashes the source, the flags, the compiler and the CPU, so a
 cluster with mixed nodes keeps one build per CPU; concurrent jobs write it atomically.
 """
 
@@ -47,6 +47,20 @@ def _cpu_signature() -> str:
         return platform.processor() or platform.machine()
 
 
+def _private_tmp() -> Path | None:
+    """A temporary folder for the build that only this user can write (another user's library there would
+    run as this user), or None."""
+    if not hasattr(os, "getuid"):
+        return None
+    path = Path(tempfile.gettempdir()) / f"boxpush-{os.getuid()}"
+    try:
+        path.mkdir(mode=0o700, exist_ok=True)
+        st = path.stat()
+    except OSError:
+        return None
+    return path if st.st_uid == os.getuid() and not st.st_mode & 0o022 else None
+
+
 def _compiler() -> str | None:
     return os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
 
@@ -64,20 +78,29 @@ def _load(profile: bool = False) -> tuple[ctypes.CDLL | None, str]:
         return None, f"the C compiler {cc} does not run: {e}"
     flags = FLAGS + (("-DBOXPUSH_PROFILE",) if profile else ())
     key = hashlib.sha256("\0".join([SOURCE.read_text(), *flags, version, _cpu_signature()]).encode()).hexdigest()[:16]
-    cache = Path(os.environ.get("BOXPUSH_CACHE") or Path.home() / ".cache" / "boxpush")
-    lib = cache / f"dqn_kernel-{key}.so"
-    if not lib.exists():
+    caches = [c for c in (Path(os.environ.get("BOXPUSH_CACHE") or Path.home() / ".cache" / "boxpush"), _private_tmp()) if c]
+    found = [c / f"dqn_kernel-{key}.so" for c in caches if (c / f"dqn_kernel-{key}.so").exists()]
+    lib = found[0] if found else None
+    for cache in caches if lib is None else ():  # the home cache, or a private temporary one where home is read-only
         try:
             cache.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(dir=cache, suffix=".so.tmp")
-            os.close(fd)
+        except OSError:
+            continue
+        os.close(fd)
+        lib = cache / f"dqn_kernel-{key}.so"
+        try:
             done = subprocess.run([cc, *flags, "-o", tmp, str(SOURCE), "-lm"], capture_output=True, text=True, timeout=300)
             if done.returncode:
-                os.unlink(tmp)
-                return None, f"{cc} could not build {SOURCE.name}: {done.stderr.strip().splitlines()[-1:] or done.returncode}"
+                return None, f"{cc} could not build {SOURCE.name}: {(done.stderr.strip().splitlines() or [f'exit {done.returncode}'])[-1]}"
             os.replace(tmp, lib)  # atomic: another job may be building the same file
         except (OSError, subprocess.SubprocessError) as e:
             return None, f"building {SOURCE.name} failed: {e}"
+        finally:
+            Path(tmp).unlink(missing_ok=True)
+        break
+    if lib is None:
+        return None, f"no writable folder for the built kernel ({', '.join(map(str, caches))})"
     try:
         dll = ctypes.CDLL(str(lib))
     except OSError as e:
@@ -118,9 +141,11 @@ def _over_networks(fn, G: int, *args) -> None:
         raise MemoryError("the native kernel could not allocate its scratch memory")
 
 
-def _check(*tensors: torch.Tensor) -> None:
+def _check(*tensors: torch.Tensor, dtype: torch.dtype = torch.float32) -> None:
     if not all(t.is_contiguous() for t in tensors):
         raise ValueError("the native kernels read contiguous tensors only")
+    if any(t.dtype != dtype for t in tensors):
+        raise TypeError(f"the native kernels read {dtype} here, got {sorted({str(t.dtype) for t in tensors})}")
 
 
 def _within(index: torch.Tensor, size: int, what: str) -> None:
@@ -137,10 +162,14 @@ def dueling_q(params, architecture: dict, obs: torch.Tensor, rows: torch.Tensor)
     fn = _load()[0].boxpush_dueling_q
     tensors = [params[k].detach() for k in PARAM_NAMES]
     obs = obs.reshape(-1, architecture["obs_size"])
-    _check(obs, rows, *tensors)
+    _check(obs, *tensors)
+    _check(rows, dtype=torch.int64)
+    _within(rows, len(obs), "an observation's row")
     G, M = rows.shape
+    if G != tensors[0].shape[:-2].numel():
+        raise ValueError(f"{G} rows of indices for {tensors[0].shape[:-2].numel()} networks")
     n_actions = architecture["n_actions"]
-    q = torch.empty(G, M, n_actions)
+    q = torch.empty(G, M, n_actions, dtype=torch.float32)
     h1, h2 = architecture["hidden"]
     _over_networks(fn, G, M, architecture["obs_size"], h1, h2, n_actions, _P8(*[t.data_ptr() for t in tensors]),
                    obs.data_ptr(), rows.data_ptr(), q.data_ptr())
@@ -198,13 +227,14 @@ class NativeDQNUpdate:
         states = self._state(params)
         G, B = rows.shape
         obs = obs.reshape(-1, q.obs_size)
-        _check(obs, rows, action, target, *params, *(s[m] for s in states for m in ("exp_avg", "exp_avg_sq")))
-        if rows.dtype != torch.int64 or action.dtype != torch.int64 or obs.dtype != torch.float32:
-            raise TypeError("the native update takes float32 observations and int64 rows and actions")
+        _check(obs, target, *params, *(s[m] for s in states for m in ("exp_avg", "exp_avg_sq")))
+        _check(rows, action, dtype=torch.int64)
+        if rows.shape != action.shape or (cells is None and target.shape != rows.shape):
+            raise ValueError(f"rows {tuple(rows.shape)}, actions {tuple(action.shape)} and targets {tuple(target.shape)} must match")
         _within(rows, len(obs), "a sample's row")
         _within(action, q.n_actions, "an action")
         if cells is not None:
-            _check(cells)
+            _check(cells, dtype=torch.int64)
             _within(cells, target.numel(), "a sample's target cell")
         tparams, new = _P8(), [None] * 5
         if newest is not None:
@@ -225,7 +255,7 @@ class NativeDQNUpdate:
         torch._foreach_add_(steps, 1)  # as Adam does before its kernel
         step = float(steps[0])
         beta1, beta2 = group["betas"]
-        loss = torch.empty(G)
+        loss = torch.empty(G, dtype=torch.float32)
         grads = [None] * 8
         if self.write_grads:
             for p in params:

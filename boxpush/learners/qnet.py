@@ -22,7 +22,9 @@ trainer's final snapshot, a final-networks file, a transfer team), and :func:`gr
 policy of evaluation, transfer and figures. Training's policy is TorchRL's ``QValueModule`` and
 ``EGreedyModule`` (``iql.py``), whose greedy action is the same argmax (tested); neither evaluation nor
 training's ``act`` goes through them, because their tensordict bookkeeping made a transfer cell's forward
-1.1-1.6x slower and an acting step at n = 8, S = 16 1.5x slower.
+1.1-1.6x slower and an acting step at n = 8, S = 16 1.5x slower. Where the native kernel builds
+(``native.py``), :func:`greedy_actions` and training's ``act`` compute the same forward with it, one network
+at a time (1.4-1.8x for evaluation's batches).
 """
 
 from __future__ import annotations

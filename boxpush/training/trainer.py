@@ -29,7 +29,7 @@ import signal
 import sys
 import threading
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import torch
@@ -135,7 +135,7 @@ class Trainer:
             raise
 
     def _init(self, meta: dict) -> None:
-        cfg = self.cfg
+        self.cfg = cfg = self._concrete_update(self.cfg)
         ckpt.remove_stale_temporaries(self.run_dir)  # left by killed writes; safe now that we hold the lock
         found = ckpt.find_checkpoint(self.run_dir, warn=self.log)
         self.finished_result = None
@@ -178,6 +178,17 @@ class Trainer:
         self.resumed = resumed is not None
         self._saved_at = self.step if self.resumed else None
         self._last_checkpoint = self.resumed_from  # the newest readable one
+
+    def _concrete_update(self, cfg: RunConfig) -> RunConfig:
+        """``algo.update=auto`` made concrete: the update this run folder's run already used (a resume goes
+        on as it began, bit for bit; a run from before ``auto`` existed recorded ``fused`` or nothing), else
+        the one ``auto`` picks on this machine. run.json and checkpoints then record that update."""
+        if getattr(cfg.algo, "update", None) != "auto":
+            return cfg
+        run = read_run_file(self.run_dir)
+        saved = None if run is None else run["config"].get("algo", {}).get("update", KEYS_ADDED_LATER[("algo", "update")])
+        update = saved if saved not in (None, "auto") else cfg.algo.resolved_update()
+        return replace(cfg, algo=replace(cfg.algo, update=update))  # (re-validated: native must build here)
 
     def _check_folder_without_checkpoint(self) -> dict | None:
         """A folder with no checkpoint: new (only what Hydra put there), this run's own (its run.json),
