@@ -267,6 +267,7 @@ class NativeDQNUpdate:
                 _P8(*[s["exp_avg_sq"].data_ptr() for s in states]), _P8(*grads),
                 obs.data_ptr(), rows.data_ptr(), action.data_ptr(), target.data_ptr(),
                 None if cells is None else cells.data_ptr(), tparams, *new,
-                None if act_q is None else act_q.data_ptr(), loss.data_ptr(), beta1, beta2, group["eps"], group["lr"] / (1 - beta1**step), (1 - beta2**step) ** 0.5)
+                None if act_q is None else act_q.data_ptr(), loss.data_ptr(),
+                beta1, beta2, group["eps"], group["lr"] / (1 - beta1**step), (1 - beta2**step) ** 0.5)
         _over_networks(self.fn, G, *args)
         return loss
