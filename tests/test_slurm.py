@@ -29,10 +29,11 @@ pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
 # a small training: two replicas of a 2-agent team, no periodic evaluation
 SMALL = ["experiment=quick", "env.n_agents=2", "train.n_seeds=2", "train.eval_every_steps=0",
          "train.final_eval_episodes=2", "train.progress=false", "train.log_every_steps=100"]
-# long enough to be interrupted 15-20 s in (about 14,000 env steps, 35-60 s of training here with the
-# fused update; 100 episodes ran out before the time-limit signal); checkpoints only when stopped and at
-# the end, so a resume at a step after 0 proves that the signal's own checkpoint was used
-LONG = [*SMALL, "train.episodes=300", "train.checkpoint_every_steps=0"]
+# long enough to be interrupted 15-20 s in (300 episodes, about 14,000 env steps, ran out before the
+# time-limit signal once the native update made them take 25 s with start-up, as 100 did with the fused
+# update); checkpoints only when stopped and at the end, so a resume at a step after 0 proves that the
+# signal's own checkpoint was used
+LONG = [*SMALL, "train.episodes=900", "train.checkpoint_every_steps=0"]
 SLURM = ["hydra/launcher=slurm", "hydra.launcher.partition=debug", "hydra.launcher.cpus_per_task=1",
          "hydra.launcher.mem_gb=1"]
 
