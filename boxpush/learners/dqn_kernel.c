@@ -232,18 +232,25 @@ static void adam(long n, float *restrict p, float *restrict m, float *restrict v
     }
 }
 
+/* The heads [V | A] side by side, padded to one vector: wh [H2, 16] = [wv | wa | 0], bh [16] = [bv | ba | 0]
+   (the padding columns are left as they are: 0 in every scratch here). */
+static void pack_heads(int H2, int A, const float *wv, const float *bv, const float *wa, const float *ba,
+                       float *wh, float *bh) {
+    for (int j = 0; j < H2; j++) {
+        wh[(long)j * 16] = wv[j];
+        for (int a = 0; a < A; a++) wh[(long)j * 16 + 1 + a] = wa[(long)j * A + a];
+    }
+    bh[0] = bv[0];
+    for (int a = 0; a < A; a++) bh[1 + a] = ba[a];
+}
+
 /* Q [M, A] = V + A - mean(A) of one network (its eight parameter tensors at p[0..7]) for the observations
    xrow[0..M-1]; h1, h2 [M, H1 | H2] with their row pointers, va [M, 16], wh [H2, 16] and bh [16] (whose
    padding columns are 0) are scratch. */
 static void q_rows(int M, int O, int H1, int H2, int A, const float *const *p, const float *const *xrow,
                    const float *const *h1row, const float *const *h2row, float *h1, float *h2, float *va,
                    float *wh, float *bh, float *q, stream_t *pf) {
-    for (int j = 0; j < H2; j++) {
-        wh[(long)j * 16] = p[4][j];
-        for (int a = 0; a < A; a++) wh[(long)j * 16 + 1 + a] = p[6][(long)j * A + a];
-    }
-    bh[0] = p[5][0];
-    for (int a = 0; a < A; a++) bh[1 + a] = p[7][a];
+    pack_heads(H2, A, p[4], p[5], p[6], p[7], wh, bh);
     gemm(M, H1, O, xrow, 0, p[0], H1, h1, H1, p[1], 1, NULL, 0, pf);
     gemm(M, H2, H1, h1row, 0, p[2], H2, h2, H2, p[3], 1, NULL, 0, pf);
     gemm(M, 16, H2, h2row, 0, wh, 16, va, 16, bh, 0, NULL, 0, pf);
@@ -339,12 +346,7 @@ int boxpush_dqn_update(int g_lo, int g_hi, int B, int O, int H1, int H2, int A,
         PHASE(1);
         gemm(B, H2, H1, h1row, 0, w2, H2, h2, H2, b2, 1, NULL, 0, &pf);
         PHASE(2);
-        for (int j = 0; j < H2; j++) {
-            wh[(long)j * 16] = wv[j];
-            for (int a = 0; a < A; a++) wh[(long)j * 16 + 1 + a] = wa[(long)j * A + a];
-        }
-        bh[0] = bv[0];
-        for (int a = 0; a < A; a++) bh[1 + a] = ba[a];
+        pack_heads(H2, A, wv, bv, wa, ba, wh, bh);
         gemm(B, 16, H2, h2row, 0, wh, 16, va, 16, bh, 0, NULL, 0, NULL);
 
         /* loss: Q(s, a) = V + A_a - mean(A); delta = Q - y; dL/dQ = 2 delta / B; dV = dQ, dA_j = dQ ([j = a] - 1/A) */
