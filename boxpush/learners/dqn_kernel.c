@@ -10,10 +10,15 @@ them back, and memory traffic was most of its time (docs/benchmarks.md). boxpush
 every network for its own rows (acting, stored targets). The arithmetic is the fused update's in another
 order of float32 additions; tests/test_learners.py holds both to a per-agent PyTorch reference.
 
-Written with GCC vector extensions (16 floats), which -march=native maps to AVX-512 where the CPU has it
-and to pairs of AVX2 registers elsewhere; only Adam's reciprocal estimates are AVX-512 intrinsics, with an
-exact scalar loop elsewhere. The two hidden widths must be multiples of 16 and the actions at most 15 (the
-heads [V | A] are padded to one vector; the Python side checks); observation size and batch are free.
+Written with GCC vector extensions of VW floats: VW = 16 (one AVX-512 register) where the compiler targets
+AVX-512, else VW = 8 (one AVX2 register; two NEON registers on ARM64). A 64-byte vector type on a CPU
+without AVX-512 is lowered by GCC largely to scalar code (a third of the fused PyTorch update's speed on an
+AVX2-only EPYC), hence the width follows the target. Every product sums over its inner index in the same
+order whatever the width and tiling, so the products are bit-identical between the AVX2 and AVX-512 builds;
+only Adam's reciprocal square root and division differ (estimates refined by a Newton step, see adam()).
+The two hidden widths must be multiples of 16 and the actions at most 15 (the heads [V | A] are padded to
+HW = 1 + A rounded up to whole vectors, at most 16; the Python side checks); observation size and batch are
+free.
 
 Layouts (row-major, float32 unless said): parameters of network g at g * size in each of the eight
 tensors (w1 [O, H1], b1 [H1], w2 [H1, H2], b2 [H2], wv [H2, 1], bv [1], wa [H2, A], ba [A]), Adam's two
@@ -24,7 +29,7 @@ g; action (int64) and target [G, B], or targets read at target[cells[g * B + b]]
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
-#ifdef __AVX512F__
+#if defined(__AVX512F__) || (defined(__AVX2__) && defined(__FMA__))
 #include <immintrin.h>
 #endif
 
@@ -45,25 +50,36 @@ double boxpush_phase_cycles[16];
 #define PHASE(i) ((void)0)
 #endif
 
-typedef float v16 __attribute__((vector_size(64)));
-typedef int32_t i16 __attribute__((vector_size(64)));
-typedef float v16u __attribute__((vector_size(64), aligned(4), may_alias)); /* unaligned access */
+#ifdef __AVX512F__
+#define VW 16 /* floats per vector */
+#define MR 8  /* rows per register tile: 8 x 2 vectors = 16 accumulators of the 32 AVX-512 registers */
+#else
+#define VW 8
+#define MR 6 /* 6 x 2 vectors = 12 accumulators, 2 rows of B and a broadcast: 15 of the 16 AVX2 registers */
+#endif
+#define NV 2 /* vectors per register tile's row */
+
+/* the vector width this build was compiled for (native.py reports it) */
+int boxpush_vector_width(void) { return VW; }
+
+typedef float vf __attribute__((vector_size(4 * VW)));
+typedef int32_t vi __attribute__((vector_size(4 * VW)));
+typedef float vfu __attribute__((vector_size(4 * VW), aligned(4), may_alias)); /* unaligned access */
 
 #define INLINE static inline __attribute__((always_inline))
-#ifdef __AVX512F__
-#define MR 8 /* rows per register tile: 8 x 32 floats = 16 accumulators of the 32 AVX-512 registers */
-#else
-#define MR 4 /* 16 AVX/AVX2 registers: 4 x 32 floats = 8 pairs */
-#endif
 
-INLINE v16 ld(const float *p) { return *(const v16u *)p; }
-INLINE void st(float *p, v16 v) { *(v16u *)p = v; }
-/* (not (v16){0} + x: that is a scalar add of 0, which IEEE does not let the compiler drop, before the broadcast) */
-INLINE v16 bc(float x) { return (v16){x, x, x, x, x, x, x, x, x, x, x, x, x, x, x, x}; }
-INLINE v16 keep_where_positive(v16 x, v16 gate) { return (v16)((i16)x & (gate > (v16){0})); }
+INLINE vf ld(const float *p) { return *(const vfu *)p; }
+INLINE void st(float *p, vf v) { *(vfu *)p = v; }
+/* (not (vf){0} + x: that is a scalar add of 0, which IEEE does not let the compiler drop, before the broadcast) */
+#if VW == 16
+INLINE vf bc(float x) { return (vf){x, x, x, x, x, x, x, x, x, x, x, x, x, x, x, x}; }
+#else
+INLINE vf bc(float x) { return (vf){x, x, x, x, x, x, x, x}; }
+#endif
+INLINE vf keep_where_positive(vf x, vf gate) { return (vf)((vi)x & (gate > (vf){0})); }
 /* ReLU that keeps NaN, as torch.relu does (x > 0 is false for NaN): a NaN must reach the loss, where the
    trainer's guard stops the run, not vanish into a dead unit */
-INLINE v16 relu_keep_nan(v16 x) { return (v16)((i16)x & ((x > (v16){0}) | (x != x))); }
+INLINE vf relu_keep_nan(vf x) { return (vf)((vi)x & ((x > (vf){0}) | (x != x))); }
 
 /* The bytes one network's update will touch next, fetched into cache one line per step of the products'
    inner loops (the hardware prefetcher does not see them coming: they are another network's). */
@@ -92,26 +108,26 @@ INLINE void stream_next(stream_t *s) {
     }
 }
 
-/* One register tile of C [mr, 16 nv] (+)= A [mr, K] B [K, 16 nv]. A's element (i, k) is arow[i][k]
+/* One register tile of C [mr, VW nv] (+)= A [mr, K] B [K, VW nv]. A's element (i, k) is arow[i][k]
    (trans = 0) or arow[k][i] (trans = 1): A is only ever broadcast, so any layout serves, and the
    observations are read from the replay memory's rows in place. B's rows are contiguous (ldb apart).
    On store: + bias (a row, or NULL), then ReLU (relu) or the ReLU mask of `gate` (its rows ldg apart). */
 INLINE void tile(const int mr, const int nv, int K, const float *const *arow, int a0, int trans,
                  const float *B, long ldb, float *C, long ldc, const float *bias, int relu,
                  const float *gate, long ldg, stream_t *pf) {
-    v16 acc[MR][2];
+    vf acc[MR][NV];
 #pragma GCC unroll 8
     for (int i = 0; i < mr; i++)
 #pragma GCC unroll 2
-        for (int v = 0; v < nv; v++) acc[i][v] = bias ? ld(bias + 16 * v) : (v16){0};
+        for (int v = 0; v < nv; v++) acc[i][v] = bias ? ld(bias + VW * v) : (vf){0};
     for (int k = 0; k < K; k++) {
         if (pf) stream_next(pf);
-        v16 b[2];
+        vf b[NV];
 #pragma GCC unroll 2
-        for (int v = 0; v < nv; v++) b[v] = ld(B + k * ldb + 16 * v);
+        for (int v = 0; v < nv; v++) b[v] = ld(B + k * ldb + VW * v);
 #pragma GCC unroll 8
         for (int i = 0; i < mr; i++) {
-            v16 a = bc(trans ? arow[k][a0 + i] : arow[a0 + i][k]);
+            vf a = bc(trans ? arow[k][a0 + i] : arow[a0 + i][k]);
 #pragma GCC unroll 2
             for (int v = 0; v < nv; v++) acc[i][v] += a * b[v];
         }
@@ -120,69 +136,78 @@ INLINE void tile(const int mr, const int nv, int K, const float *const *arow, in
     for (int i = 0; i < mr; i++)
 #pragma GCC unroll 2
         for (int v = 0; v < nv; v++) {
-            v16 x = acc[i][v];
+            vf x = acc[i][v];
             if (relu) x = relu_keep_nan(x);
-            if (gate) x = keep_where_positive(x, ld(gate + i * ldg + 16 * v));
-            st(C + i * ldc + 16 * v, x);
+            if (gate) x = keep_where_positive(x, ld(gate + i * ldg + VW * v));
+            st(C + i * ldc + VW * v, x);
         }
 }
 
-/* C [M, N] = A [M, K] B [K, N] (+ bias, ReLU or gate as in tile); N a multiple of 16. */
+/* C [M, N] = A [M, K] B [K, N] (+ bias, ReLU or gate as in tile); N a multiple of VW. */
 static void gemm(int M, int N, int K, const float *const *arow, int trans, const float *B, long ldb,
                  float *C, long ldc, const float *bias, int relu, const float *gate, long ldg, stream_t *pf) {
-    for (int j = 0; j < N; j += 32) {
-        const int wide = N - j >= 32;
+    for (int j = 0; j < N; j += NV * VW) {
+        const int wide = N - j >= NV * VW;
         const float *bj = B + j, *biasj = bias ? bias + j : NULL, *gj = gate ? gate + j : NULL;
         float *cj = C + j;
         int i = 0;
 #define TILE(mr, nv) tile(mr, nv, K, arow, i, trans, bj, ldb, cj + i * ldc, ldc, biasj, relu, gj ? gj + i * ldg : NULL, ldg, pf)
-        if (wide) {
-            for (; i + MR <= M; i += MR) TILE(MR, 2);
-            for (; i + 2 <= M; i += 2) TILE(2, 2);
-            for (; i < M; i++) TILE(1, 2);
-        } else {
-            for (; i + MR <= M; i += MR) TILE(MR, 1);
-            for (; i + 2 <= M; i += 2) TILE(2, 1);
-            for (; i < M; i++) TILE(1, 1);
-        }
+#define ROWS(nv)                                                                                        \
+    do {                                                                                                \
+        for (; i + MR <= M; i += MR) TILE(MR, nv);                                                      \
+        if (MR == 6) /* (AVX2: M = 32 is 5 x 6 + 2, M = 76 is 12 x 6 + 4) */                         \
+            for (; i + 4 <= M; i += 4) TILE(4, nv);                                                     \
+        for (; i + 2 <= M; i += 2) TILE(2, nv);                                                         \
+        for (; i < M; i++) TILE(1, nv);                                                                 \
+    } while (0)
+        if (wide)
+            ROWS(2);
+        else
+            ROWS(1); /* (N - j = VW: NV = 2 makes that the only narrower case) */
+#undef ROWS
 #undef TILE
     }
 }
 
-/* Column sums of X [M, N] into out [N] (N a multiple of 16): a bias's gradient. */
+/* Column sums of X [M, N] into out [N] (N a multiple of VW): a bias's gradient. */
 static void column_sums(int M, int N, const float *X, float *out) {
-    for (int j = 0; j < N; j += 16) {
-        v16 s = {0};
+    for (int j = 0; j < N; j += VW) {
+        vf s = {0};
         for (int i = 0; i < M; i++) s += ld(X + (long)i * N + j);
         st(out + j, s);
     }
 }
 
-/* out [N, M] = in [M, N] transposed, M and N multiples of 16: 16 x 16 blocks transposed in registers, in
-   four rounds of two-source shuffles that each swap one bit of the row index with the lane index (a
+/* out [N, M] = in [M, N] transposed, M and N multiples of VW: VW x VW blocks transposed in registers, in
+   log2(VW) rounds of two-source shuffles that each swap one bit of the row index with the lane index (a
    scalar loop of strided stores cost 7 % of the update). */
 static void transpose(int M, int N, const float *in, float *out) {
-    for (int i0 = 0; i0 < M; i0 += 16)
-        for (int j0 = 0; j0 < N; j0 += 16) {
-            v16 r[16];
-            for (int i = 0; i < 16; i++) r[i] = ld(in + (long)(i0 + i) * N + j0);
+    for (int i0 = 0; i0 < M; i0 += VW)
+        for (int j0 = 0; j0 < N; j0 += VW) {
+            vf r[VW];
+            for (int i = 0; i < VW; i++) r[i] = ld(in + (long)(i0 + i) * N + j0);
 #define ROUND(h)                                                                                        \
-    for (int i = 0; i < 16; i++)                                                                        \
+    for (int i = 0; i < VW; i++)                                                                        \
         if (!(i & h)) {                                                                                 \
-            const i16 lo = {LANES(h, 0)}, hi = {LANES(h, 1)};                                           \
-            const v16 a = r[i], b = r[i + h];                                                           \
+            const vi lo = {LANES(h, 0)}, hi = {LANES(h, 1)};                                            \
+            const vf a = r[i], b = r[i + h];                                                            \
             r[i] = __builtin_shuffle(a, b, lo);                                                         \
             r[i + h] = __builtin_shuffle(a, b, hi);                                                     \
         }
-/* lane c of the new row i (upper = 0) or i + h (upper = 1): from a's lane c or b's (index 16 + c) */
-#define L(h, u, c) ((c) & (h) ? 16 + (c) - (u ? 0 : (h)) : (c) + (u ? (h) : 0))
+/* lane c of the new row i (upper = 0) or i + h (upper = 1): from a's lane c or b's (index VW + c) */
+#define L(h, u, c) ((c) & (h) ? VW + (c) - (u ? 0 : (h)) : (c) + (u ? (h) : 0))
+#if VW == 16
 #define LANES(h, u) L(h, u, 0), L(h, u, 1), L(h, u, 2), L(h, u, 3), L(h, u, 4), L(h, u, 5), L(h, u, 6), L(h, u, 7), \
                     L(h, u, 8), L(h, u, 9), L(h, u, 10), L(h, u, 11), L(h, u, 12), L(h, u, 13), L(h, u, 14), L(h, u, 15)
             ROUND(8) ROUND(4) ROUND(2) ROUND(1)
+#else
+#define LANES(h, u) L(h, u, 0), L(h, u, 1), L(h, u, 2), L(h, u, 3), L(h, u, 4), L(h, u, 5), L(h, u, 6), L(h, u, 7)
+            ROUND(4) ROUND(2) ROUND(1)
+#endif
 #undef ROUND
 #undef L
 #undef LANES
-            for (int j = 0; j < 16; j++) st(out + (long)(j0 + j) * M + i0, r[j]);
+            for (int j = 0; j < VW; j++) st(out + (long)(j0 + j) * M + i0, r[j]);
         }
 }
 
@@ -192,11 +217,12 @@ typedef struct {
 
 /* torch.optim.Adam's step (no weight decay, no AMSGrad) on n values:
    m = lerp(m, g, 1 - beta1); v = beta2 v + (1 - beta2) g^2; p -= step_size m / (sqrt(v) / bc2 + eps).
-   With AVX-512, sqrt(v) and the division come from the 14-bit reciprocal estimates refined by one Newton
-   step (a few float32 ulps, against one for IEEE sqrt and division): an exact sqrt and division took
-   1.8 cycles per value, more than half of the whole update's time beside the products. Values v below
-   FLT_MIN (zero, or subnormal) count as 0: sqrt(v) / bc2 is then below 4e-18, which vanishes beside eps
-   (torch's 1e-8) in float32 anyway. */
+   With AVX-512 (AVX2 + FMA), 1 / sqrt(v) and the division come from the 14-bit (12-bit) reciprocal
+   estimates refined by one Newton step (a few float32 ulps, against one for IEEE sqrt and division): an
+   exact sqrt and division took 1.8 cycles per value on AVX-512, more than half of the whole update's time
+   beside the products, and more on CPUs whose divider is slower. Values v below FLT_MIN (zero, or subnormal)
+   count as 0: sqrt(v) / bc2 is then below 4e-18, which vanishes beside eps (torch's 1e-8) in float32
+   anyway. Elsewhere (and for the last n mod 16 or 8 values) the exact scalar formula. */
 static void adam(long n, float *restrict p, float *restrict m, float *restrict v, const float *restrict g,
                  const adam_t *o) {
     const float b2 = o->beta2, one_b1 = 1.0f - o->beta1, one_b2 = 1.0f - o->beta2;
@@ -221,6 +247,25 @@ static void adam(long n, float *restrict p, float *restrict m, float *restrict v
         q = _mm512_mul_ps(q, _mm512_fnmadd_ps(den, q, two));
         _mm512_storeu_ps(p + i, _mm512_fnmadd_ps(_mm512_mul_ps(c_step, mi), q, _mm512_loadu_ps(p + i)));
     }
+#elif defined(__AVX2__) && defined(__FMA__)
+    const __m256 c_one_b1 = _mm256_set1_ps(one_b1), c_b2 = _mm256_set1_ps(b2), c_one_b2 = _mm256_set1_ps(one_b2);
+    const __m256 c_step = _mm256_set1_ps(step_size), c_inv_bc2 = _mm256_set1_ps(inv_bc2), c_eps = _mm256_set1_ps(eps);
+    const __m256 half = _mm256_set1_ps(0.5f), three_halves = _mm256_set1_ps(1.5f), two = _mm256_set1_ps(2.0f);
+    const __m256 tiny = _mm256_set1_ps(1.17549435e-38f);
+    for (; i + 8 <= n; i += 8) {
+        const __m256 gi = _mm256_loadu_ps(g + i), mo = _mm256_loadu_ps(m + i), vo = _mm256_loadu_ps(v + i);
+        const __m256 mi = _mm256_fmadd_ps(c_one_b1, _mm256_sub_ps(gi, mo), mo);
+        const __m256 vi = _mm256_fmadd_ps(c_b2, vo, _mm256_mul_ps(_mm256_mul_ps(c_one_b2, gi), gi));
+        _mm256_storeu_ps(m + i, mi);
+        _mm256_storeu_ps(v + i, vi);
+        __m256 r = _mm256_rsqrt_ps(vi); /* r = r (3/2 - v r^2 / 2) */
+        r = _mm256_mul_ps(r, _mm256_fnmadd_ps(_mm256_mul_ps(half, vi), _mm256_mul_ps(r, r), three_halves));
+        const __m256 root = _mm256_and_ps(_mm256_cmp_ps(vi, tiny, _CMP_GE_OQ), _mm256_mul_ps(vi, r));
+        const __m256 den = _mm256_fmadd_ps(root, c_inv_bc2, c_eps);
+        __m256 q = _mm256_rcp_ps(den); /* q = q (2 - den q) */
+        q = _mm256_mul_ps(q, _mm256_fnmadd_ps(den, q, two));
+        _mm256_storeu_ps(p + i, _mm256_fnmadd_ps(_mm256_mul_ps(c_step, mi), q, _mm256_loadu_ps(p + i)));
+    }
 #endif
     for (; i < n; i++) {
         const float gi = g[i];
@@ -232,30 +277,35 @@ static void adam(long n, float *restrict p, float *restrict m, float *restrict v
     }
 }
 
-/* The heads [V | A] side by side, padded to one vector: wh [H2, 16] = [wv | wa | 0], bh [16] = [bv | ba | 0]
-   (the padding columns are left as they are: 0 in every scratch here). */
-static void pack_heads(int H2, int A, const float *wv, const float *bv, const float *wa, const float *ba,
+/* The heads' width: [V | A] padded to whole vectors, at most 16 (1 + A <= 16 is checked in Python): 8 columns
+   for Table 2's 6 actions on AVX2, 16 on AVX-512 (there a constant, which the products specialise on). */
+INLINE int heads_width(int A) { return VW == 16 ? 16 : (1 + A + VW - 1) / VW * VW; }
+
+/* The heads [V | A] side by side, padded: wh [H2, HW] = [wv | wa | 0], bh [HW] = [bv | ba | 0] (the padding
+   columns are left as they are: 0 in every scratch here). */
+static void pack_heads(int H2, int A, int HW, const float *wv, const float *bv, const float *wa, const float *ba,
                        float *wh, float *bh) {
     for (int j = 0; j < H2; j++) {
-        wh[(long)j * 16] = wv[j];
-        for (int a = 0; a < A; a++) wh[(long)j * 16 + 1 + a] = wa[(long)j * A + a];
+        wh[(long)j * HW] = wv[j];
+        for (int a = 0; a < A; a++) wh[(long)j * HW + 1 + a] = wa[(long)j * A + a];
     }
     bh[0] = bv[0];
     for (int a = 0; a < A; a++) bh[1 + a] = ba[a];
 }
 
 /* Q [M, A] = V + A - mean(A) of one network (its eight parameter tensors at p[0..7]) for the observations
-   xrow[0..M-1]; h1, h2 [M, H1 | H2] with their row pointers, va [M, 16], wh [H2, 16] and bh [16] (whose
+   xrow[0..M-1]; h1, h2 [M, H1 | H2] with their row pointers, va [M, HW], wh [H2, HW] and bh [HW] (whose
    padding columns are 0) are scratch. */
 static void q_rows(int M, int O, int H1, int H2, int A, const float *const *p, const float *const *xrow,
                    const float *const *h1row, const float *const *h2row, float *h1, float *h2, float *va,
                    float *wh, float *bh, float *q, stream_t *pf) {
-    pack_heads(H2, A, p[4], p[5], p[6], p[7], wh, bh);
+    const int HW = heads_width(A);
+    pack_heads(H2, A, HW, p[4], p[5], p[6], p[7], wh, bh);
     gemm(M, H1, O, xrow, 0, p[0], H1, h1, H1, p[1], 1, NULL, 0, pf);
     gemm(M, H2, H1, h1row, 0, p[2], H2, h2, H2, p[3], 1, NULL, 0, pf);
-    gemm(M, 16, H2, h2row, 0, wh, 16, va, 16, bh, 0, NULL, 0, pf);
+    gemm(M, HW, H2, h2row, 0, wh, HW, va, HW, bh, 0, NULL, 0, pf);
     for (int m = 0; m < M; m++) {
-        const float *row = va + (long)m * 16;
+        const float *row = va + (long)m * HW;
         float mean = 0;
         for (int a = 0; a < A; a++) mean += row[1 + a];
         mean /= A;
@@ -275,7 +325,7 @@ int boxpush_dqn_update(int g_lo, int g_hi, int B, int O, int H1, int H2, int A,
                        const int64_t *new_row, const int64_t *new_cell, const float *new_reward,
                        const float *new_discount, float *act_q, float *loss, float beta1, float beta2,
                        float eps, float step_size, float bias_correction2_sqrt) {
-    const int NH = 1 + A; /* the heads [V | A], padded to 16 columns (one vector) with zeros */
+    const int NH = 1 + A, HW = heads_width(A); /* the heads [V | A], padded to HW columns with zeros */
     const long size[8] = {(long)O * H1, H1, (long)H1 * H2, H2, H2, 1, (long)H2 * A, A};
     long total = 0;
     for (int t = 0; t < 8; t++) total += (size[t] + 15) / 16 * 16;
@@ -290,7 +340,7 @@ int boxpush_dqn_update(int g_lo, int g_hi, int B, int O, int H1, int H2, int A,
     }
     memset(scratch, 0, n_scratch * sizeof(float)); /* the heads' padding columns stay 0 */
     const float **h1row = xrow + B, **h2row = xrow + 2 * B, **dvarow = xrow + 3 * B;
-    float *s = scratch; /* each array starts on its own cache line */
+    float *s = scratch; /* each array starts on its own cache line; the heads' arrays are sized for HW <= 16 */
 #define TAKE(n) (s += (((n) + 15) / 16) * 16, s - (((n) + 15) / 16) * 16)
     float *h1 = TAKE(B * H1), *h2 = TAKE(B * H2), *va = TAKE(B * 16), *dva = TAKE(B * 16);
     float *dh2 = TAKE(B * H2), *dh1 = TAKE(B * H1), *w2_t = TAKE(H2 * H1);
@@ -302,7 +352,7 @@ int boxpush_dqn_update(int g_lo, int g_hi, int B, int O, int H1, int H2, int A,
     for (int b = 0; b < B; b++) {
         h1row[b] = h1 + (long)b * H1;
         h2row[b] = h2 + (long)b * H2;
-        dvarow[b] = dva + (long)b * 16;
+        dvarow[b] = dva + (long)b * HW;
     }
 
     PHASE_START;
@@ -346,13 +396,13 @@ int boxpush_dqn_update(int g_lo, int g_hi, int B, int O, int H1, int H2, int A,
         PHASE(1);
         gemm(B, H2, H1, h1row, 0, w2, H2, h2, H2, b2, 1, NULL, 0, &pf);
         PHASE(2);
-        pack_heads(H2, A, wv, bv, wa, ba, wh, bh);
-        gemm(B, 16, H2, h2row, 0, wh, 16, va, 16, bh, 0, NULL, 0, NULL);
+        pack_heads(H2, A, HW, wv, bv, wa, ba, wh, bh);
+        gemm(B, HW, H2, h2row, 0, wh, HW, va, HW, bh, 0, NULL, 0, NULL);
 
         /* loss: Q(s, a) = V + A_a - mean(A); delta = Q - y; dL/dQ = 2 delta / B; dV = dQ, dA_j = dQ ([j = a] - 1/A) */
         float sum_sq = 0;
         for (int b = 0; b < B; b++) {
-            const float *row = va + (long)b * 16;
+            const float *row = va + (long)b * HW;
             float mean = 0;
             for (int a = 0; a < A; a++) mean += row[1 + a];
             mean /= A;
@@ -360,7 +410,7 @@ int boxpush_dqn_update(int g_lo, int g_hi, int B, int O, int H1, int H2, int A,
             const float delta = row[0] + row[1 + act[b]] - mean - y;
             sum_sq += delta * delta;
             const float dq = delta * (2.0f / B);
-            float *d = dva + (long)b * 16;
+            float *d = dva + (long)b * HW;
             d[0] = dq;
             for (int a = 0; a < A; a++) d[1 + a] = dq * (-1.0f / A);
             d[1 + act[b]] += dq;
@@ -369,10 +419,10 @@ int boxpush_dqn_update(int g_lo, int g_hi, int B, int O, int H1, int H2, int A,
         PHASE(3);
 
         /* backward. heads: d[wv | wa] = h2^T dva, d[bv | ba] = column sums of dva */
-        gemm(H2, 16, B, h2row, 1, dva, 16, dwh, 16, NULL, 0, NULL, 0, NULL);
-        column_sums(B, 16, dva, dbh);
+        gemm(H2, HW, B, h2row, 1, dva, HW, dwh, HW, NULL, 0, NULL, 0, NULL);
+        column_sums(B, HW, dva, dbh);
         /* d_h2 = dva [wv | wa]^T (the heads' rows: only the first 1 + A of the padded transpose), through h2's ReLU */
-        transpose(H2, 16, wh, wh_t);
+        transpose(H2, HW, wh, wh_t);
         gemm(B, H2, NH, dvarow, 0, wh_t, H2, dh2, H2, NULL, 0, h2, H2, &pf);
         column_sums(B, H2, dh2, grad[3]);
         PHASE(4);
@@ -391,8 +441,8 @@ int boxpush_dqn_update(int g_lo, int g_hi, int B, int O, int H1, int H2, int A,
         PHASE(7);
         /* the heads' gradients in the parameters' layouts */
         for (int j = 0; j < H2; j++) {
-            grad[4][j] = dwh[(long)j * 16];
-            for (int a = 0; a < A; a++) grad[6][(long)j * A + a] = dwh[(long)j * 16 + 1 + a];
+            grad[4][j] = dwh[(long)j * HW];
+            for (int a = 0; a < A; a++) grad[6][(long)j * A + a] = dwh[(long)j * HW + 1 + a];
         }
         grad[5][0] = dbh[0];
         for (int a = 0; a < A; a++) grad[7][a] = dbh[1 + a];
