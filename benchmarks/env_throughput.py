@@ -24,6 +24,7 @@ import torch
 from boxpush.env import BoxPushEnv, EnvConfig
 from boxpush.env.geometry import push_effect_tables, push_regions
 from boxpush.env.physics import PhysicsWorlds
+from boxpush.learners.native import machine_summary
 
 
 def interleaved(fns, seconds: float, rounds: int = 8) -> list[float]:
@@ -51,6 +52,7 @@ def main() -> None:
     cfg = EnvConfig(n_agents=args.agents)
     points, dirs = push_regions(*cfg.box_size)
     rng = np.random.default_rng(0)
+    print(machine_summary())
     print(f"n_agents={args.agents}, substeps={cfg.substeps}, torch threads=1")
     print("| B | BoxPushEnv env-steps/s | raw pymunk env-steps/s | env / raw | naive per-agent pymunk env-steps/s |")
     print("|---:|---:|---:|---:|---:|")

@@ -17,6 +17,8 @@ import time
 
 import torch
 
+from boxpush.learners.native import machine_summary
+
 
 def step_ms(share: float, flush: bool, steps: int, numel: int) -> float:
     torch.set_flush_denormal(False)  # build the state with real subnormals in it
@@ -43,6 +45,7 @@ def main() -> None:
     ap.add_argument("--numel", type=int, default=1_100_000)
     args = ap.parse_args()
     torch.set_num_threads(1)
+    print(machine_summary())
     print(f"fused Adam, {args.numel:,} parameters, one thread, ms per step (two interleaved rounds)")
     print("| subnormal share | IEEE subnormals | flushed to 0 | ratio |")
     print("|---:|---:|---:|---:|")

@@ -42,6 +42,7 @@ from torch import nn
 
 from boxpush.env import BoxPushEnv
 from boxpush.learners.iql import IQLConfig, IQLearners
+from boxpush.learners.native import machine_summary
 from boxpush.learners.optim import fused_adam_step
 
 OBS, ACTIONS = 76, 6
@@ -226,6 +227,7 @@ def main() -> None:
     torch.manual_seed(0)
     peak = matmul_peak(2.0)
     flop = agent_update_flop()
+    print(machine_summary())
     print(f"torch threads={args.threads}; float32 matmul peak {peak / 1e9:.1f} GFLOP/s; {flop / 1e6:.2f} MFLOP per agent-update "
           f"(at the peak: {peak / flop:,.0f} agent-updates/s)")
     print("agent-updates/s (replica-steps/s); × naive: speed-up over the naive loop; % peak: share of the matmul peak")

@@ -29,6 +29,7 @@ import torch
 from torch.profiler import profile
 
 from boxpush.learners.iql import IQLConfig, IQLearners
+from boxpush.learners.native import machine_summary
 from boxpush.learners.optim import fused_adam_step
 
 OBS, FLOAT = 76, 4
@@ -84,8 +85,8 @@ NATIVE_PARTS = (
     ("setup, the newest step's TD target", ()),
     ("h1 = relu(x w1 + b1)", (("B", "O", "H1"),)),
     ("h2 = relu(h1 w2 + b2)", (("B", "H1", "H2"),)),
-    ("heads [V, A] (padded to 16), loss", (("B", "H2", 16),)),
-    ("heads' gradients, d_h2", (("H2", "B", 16), ("B", "NH", "H2"))),
+    ("heads [V, A] (padded to HW columns), loss", (("B", "H2", "HW"),)),
+    ("heads' gradients, d_h2", (("H2", "B", "HW"), ("B", "NH", "H2"))),
     ("dw2 = h1^T d_h2", (("H1", "B", "H2"),)),
     ("d_h1 = d_h2 w2^T (w2 transposed first)", (("B", "H2", "H1"),)),
     ("dw1 = x^T d_h1", (("O", "B", "H1"),)),
@@ -123,7 +124,9 @@ def native_profile(args) -> None:
     counted = sum(cycles)
     per_cycle = wall / counted * args.updates if counted else 0.0  # seconds per counted cycle, from the wall time
     h1, h2 = cfg.hidden
-    dims = {"B": B, "O": OBS, "H1": h1, "H2": h2, "NH": 7}
+    VW = update.lib.vector_width  # the heads are padded to whole vectors, 16 columns on AVX-512 (dqn_kernel.c)
+    dims = {"B": B, "O": OBS, "H1": h1, "H2": h2, "NH": 7, "HW": 16 if VW == 16 else -(-7 // VW) * VW}
+    print(machine_summary())
     print(f"n = {n}, S = {S}: {G} networks, {params:,} parameters; one thread; matmul peak {peak / 1e9:.0f} GFLOP/s, "
           f"copy bandwidth {bandwidth / 1e9:.1f} GB/s in the last-level cache ({dram / 1e9:.1f} GB/s beyond it)")
     print(f"native update: {wall * 1e3:.2f} ms per update of all networks (mean of {args.updates}), "
@@ -192,6 +195,7 @@ def main() -> None:
                      flop, traffic, floor * 1e3, kind))
     rows.sort(reverse=True)
     total = sum(r[0] for r in rows)
+    print(machine_summary())
     print(f"n = {n}, S = {S}: {G} networks, {params:,} parameters; one thread; matmul peak {peak / 1e9:.0f} GFLOP/s, "
           f"copy bandwidth {bandwidth / 1e9:.1f} GB/s in the last-level cache ({dram / 1e9:.1f} GB/s beyond it)")
     print(f"update: {wall * 1e3:.2f} ms wall (best of 5 x 10 updates), {G / wall:,.0f} agent-updates/s; "

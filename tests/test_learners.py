@@ -18,7 +18,17 @@ S, N, OBS = 3, 4, 76
 from boxpush.learners import native as _native  # noqa: E402
 
 needs_native = pytest.mark.skipif(bool(_native.unavailable_reason()), reason=f"native kernel: {_native.unavailable_reason()}")
-NATIVE = pytest.param("native", marks=needs_native)
+# every kernel build this CPU runs (an AVX-512 CPU runs the avx2 build too): each native case runs once per
+# build, the build chosen by the autouse fixture below from the case's `kernel` mark
+KERNELS = _native.isas()
+NATIVE = [pytest.param("native", marks=[needs_native, pytest.mark.kernel(isa)], id=f"native-{isa}") for isa in KERNELS]
+
+
+@pytest.fixture(autouse=True)
+def _kernel_build(request, monkeypatch):
+    mark = request.node.get_closest_marker("kernel")
+    if mark is not None:
+        monkeypatch.setenv(_native.ISA_ENV, mark.args[0])
 
 
 def filled_learners(cfg=None, steps=60, seed=0):
@@ -88,7 +98,7 @@ def reference_target(cell, online, target, gamma, double_dqn):
         return cell["next", "reward"] + gamma * (1 - cell["next", "terminated"].float()) * nv
 
 
-@pytest.mark.parametrize("update", [NATIVE, "fused", "autograd"])
+@pytest.mark.parametrize("update", [*NATIVE, "fused", "autograd"])
 @pytest.mark.parametrize("double_dqn", [False, True])
 def test_vectorized_update_equals_per_agent_reference(update, double_dqn):
     learners = filled_learners(IQLConfig(double_dqn=double_dqn, target_update_steps=1000, update=update))
@@ -116,7 +126,7 @@ def test_vectorized_update_equals_per_agent_reference(update, double_dqn):
     assert adam_before  # Adam had state, i.e. this was a genuine second step
 
 
-@pytest.mark.parametrize("update,atol", [("fused", 1e-5), pytest.param("native", 5e-5, marks=needs_native)])
+@pytest.mark.parametrize("update,atol", [("fused", 1e-5), *(pytest.param("native", 5e-5, marks=p.marks, id=p.id) for p in NATIVE)])
 def test_25_consecutive_updates_equal_per_agent_torch_learners(update, atol):
     """The whole learning rule against the obvious implementation: one ``nn.Linear`` dueling net, one target
     copy and one Adam per agent, fed the same minibatches, over 25 updates spanning three target copies
@@ -266,9 +276,13 @@ def test_network_moved_to_another_team_gives_the_same_q_values():
     idx = (torch.tensor([[1, 1, 1]]), torch.tensor([[4, 0, 4]]))
     team = StackedDuelingQNet.from_params(net.params(), net.architecture(), idx)
     assert team.group_shape == (1, 3)
+    for name, p in team.params().items():  # the moved networks' parameters are exact copies
+        assert torch.equal(p[0], net.params()[name][1][[4, 0, 4]]), name
     q_team = team(obs[:, None, None].expand(7, 1, 3, OBS))
     q_all = net(obs[:, None, None].expand(7, 2, 5, OBS))
-    assert torch.equal(q_team[:, 0], q_all[:, 1][:, [4, 0, 4]])
+    # the same parameters, but a batched product of 3 networks and one of 10 may be blocked differently by
+    # the matrix library (seen on AVX2-only CPUs), so the Q-values agree to float32 rounding, not bit for bit
+    torch.testing.assert_close(q_team[:, 0], q_all[:, 1][:, [4, 0, 4]], rtol=1e-5, atol=1e-6)
 
 
 def test_a_network_rebuilt_from_its_params_is_a_copy_and_draws_no_random_numbers():
@@ -394,8 +408,8 @@ def test_fused_adam_step_is_adams_step_bit_for_bit():
     assert opt_b.state_dict()["state"][0]["step"].item() == 25
 
 
-@needs_native
-def test_native_training_steps_follow_the_fused_ones():
+@pytest.mark.parametrize("kernel", [pytest.param(isa, marks=[needs_native, pytest.mark.kernel(isa)]) for isa in KERNELS])
+def test_native_training_steps_follow_the_fused_ones(kernel):
     """The native loop as training runs it (acting through the compiled forward, the newest step's targets
     computed inside the update, minibatches read from the memory in place) against the fused loop from the
     same seed, over 30 steps with target copies: the same actions and losses up to float32 rounding, and
@@ -433,24 +447,86 @@ def test_without_a_compiler_auto_falls_back_to_fused_and_native_is_refused(monke
 
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
     monkeypatch.setenv("BOXPUSH_CACHE", str(tmp_path))
-    native._load.cache_clear()
+    native._build.cache_clear()
     try:
         assert "does not run" in native.unavailable_reason()
-        assert IQLConfig(update="auto").resolved_update() == "fused"
+        kind, why = IQLConfig(update="auto").choose_update(8, OBS)
+        assert kind == "fused" and "not available" in why
         assert IQLearners(IQLConfig(), (2, 2), OBS).update_kind == "fused"
         with pytest.raises(ConfigError, match="algo.update=native is not available here: the C compiler"):
             IQLConfig(update="native")
     finally:
         monkeypatch.undo()
-        native._load.cache_clear()
+        native._build.cache_clear()
     # layer widths the kernel cannot serve: the same, whatever the compiler
-    assert IQLConfig(hidden=[64, 100]).resolved_update() == "fused"
+    assert IQLConfig(hidden=[64, 100]).choose_update(8, OBS)[0] == "fused"
     with pytest.raises(ConfigError, match="multiples of 16"):
         IQLConfig(hidden=[64, 100], update="native")
-    assert IQLConfig().resolved_update() == "native"  # this machine builds it (CI included)
 
 
-@pytest.mark.parametrize("update", [NATIVE, "fused"])
+@needs_native
+def test_auto_keeps_the_faster_update_times_once_per_shape_and_leaves_the_rng_alone(monkeypatch, tmp_path):
+    from boxpush.learners import auto_update, native
+
+    monkeypatch.setenv("BOXPUSH_CACHE", str(tmp_path))
+    native._build.cache_clear()
+    calls = []
+    real = auto_update.time_updates
+    try:
+        for native_s, fused_s, expected in ((0.001, 0.002, "native"), (0.002, 0.001, "fused")):
+            monkeypatch.setattr(auto_update, "time_updates", lambda *a, t=(native_s, fused_s): calls.append(a) or t)
+            G = 4 if expected == "native" else 6  # two shapes: each is timed once
+            for _ in range(2):
+                kind, why = IQLConfig().choose_update(G, OBS)
+                assert kind == expected, why
+            assert "cached" in why and "native (" in why and "fused" in why
+        assert len(calls) == 2  # once per shape; the second choice of each came from the cache
+        assert IQLConfig(update="fused").choose_update(4, OBS) == ("fused", "set by algo.update")
+        # the real timing, at a tiny shape: a number for each, and the global RNG untouched
+        state = torch.get_rng_state()
+        native_s, fused_s = real(2, OBS, [64, 128], 6, 32)
+        assert native_s > 0 and fused_s > 0
+        assert torch.equal(torch.get_rng_state(), state)
+    finally:
+        monkeypatch.undo()
+        native._build.cache_clear()
+
+
+def test_a_damaged_kernel_in_the_cache_is_built_again(monkeypatch, tmp_path):
+    from boxpush.learners import native
+
+    if native.unavailable_reason():
+        pytest.skip(f"native kernel: {native.unavailable_reason()}")
+    monkeypatch.setenv("BOXPUSH_CACHE", str(tmp_path))
+    try:
+        for damage in (lambda b: b[: len(b) // 2], lambda b: b""):  # truncated, emptied
+            native._build.cache_clear()
+            lib = native._load()[0].path
+            damaged = lib.with_name("damaged")  # a new file in its place (this process has the old one mapped)
+            damaged.write_bytes(damage(lib.read_bytes()))
+            damaged.replace(lib)
+            native._build.cache_clear()
+            dll, reason = native._load()
+            assert reason == "" and dll.vector_width in (8, 16)
+            assert native._intact(dll.path)
+    finally:
+        monkeypatch.undo()
+        native._build.cache_clear()
+
+
+@pytest.mark.skipif(len(KERNELS) < 2 or bool(_native.unavailable_reason()), reason="one kernel build runs on this CPU")
+def test_the_avx2_and_avx512_builds_compute_the_same_q_values_bit_for_bit():
+    """Each product sums over its inner index in the same order whatever the vector width and register
+    tiling, so the forward is the same float32 computation in both builds (only Adam's estimates differ)."""
+    torch.manual_seed(0)
+    net = StackedDuelingQNet((3, 5), OBS)
+    obs = torch.randn(40, OBS)
+    rows = torch.randint(0, 40, (15, 9))
+    q = [_native.dueling_q(net.params(), net.architecture(), obs, rows, isa=isa) for isa in KERNELS]
+    assert all(torch.equal(q[0], other) for other in q[1:])
+
+
+@pytest.mark.parametrize("update", [*NATIVE, "fused"])
 def test_a_nan_in_the_memory_reaches_the_loss(update):
     """The trainer stops a run on a non-finite loss: a NaN input must reach it (a ReLU that maps NaN to 0
     would hide it in a dead unit while it spreads through Adam)."""

@@ -10,9 +10,15 @@ PyTorch reference over consecutive updates.
 
 Why C and not a PyTorch extension: the kernel needs no PyTorch headers, so a plain ``cc`` builds it in
 about a second and ``ctypes`` calls it (which releases the GIL, so threads can share the networks).
-It is compiled on first use for this machine's CPU (``-march=native``) into ``~/.cache/boxpush`` (or
-``$BOXPUSH_CACHE``; a temporary folder where neither is writable), under a name that hashes the source, the flags, the compiler and the CPU, so a
-cluster with mixed nodes keeps one build per CPU; concurrent jobs write it atomically.
+It is compiled on first use for this machine's CPU into ``~/.cache/boxpush`` (or ``$BOXPUSH_CACHE``; a
+temporary folder where neither is writable), under a name that hashes the source, the flags, the compiler
+and the CPU, so a cluster with mixed nodes keeps one build per CPU; concurrent jobs write it atomically, and
+a damaged file (truncated, emptied) fails its recorded checksum and is built again.
+
+Builds (``ISAS``): on x86-64 ``avx512`` (AVX-512 CPUs: 16-float vectors) and ``avx2`` (``-mno-avx512f``:
+8-float vectors, what an AVX2-only CPU gets, and what an AVX-512 CPU can build and run too, so that both are
+tested on one machine); ``neon`` on ARM64 (``-mcpu=native``) and ``generic`` elsewhere (no CPU flags). The
+best one this CPU runs is used unless ``$BOXPUSH_KERNEL_ISA`` names another it runs.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ import platform
 import shutil
 import subprocess
 import tempfile
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -33,7 +40,15 @@ import torch
 from .qnet import PARAM_NAMES
 
 SOURCE = Path(__file__).with_name("dqn_kernel.c")
-FLAGS = ("-O3", "-march=native", "-mprefer-vector-width=512", "-fno-math-errno", "-shared", "-fPIC")
+COMMON_FLAGS = ("-O3", "-fno-math-errno", "-shared", "-fPIC")
+# per build: the flags, and the CPU features it needs (from /proc/cpuinfo's flags)
+ISAS = {
+    "avx512": (("-march=native", "-mprefer-vector-width=512"), ("avx512f", "avx2", "fma")),
+    "avx2": (("-march=native", "-mno-avx512f"), ("avx2", "fma")),
+    "neon": (("-mcpu=native",), ()),
+    "generic": ((), ()),
+}
+ISA_ENV = "BOXPUSH_KERNEL_ISA"
 _P8 = ctypes.c_void_p * 8
 
 
@@ -45,6 +60,56 @@ def _cpu_signature() -> str:
         return "\n".join(dict.fromkeys(wanted))
     except OSError:
         return platform.processor() or platform.machine()
+
+
+def cpu_description() -> str:
+    """The CPU's model name, family and model numbers (a VM may name only the vendor's line) and the widest
+    vector ISA it runs, e.g. ``AMD EPYC (family 23, model 1; AVX2 + FMA)``."""
+    try:
+        info = dict(ln.split(":", 1) for ln in Path("/proc/cpuinfo").read_text().split("\n\n")[0].splitlines() if ":" in ln)
+        info = {k.strip(): v.strip() for k, v in info.items()}
+    except OSError:
+        info = {}
+    model = info.get("model name") or platform.processor() or platform.machine()
+    family = f"family {info['cpu family']}, model {info['model']}; " if "cpu family" in info and "model" in info else ""
+    flags = _cpu_flags()
+    isa = ("AVX-512" if "avx512f" in flags else "AVX2 + FMA" if {"avx2", "fma"} <= flags else
+           "NEON" if platform.machine().lower() in ("aarch64", "arm64") else "no AVX2")
+    return f"{model} ({family}{isa})"
+
+
+def machine_summary() -> str:
+    """One line for a benchmark's header: the CPU, torch's CPU dispatch and the kernel build in use."""
+    dll, reason = _load()
+    kernel = f"{dll.isa} build ({dll.vector_width}-float vectors)" if dll is not None else f"not available ({reason})"
+    return (f"machine: {cpu_description()}, {os.cpu_count()} cores; torch {torch.__version__} (CPU dispatch "
+            f"{torch.backends.cpu.get_cpu_capability()}); native kernel: {kernel}")
+
+
+def _cpu_flags() -> set[str]:
+    for ln in _cpu_signature().splitlines():
+        if ln.startswith("flags"):
+            return set(ln.split(":", 1)[1].split())
+    return set()
+
+
+def isas() -> list[str]:
+    """The kernel builds this CPU runs, fastest first (x86-64: ``avx512`` where the CPU has AVX-512, then
+    ``avx2``; ARM64: ``neon``; else ``generic``)."""
+    machine = platform.machine().lower()
+    if machine in ("x86_64", "amd64"):
+        flags = _cpu_flags()
+        found = [name for name in ("avx512", "avx2") if set(ISAS[name][1]) <= flags]
+        return found or ["generic"]
+    return ["neon"] if machine in ("aarch64", "arm64") else ["generic"]
+
+
+def default_isa() -> str:
+    """``$BOXPUSH_KERNEL_ISA`` if set (it must be one this CPU runs), else the fastest build this CPU runs."""
+    wanted, here = os.environ.get(ISA_ENV, "").strip(), isas()
+    if wanted and wanted not in here:
+        raise ValueError(f"{ISA_ENV}={wanted} is not a kernel build this CPU runs (choose from {', '.join(here)})")
+    return wanted or here[0]
 
 
 def _private_tmp() -> Path | None:
@@ -65,10 +130,34 @@ def _compiler() -> str | None:
     return os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
 
 
-@functools.lru_cache(maxsize=None)
-def _load(profile: bool = False) -> tuple[ctypes.CDLL | None, str]:
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _intact(lib: Path) -> bool:
+    """The built file is whole: its checksum, written beside it after the build, matches (a truncated
+    library would crash the process with a bus error when loaded, an empty one fail for good)."""
+    try:
+        return lib.with_suffix(".sha256").read_text().strip() == _sha256(lib)
+    except OSError:
+        return False
+
+
+def _load(profile: bool = False, isa: str | None = None) -> tuple[ctypes.CDLL | None, str]:
     """The loaded kernel and ``""``, or ``None`` and why it is not available. ``profile``: the build that
-    counts each part's cycles (``benchmarks/update_profile.py --native``)."""
+    counts each part's cycles (``benchmarks/update_profile.py --native``); ``isa``: one of :func:`isas`
+    (default: :func:`default_isa`, read at each call)."""
+    try:
+        return _build(profile, isa or default_isa())
+    except ValueError as e:
+        return None, str(e)
+
+
+@functools.lru_cache(maxsize=None)
+def _build(profile: bool, isa: str) -> tuple[ctypes.CDLL | None, str]:
+    """:func:`_load` for one build, once per process."""
+    if isa not in isas():
+        return None, f"the {isa} build does not run on this CPU (it runs {', '.join(isas())})"
     cc = _compiler()
     if cc is None:
         return None, "no C compiler found (set CC or install cc/gcc/clang)"
@@ -76,10 +165,11 @@ def _load(profile: bool = False) -> tuple[ctypes.CDLL | None, str]:
         version = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30).stdout
     except (OSError, subprocess.SubprocessError) as e:
         return None, f"the C compiler {cc} does not run: {e}"
-    flags = FLAGS + (("-DBOXPUSH_PROFILE",) if profile else ())
+    flags = COMMON_FLAGS + ISAS[isa][0] + (("-DBOXPUSH_PROFILE",) if profile else ())
     key = hashlib.sha256("\0".join([SOURCE.read_text(), *flags, version, _cpu_signature()]).encode()).hexdigest()[:16]
     caches = [c for c in (Path(os.environ.get("BOXPUSH_CACHE") or Path.home() / ".cache" / "boxpush"), _private_tmp()) if c]
-    found = [c / f"dqn_kernel-{key}.so" for c in caches if (c / f"dqn_kernel-{key}.so").exists()]
+    name = f"dqn_kernel-{isa}-{key}.so"
+    found = [c / name for c in caches if (c / name).exists() and _intact(c / name)]
     lib = found[0] if found else None
     for cache in caches if lib is None else ():  # the home cache, or a private temporary one where home is read-only
         try:
@@ -88,16 +178,23 @@ def _load(profile: bool = False) -> tuple[ctypes.CDLL | None, str]:
         except OSError:
             continue
         os.close(fd)
-        lib = cache / f"dqn_kernel-{key}.so"
+        lib = cache / name
         try:
             done = subprocess.run([cc, *flags, "-o", tmp, str(SOURCE), "-lm"], capture_output=True, text=True, timeout=300)
             if done.returncode:
-                return None, f"{cc} could not build {SOURCE.name}: {(done.stderr.strip().splitlines() or [f'exit {done.returncode}'])[-1]}"
-            os.replace(tmp, lib)  # atomic: another job may be building the same file
+                message = done.stderr.strip() or f"exit {done.returncode}"
+                warnings.warn(f"{cc} could not build {SOURCE.name} ({' '.join(flags)}):\n{message}", stacklevel=2)
+                return None, f"{cc} could not build {SOURCE.name}: {message.splitlines()[-1]}"
+            digest = _sha256(Path(tmp))
+            sums = Path(tmp).with_suffix(".sha256.tmp")
+            sums.write_text(digest)
+            os.replace(tmp, lib)  # atomic: another job may be building the same file (the same bytes)
+            os.replace(sums, lib.with_suffix(".sha256"))
         except (OSError, subprocess.SubprocessError) as e:
             return None, f"building {SOURCE.name} failed: {e}"
         finally:
             Path(tmp).unlink(missing_ok=True)
+            Path(tmp).with_suffix(".sha256.tmp").unlink(missing_ok=True)
         break
     if lib is None:
         return None, f"no writable folder for the built kernel ({', '.join(map(str, caches))})"
@@ -105,6 +202,7 @@ def _load(profile: bool = False) -> tuple[ctypes.CDLL | None, str]:
         dll = ctypes.CDLL(str(lib))
     except OSError as e:
         return None, f"the built kernel does not load: {e}"
+    dll.path, dll.isa = lib, isa
     fn = dll.boxpush_dqn_update
     fn.argtypes = ([ctypes.c_int] * 7 + [_P8] * 4 + [ctypes.c_void_p] * 5 + [_P8] + [ctypes.c_void_p] * 7
                    + [ctypes.c_float] * 5)
@@ -112,16 +210,19 @@ def _load(profile: bool = False) -> tuple[ctypes.CDLL | None, str]:
     fn = dll.boxpush_dueling_q
     fn.argtypes = [ctypes.c_int] * 7 + [_P8] + [ctypes.c_void_p] * 3
     fn.restype = ctypes.c_int
+    dll.boxpush_vector_width.restype = ctypes.c_int
+    dll.vector_width = dll.boxpush_vector_width()
     return dll, ""
 
 
-def unavailable_reason(hidden=(64, 128), n_actions: int = 6) -> str:
-    """Why the native update cannot serve these layer sizes here, or ``""`` if it can."""
+def unavailable_reason(hidden=(64, 128), n_actions: int = 6, isa: str | None = None) -> str:
+    """Why the native update cannot serve these layer sizes here (with the build ``isa``, default
+    :func:`default_isa`), or ``""`` if it can."""
     if any(int(h) % 16 for h in hidden):
         return f"its kernel needs hidden widths that are multiples of 16, got {list(hidden)}"
     if 1 + n_actions > 16:
         return f"its kernel needs at most 15 actions, got {n_actions}"
-    return _load()[1]
+    return _load(False, isa)[1]
 
 
 _pools: dict[int, ThreadPoolExecutor] = {}
@@ -155,11 +256,12 @@ def _within(index: torch.Tensor, size: int, what: str) -> None:
 
 
 @torch.no_grad()
-def dueling_q(params, architecture: dict, obs: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+def dueling_q(params, architecture: dict, obs: torch.Tensor, rows: torch.Tensor, isa: str | None = None) -> torch.Tensor:
     """Q-values ``[G, M, actions]`` of the G stacked networks ``params`` (name → ``[*group, ...]``, as
     ``StackedDuelingQNet.params()``) for observations ``obs[rows[g, m]]`` (``obs`` ``[*, obs_size]``): the
-    forward of :func:`~boxpush.learners.qnet.dueling_forward` and ``q_from_heads``, one network at a time."""
-    fn = _load()[0].boxpush_dueling_q
+    forward of :func:`~boxpush.learners.qnet.dueling_forward` and ``q_from_heads``, one network at a time
+    (``isa``: the kernel build, default :func:`default_isa`)."""
+    fn = _load(False, isa)[0].boxpush_dueling_q
     tensors = [params[k].detach() for k in PARAM_NAMES]
     obs = obs.reshape(-1, architecture["obs_size"])
     _check(obs, *tensors)
@@ -181,14 +283,14 @@ class NativeDQNUpdate:
     ``torch.optim.Adam`` over exactly ``qnet``'s eight stacked parameters), the moments kept in the
     optimizer's own state so that checkpoints, ``load_state_dict`` and a switch to another update are
     unchanged. ``write_grads``: also leave each network's gradient in ``.grad`` (for tests; training does
-    not read it)."""
+    not read it). ``isa``: the kernel build (:func:`isas`; default :func:`default_isa`)."""
 
-    def __init__(self, qnet, optimizer: torch.optim.Adam, profile: bool = False):
-        reason = unavailable_reason(qnet.hidden, qnet.n_actions) or _load(profile)[1]
+    def __init__(self, qnet, optimizer: torch.optim.Adam, profile: bool = False, isa: str | None = None):
+        reason = unavailable_reason(qnet.hidden, qnet.n_actions, isa) or _load(profile, isa)[1]
         if reason:
             raise RuntimeError(f"algo.update=native is not available: {reason}")
         self.qnet, self.optimizer = qnet, optimizer
-        self.lib = _load(profile)[0]
+        self.lib = _load(profile, isa)[0]
         self.fn = self.lib.boxpush_dqn_update
         self.write_grads = False
 
