@@ -23,6 +23,7 @@ Pipeline of one learner group (all agents of all replicas at once, no loop over 
 
 from __future__ import annotations
 
+import math
 from copy import copy
 from dataclasses import dataclass, field
 
@@ -36,7 +37,7 @@ from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 
 from ..env.geometry import N_ACTIONS
 from ..errors import require
-from . import native
+from . import auto_update, native
 from .dqn_update import FusedDQNUpdate
 from .optim import fused_adam_step
 from .qnet import PARAM_NAMES, StackedDuelingQNet
@@ -98,12 +99,13 @@ class IQLConfig(AlgoConfig):
             reason = native.unavailable_reason(self.hidden)
             require(not reason, f"algo.update=native is not available here: {reason} (algo.update=auto falls back to fused)")
 
-    def resolved_update(self) -> str:
-        """The update ``update`` names here: ``auto`` is ``native`` where its kernel builds for these layer
-        sizes, else ``fused`` (the same algorithm in PyTorch operators)."""
+    def choose_update(self, group_size: int, obs_size: int) -> tuple[str, str]:
+        """The update ``update`` names for ``group_size`` networks here, and why: ``auto`` is the faster of
+        ``native`` and ``fused`` (the same algorithm in PyTorch operators) on this machine, timed once per
+        shape and cached (``auto_update.py``), and ``fused`` where the kernel does not build."""
         if self.update == "auto":
-            return "fused" if native.unavailable_reason(self.hidden) else "native"
-        return self.update
+            return auto_update.choose(group_size, obs_size, self.hidden, N_ACTIONS, self.batch_size)
+        return self.update, "set by algo.update"
 
 
 class NumericalError(RuntimeError):
@@ -128,7 +130,8 @@ class IQLearners:
             storage=SharedObservationStorage(cfg.buffer_size), sampler=self._sampler(), batch_size=cfg.batch_size,
         )
         # which update computes the loss and its gradients: "native", "fused" or "autograd"
-        self.update_kind = cfg.resolved_update() if isinstance(cfg, IQLConfig) else getattr(cfg, "update", "autograd")
+        self.update_kind = (cfg.choose_update(math.prod(group_shape), obs_size)[0] if isinstance(cfg, IQLConfig)
+                            else getattr(cfg, "update", "autograd"))
         fused = self.update_kind in ("fused", "native")
         # FusedDQNUpdate also computes the TD targets the native update reads
         self.fused = FusedDQNUpdate(self.qnet, self._target_params, cfg.gamma, cfg.double_dqn) if fused else None

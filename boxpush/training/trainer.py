@@ -135,14 +135,14 @@ class Trainer:
             raise
 
     def _init(self, meta: dict) -> None:
+        if self.cfg.train.threads:  # (before auto's timing, which depends on it)
+            torch.set_num_threads(self.cfg.train.threads)
         self.cfg = cfg = self._concrete_update(self.cfg)
         ckpt.remove_stale_temporaries(self.run_dir)  # left by killed writes; safe now that we hold the lock
         found = ckpt.find_checkpoint(self.run_dir, warn=self.log)
         self.finished_result = None
         if found is None:
             self.finished_result = self._check_folder_without_checkpoint()
-        if cfg.train.threads:
-            torch.set_num_threads(cfg.train.threads)
         # Adam moments of parameters whose gradient is (nearly) always 0 decay into subnormal floats, which
         # this CPU handles about 50x slower: at env step 20,000 of an 8-agent run 8 % of them were subnormal
         # and an update took 4x as long. Flushing them to 0 (FTZ/DAZ) changes no value above 1.2e-38.
@@ -182,12 +182,18 @@ class Trainer:
     def _concrete_update(self, cfg: RunConfig) -> RunConfig:
         """``algo.update=auto`` made concrete: the update this run folder's run already used (a resume goes
         on as it began, bit for bit; a run from before ``auto`` existed recorded ``fused`` or nothing), else
-        the one ``auto`` picks on this machine. run.json and checkpoints then record that update."""
+        the one ``auto`` picks on this machine. run.json (with the reason, ``update_choice``) and
+        checkpoints then record that update."""
+        self.update_choice = None
         if getattr(cfg.algo, "update", None) != "auto":
             return cfg
         run = read_run_file(self.run_dir)
         saved = None if run is None else run["config"].get("algo", {}).get("update", KEYS_ADDED_LATER[("algo", "update")])
-        update = saved if saved not in (None, "auto") else cfg.algo.resolved_update()
+        if saved not in (None, "auto"):
+            update, why = saved, f"this run folder's run began with {saved}; a resume goes on with it"
+        else:
+            update, why = cfg.algo.choose_update(cfg.train.n_seeds * cfg.env.n_agents, cfg.env.obs_size)
+        self.update_choice = {"auto": update, "why": why}
         return replace(cfg, algo=replace(cfg.algo, update=update))  # (re-validated: native must build here)
 
     def _check_folder_without_checkpoint(self) -> dict | None:
@@ -220,6 +226,8 @@ class Trainer:
 
     def _write_run_file(self, meta: dict) -> None:
         data = {"format": RUN_FORMAT, "config": asdict(self.cfg), **meta}
+        if self.update_choice is not None:
+            data["update_choice"] = self.update_choice
         tmp = self.run_dir / f".{RUN_FILE}.tmp-{os.getpid()}"
         tmp.write_text(json.dumps(data, indent=2))
         tmp.replace(self.run_dir / RUN_FILE)
