@@ -12,10 +12,10 @@ order of float32 additions; tests/test_learners.py holds both to a per-agent PyT
 
 Written with GCC vector extensions of VW floats: VW = 16 (one AVX-512 register) where the compiler targets
 AVX-512, else VW = 8 (one AVX2 register; two NEON registers on ARM64). A 64-byte vector type on a CPU
-without AVX-512 is lowered by GCC largely to scalar code (a third of the fused PyTorch update's speed on an
-AVX2-only EPYC), hence the width follows the target. Every product sums over its inner index in the same
+without AVX-512 is lowered by GCC largely to scalar code (docs/benchmarks.md), hence the width follows the
+target. Every product sums over its inner index in the same
 order whatever the width and tiling, so the products are bit-identical between the AVX2 and AVX-512 builds;
-only Adam's reciprocal square root and division differ (estimates refined by a Newton step, see adam()).
+only Adam's square root and division differ (AVX-512: estimates refined by a Newton step, see adam()).
 The two hidden widths must be multiples of 16 and the actions at most 15 (the heads [V | A] are padded to
 HW = 1 + A rounded up to whole vectors, at most 16; the Python side checks); observation size and batch are
 free.
@@ -29,7 +29,7 @@ g; action (int64) and target [G, B], or targets read at target[cells[g * B + b]]
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
-#if defined(__AVX512F__) || (defined(__AVX2__) && defined(__FMA__))
+#ifdef __AVX512F__
 #include <immintrin.h>
 #endif
 
@@ -217,12 +217,12 @@ typedef struct {
 
 /* torch.optim.Adam's step (no weight decay, no AMSGrad) on n values:
    m = lerp(m, g, 1 - beta1); v = beta2 v + (1 - beta2) g^2; p -= step_size m / (sqrt(v) / bc2 + eps).
-   With AVX-512 (AVX2 + FMA), 1 / sqrt(v) and the division come from the 14-bit (12-bit) reciprocal
-   estimates refined by one Newton step (a few float32 ulps, against one for IEEE sqrt and division): an
-   exact sqrt and division took 1.8 cycles per value on AVX-512, more than half of the whole update's time
-   beside the products, and more on CPUs whose divider is slower. Values v below FLT_MIN (zero, or subnormal)
-   count as 0: sqrt(v) / bc2 is then below 4e-18, which vanishes beside eps (torch's 1e-8) in float32
-   anyway. Elsewhere (and for the last n mod 16 or 8 values) the exact scalar formula. */
+   With AVX-512, sqrt(v) and the division come from the 14-bit reciprocal estimates refined by one Newton
+   step (a few float32 ulps, against one for IEEE sqrt and division): there the exact ones cost more than
+   half of the update's time beside the products. Values v below
+   FLT_MIN (zero, or subnormal) count as 0: sqrt(v) / bc2 is then below 4e-18, which vanishes beside eps
+   (torch's 1e-8) in float32 anyway. Elsewhere the exact formula, which the compiler vectorises (with AVX2
+   the same estimates were slower than it: Adam waits on memory there, not on the divider). */
 static void adam(long n, float *restrict p, float *restrict m, float *restrict v, const float *restrict g,
                  const adam_t *o) {
     const float b2 = o->beta2, one_b1 = 1.0f - o->beta1, one_b2 = 1.0f - o->beta2;
@@ -246,25 +246,6 @@ static void adam(long n, float *restrict p, float *restrict m, float *restrict v
         __m512 q = _mm512_rcp14_ps(den); /* q = q (2 - den q) */
         q = _mm512_mul_ps(q, _mm512_fnmadd_ps(den, q, two));
         _mm512_storeu_ps(p + i, _mm512_fnmadd_ps(_mm512_mul_ps(c_step, mi), q, _mm512_loadu_ps(p + i)));
-    }
-#elif defined(__AVX2__) && defined(__FMA__)
-    const __m256 c_one_b1 = _mm256_set1_ps(one_b1), c_b2 = _mm256_set1_ps(b2), c_one_b2 = _mm256_set1_ps(one_b2);
-    const __m256 c_step = _mm256_set1_ps(step_size), c_inv_bc2 = _mm256_set1_ps(inv_bc2), c_eps = _mm256_set1_ps(eps);
-    const __m256 half = _mm256_set1_ps(0.5f), three_halves = _mm256_set1_ps(1.5f), two = _mm256_set1_ps(2.0f);
-    const __m256 tiny = _mm256_set1_ps(1.17549435e-38f);
-    for (; i + 8 <= n; i += 8) {
-        const __m256 gi = _mm256_loadu_ps(g + i), mo = _mm256_loadu_ps(m + i), vo = _mm256_loadu_ps(v + i);
-        const __m256 mi = _mm256_fmadd_ps(c_one_b1, _mm256_sub_ps(gi, mo), mo);
-        const __m256 vi = _mm256_fmadd_ps(c_b2, vo, _mm256_mul_ps(_mm256_mul_ps(c_one_b2, gi), gi));
-        _mm256_storeu_ps(m + i, mi);
-        _mm256_storeu_ps(v + i, vi);
-        __m256 r = _mm256_rsqrt_ps(vi); /* r = r (3/2 - v r^2 / 2) */
-        r = _mm256_mul_ps(r, _mm256_fnmadd_ps(_mm256_mul_ps(half, vi), _mm256_mul_ps(r, r), three_halves));
-        const __m256 root = _mm256_and_ps(_mm256_cmp_ps(vi, tiny, _CMP_GE_OQ), _mm256_mul_ps(vi, r));
-        const __m256 den = _mm256_fmadd_ps(root, c_inv_bc2, c_eps);
-        __m256 q = _mm256_rcp_ps(den); /* q = q (2 - den q) */
-        q = _mm256_mul_ps(q, _mm256_fnmadd_ps(den, q, two));
-        _mm256_storeu_ps(p + i, _mm256_fnmadd_ps(_mm256_mul_ps(c_step, mi), q, _mm256_loadu_ps(p + i)));
     }
 #endif
     for (; i < n; i++) {

@@ -45,8 +45,10 @@ COMMON_FLAGS = ("-O3", "-fno-math-errno", "-shared", "-fPIC")
 ISAS = {
     "avx512": (("-march=native", "-mprefer-vector-width=512"), ("avx512f", "avx2", "fma")),
     "avx2": (("-march=native", "-mno-avx512f"), ("avx2", "fma")),
-    "neon": (("-mcpu=native",), ()),
-    "generic": ((), ()),
+    # (without AVX the 32-byte vectors become register pairs; every function taking one is inlined, so
+    # GCC's note on how such vectors would be passed between functions does not apply)
+    "neon": (("-mcpu=native", "-Wno-psabi"), ()),
+    "generic": (("-Wno-psabi",), ()),
 }
 ISA_ENV = "BOXPUSH_KERNEL_ISA"
 _P8 = ctypes.c_void_p * 8
