@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -39,3 +41,16 @@ def test_update_profile_of_the_native_update_times_each_part():
     assert sum(float(ms) for _, ms in parts) > 0
     limit = re.search(r"products at the matmul peak: ([\d.]+) ms .* measured ([\d.]+) ms", out)
     assert limit and float(limit.group(1)) > 0 and float(limit.group(2)) > 0, out[-800:]
+
+
+def test_kernel_ab_times_two_kernel_sources_beside_the_fused_update():
+    from boxpush.learners import native
+
+    if native.unavailable_reason():
+        pytest.skip(f"native kernel: {native.unavailable_reason()}")
+    source = str(native.SOURCE)
+    out = run("benchmarks/kernel_ab.py", source, source, "--configs", "2x2", "--rounds", "1", "--seconds", "0.05")
+    assert out.startswith("machine: ")
+    (row,) = [line for line in out.splitlines() if line.startswith("| 2 | 2 |")]
+    times = [float(c) for c in row.strip("|").split("|")[2:]]
+    assert len(times) == 3 and all(t > 0 for t in times), row

@@ -21,4 +21,6 @@ update: auto               # how the loss and its gradients are computed (the sa
                            # compiler on first use, cached in ~/.cache/boxpush); fused = the forward and backward
                            # written out in PyTorch operators over all networks at once (dqn_update.py); autograd =
                            # TorchRL's DQNLoss and autograd, the reference both are tested against, several times
-                           # slower; auto = native where its kernel builds, else fused
+                           # slower; auto = the faster of native and fused on this machine for this run's shape,
+                           # timed once (about a second) and cached beside the kernel (auto_update.py; run.json
+                           # records the choice and why), fused where the kernel does not build
