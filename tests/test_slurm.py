@@ -36,6 +36,13 @@ SMALL = ["experiment=quick", "env.n_agents=2", "train.n_seeds=2", "train.eval_ev
 LONG = [*SMALL, "train.episodes=900", "train.checkpoint_every_steps=0"]
 SLURM = ["hydra/launcher=slurm", "hydra.launcher.partition=debug", "hydra.launcher.cpus_per_task=1",
          "hydra.launcher.mem_gb=1"]
+# A guard against a hang, not a measure of speed: LONG takes about a minute on a fast 2-core machine and
+# more than four, beside the reference run, on a slow one (an AVX2-only EPYC).
+HANG_S = 1200
+# Jobs get a time limit they never reach, so that only the interruption a test makes stops them: with
+# timeout_min=5, the launcher's time-limit signal (signal_delay_s before the limit) came before a slow
+# machine finished LONG and stopped the pre-empted job a second time.
+NO_LIMIT = "hydra.launcher.timeout_min=60"
 
 
 class Cluster:
@@ -55,7 +62,7 @@ class Cluster:
         out = self.run("squeue", "-h", "-t", "all", "-o", "%i|%T|%r")
         return [tuple(line.split("|")) for line in out.splitlines() if line.strip()]
 
-    def train(self, *args: str, sweep: Path | None = None, wait: bool = True, timeout: float = 240):
+    def train(self, *args: str, sweep: Path | None = None, wait: bool = True, timeout: float = HANG_S):
         cmd = ["nice", "-n", "5", sys.executable, "train.py", *args]
         if sweep is not None:
             cmd.append(f"hydra.sweep.dir={sweep}")
@@ -138,7 +145,7 @@ def reference(cluster, tmp_path_factory):
     proc.log_path = log.name
 
     def wait() -> Path:
-        finish(proc, 300)
+        finish(proc, HANG_S)
         assert proc.returncode == 0, tail(proc)
         return folder
 
@@ -151,7 +158,7 @@ def reference(cluster, tmp_path_factory):
 def test_time_limit_signals_checkpoints_requeues_and_resumes_bit_for_bit(cluster, reference, tmp_path):
     """timeout_min=1 with USR2 40 s before the limit: the job is signalled about 15 s in, saves, is requeued by
     submitit (scontrol requeue from inside the job), starts again after Slurm's requeue delay and finishes.
-    Once requeued, its limit is raised to 5 minutes, so that the next attempt runs to the end instead of
+    Once requeued, its limit is raised to an hour, so that the next attempt runs to the end instead of
     being signalled again at 15 s (which works too, but makes the test's length depend on the machine's
     speed). The uninterrupted reference run runs meanwhile, beside it."""
     sweep = tmp_path / "sweep"
@@ -160,11 +167,11 @@ def test_time_limit_signals_checkpoints_requeues_and_resumes_bit_for_bit(cluster
                          sweep=sweep, wait=False)
     try:
         while "Requeued job" not in job_logs(sweep):
-            assert proc.poll() is None and time.perf_counter() - t0 < 150, f"never requeued:\n{job_logs(sweep)[-3000:]}"
+            assert proc.poll() is None and time.perf_counter() - t0 < HANG_S, f"never requeued:\n{job_logs(sweep)[-3000:]}"
             time.sleep(0.5)
         ours = next(p.name for p in (sweep / ".submitit").iterdir() if p.name.isdigit())
-        cluster.run("scontrol", "update", f"jobid={ours}", "TimeLimit=5")
-        finish(proc, 180)
+        cluster.run("scontrol", "update", f"jobid={ours}", "TimeLimit=60")
+        finish(proc, HANG_S)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -192,9 +199,9 @@ def test_preemption_by_scontrol_requeue_resumes_bit_for_bit(cluster, reference, 
     again and train.py resumes from the checkpoint in the job's folder."""
     sweep = tmp_path / "sweep"
     t0 = time.perf_counter()
-    proc = cluster.train("-m", *SLURM, "hydra.launcher.timeout_min=5", *LONG, sweep=sweep, wait=False)
+    proc = cluster.train("-m", *SLURM, NO_LIMIT, *LONG, sweep=sweep, wait=False)
     try:
-        deadline = time.time() + 120
+        deadline = time.time() + HANG_S
         while "team size n=" not in job_logs(sweep):  # the training loop is about to start
             assert proc.poll() is None and time.time() < deadline, tail(proc)
             time.sleep(0.5)
@@ -210,10 +217,10 @@ def test_preemption_by_scontrol_requeue_resumes_bit_for_bit(cluster, reference, 
             seen.add(state)
             if state[0] == "RUNNING" and any(s == "PENDING" for s, _ in seen):
                 restarted = time.perf_counter() - t_requeue
-            assert proc.poll() is None and time.time() < deadline + 60, (seen, tail(proc))
+            assert proc.poll() is None and time.time() < deadline, (seen, tail(proc))
             time.sleep(0.25)
         sweep_with_a_bad_job.start()  # on the other core while this job finishes
-        finish(proc, 240)
+        finish(proc, HANG_S)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -236,17 +243,17 @@ RESULT_FIELDS = ("status", "n_agents", "reward", "reward_rotation", "seed", "n_s
 def test_four_job_sweep_through_slurm_equals_the_local_sweep(cluster, tmp_path):
     args = [*SMALL, "train.episodes=6", "train.checkpoint_every_steps=50", "env.n_agents=1,2", "reward=full,no_rotation"]
     t0 = time.perf_counter()  # both at once: the launchers mostly wait, and 2 + 2 jobs fill the 2 cores
-    procs = {"slurm": cluster.train("-m", *SLURM, "hydra.launcher.timeout_min=5", *args, sweep=tmp_path / "slurm", wait=False),
+    procs = {"slurm": cluster.train("-m", *SLURM, NO_LIMIT, *args, sweep=tmp_path / "slurm", wait=False),
              "local": cluster.train("-m", "hydra/launcher=local", *args, sweep=tmp_path / "local", wait=False)}
     walls = {}
     while len(walls) < 2:
         for name, proc in procs.items():
             if name not in walls and proc.poll() is not None:
                 walls[name] = time.perf_counter() - t0
-        if time.perf_counter() - t0 > 240:
+        if time.perf_counter() - t0 > HANG_S:
             for proc in procs.values():
                 proc.kill()
-            raise AssertionError(f"sweeps still running after 240 s:\n{tail(procs['slurm'])}\n{tail(procs['local'])}")
+            raise AssertionError(f"sweeps still running after {HANG_S} s:\n{tail(procs['slurm'])}\n{tail(procs['local'])}")
         time.sleep(0.2)
     for proc in procs.values():
         assert proc.returncode == 0, tail(proc)
@@ -280,13 +287,13 @@ class BackgroundSweep:
     def start(self) -> None:
         if self.proc is None:
             self.t0 = time.perf_counter()
-            self.proc = self.cluster.train("-m", *SLURM, "hydra.launcher.timeout_min=5", *SMALL, "train.episodes=6",
+            self.proc = self.cluster.train("-m", *SLURM, NO_LIMIT, *SMALL, "train.episodes=6",
                                            "algo.batch_size=16,5000,32", sweep=self.sweep, wait=False)
 
     def wait(self):
         self.start()
         if not hasattr(self.proc, "wall"):
-            finish(self.proc, 240)
+            finish(self.proc, HANG_S)
             self.proc.wall = time.perf_counter() - self.t0
             subprocess.run([sys.executable, "-m", "boxpush.training.sweep", str(self.sweep)], cwd=ROOT,
                            capture_output=True, text=True, timeout=60)  # the summary, also where the multirun wrote none
