@@ -108,7 +108,9 @@ def test_auto_records_the_update_it_picks_and_a_run_goes_on_with_the_one_it_bega
     update_of = lambda run: json.loads((run / "run.json").read_text())["config"]["algo"]["update"]
     new, old = tmp_path / "new", tmp_path / "old"
     train(*TINY, "train.episodes=5", f"hydra.run.dir={new}")  # the default, algo.update=auto
-    assert update_of(new) == "native"  # this machine builds the kernel (CI's too)
+    choice = json.loads((new / "run.json").read_text())["update_choice"]  # the faster here, timed or cached
+    assert update_of(new) == choice["auto"] in ("native", "fused")
+    assert re.search(r"(timed now|cached) on .*: native \(\w+ build\) [\d.]+ ms against fused [\d.]+ ms", choice["why"]), choice
     first = train(*TINY, "train.episodes=5", "algo.update=fused", f"hydra.run.dir={old}")
     again = train(*TINY, "train.episodes=5", f"hydra.run.dir={old}")  # auto now: the finished fused run stands
     assert update_of(old) == "fused" and "update: fused" in first.stdout
