@@ -10,6 +10,8 @@ re-exports the error every schema raises (``boxpush/errors.py``).
 
 from __future__ import annotations
 
+import dataclasses
+import difflib
 import math
 import secrets
 from dataclasses import asdict, dataclass
@@ -72,8 +74,27 @@ def register() -> None:
     OmegaConf.register_new_resolver("boxpush_token", lambda: secrets.token_hex(2), use_cache=True, replace=True)
 
 
+def _unknown_keys(node: DictConfig, prefix: str = "") -> list[str]:
+    """Keys of ``node`` (recursively) that its dataclass does not declare. Hydra refuses such a key in an
+    override, but ``+key=value`` adds it anyway, and ``OmegaConf.to_object`` then drops it without a word."""
+    kind = OmegaConf.get_type(node)
+    fields = [f.name for f in dataclasses.fields(kind)] if dataclasses.is_dataclass(kind) else None
+    bad = []
+    for key in node.keys():
+        path = f"{prefix}{key}"
+        if fields is not None and key not in fields:
+            close = difflib.get_close_matches(str(key), fields, 1)
+            bad.append(path + (f" (did you mean {prefix}{close[0]}?)" if close else ""))
+        elif isinstance(child := node._get_node(key), DictConfig):
+            bad += _unknown_keys(child, f"{path}.")
+    return bad
+
+
 def to_run_config(cfg: DictConfig) -> RunConfig:
     """The validated dataclass of a composed config (raises ConfigError naming the bad key)."""
+    unknown = _unknown_keys(cfg)
+    if unknown:
+        raise ConfigError(f"unknown key{'s' if len(unknown) > 1 else ''}: {', '.join(unknown)}")
     try:
         run = OmegaConf.to_object(cfg)
     except ConfigError:

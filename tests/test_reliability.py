@@ -401,6 +401,9 @@ def test_ctrl_c_of_train_py_checkpoints_and_exits_with_one_line(tmp_path):
     ("seed=18446744073709551615", "seed must be in [0, 18446744073708551612]"),  # 2**64 - 1: the test worlds add an offset
     ("algo.lr=inf", "every number must be finite: algo.lr (inf)"),
     ("train.n_seeds=1000000", "this run needs about"),  # terabytes: refused before any world is built
+    # a key Hydra adds with "+" although no schema declares it (to_object would drop it without a word)
+    ("+env.n_agnts=3", "unknown key: env.n_agnts (did you mean env.n_agents?)"),
+    ("+algo.learning_rate=0.1", "unknown key: algo.learning_rate"),
 ])
 def test_bad_input_stops_at_start_up_with_one_line_and_leaves_no_folder(tmp_path, override, message):
     proc = run_py("train.py", *TINY, override, f"hydra.run.dir={tmp_path / 'run'}")
