@@ -38,9 +38,23 @@ def build(source: Path, isa: str, folder: Path):
                           capture_output=True, text=True)
     if done.returncode:
         raise SystemExit(f"{source} does not build: {done.stderr.strip()}")
-    fn = ctypes.CDLL(str(out)).boxpush_dqn_update
-    fn.argtypes, fn.restype = native._load(False, isa)[0].boxpush_dqn_update.argtypes, ctypes.c_int
-    return fn
+    lib = ctypes.CDLL(str(out))
+    fn = lib.boxpush_dqn_update
+    fn.restype = ctypes.c_int
+    if hasattr(lib, "boxpush_dqn_args_layout"):  # today's entry: one struct of named arguments
+        fn.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.POINTER(native.UpdateArgs)]
+        return fn
+    # a kernel from before the struct (e0a4701's, say): the same arguments, positional
+    fn.argtypes = ([ctypes.c_int] * 7 + [native._P8] * 4 + [ctypes.c_void_p] * 5 + [native._P8]
+                   + [ctypes.c_void_p] * 7 + [ctypes.c_float] * 5)
+
+    def positional(g_lo, g_hi, args_ref):
+        a = args_ref._obj
+        return fn(g_lo, g_hi, a.B, a.O, a.H1, a.H2, a.A, a.params, a.exp_avg, a.exp_avg_sq, a.grad_out, a.obs,
+                  a.rows, a.action, a.target, a.cells, a.tparams, a.new_obs, a.new_row, a.new_cell, a.new_reward,
+                  a.new_discount, a.act_q, a.loss, a.beta1, a.beta2, a.eps, a.step_size, a.bias_correction2_sqrt)
+
+    return positional
 
 
 def main() -> None:

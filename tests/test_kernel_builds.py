@@ -22,7 +22,7 @@ def floats(text: str) -> list[float]:
 
 
 def run_build(cc: list[str], flags: tuple, out, runner: list[str] = ()) -> list[float]:
-    subprocess.run([*cc, *native.COMMON_FLAGS[:2], *flags, "-o", str(out), str(HARNESS), str(native.SOURCE), "-lm"],
+    subprocess.run([*cc, *native.COMMON_FLAGS[:2], *flags, "-I", str(native.SOURCE.parent), "-o", str(out), str(HARNESS), "-lm"],
                    check=True, capture_output=True, text=True)
     done = subprocess.run([*runner, str(out)], check=True, capture_output=True, text=True, timeout=300)
     return floats(done.stdout)

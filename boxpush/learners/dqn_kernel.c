@@ -26,6 +26,7 @@ moments likewise; observations: rows of `obs` (O floats each), row `rows[g * B +
 g; action (int64) and target [G, B], or targets read at target[cells[g * B + b]]. */
 
 #include <math.h>
+#include <stddef.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
@@ -294,25 +295,78 @@ static void q_rows(int M, int O, int H1, int H2, int A, const float *const *p, c
     }
 }
 
-/* Networks [g_lo, g_hi) of G: one update each. params / exp_avg / exp_avg_sq: the eight tensors in the
-   order w1 b1 w2 b2 wv bv wa ba; grad_out: eight tensors like them to receive the gradients, or NULLs.
-   tparams (target parameters, or NULLs), new_*: the newest stored step, whose TD target is written first;
-   act_q [G, A] (or NULL): then, after Adam, the Q-values of that step's next observation. loss [G]: each network's mean squared TD error (before its step).
-   Needs 1 + A <= 16. Returns 0, or -1 if the scratch memory could not be allocated. */
-int boxpush_dqn_update(int g_lo, int g_hi, int B, int O, int H1, int H2, int A,
-                       float *const *params, float *const *exp_avg, float *const *exp_avg_sq,
-                       float *const *grad_out, const float *obs, const int64_t *rows, const int64_t *action,
-                       float *target, const int64_t *cells, float *const *tparams, const float *new_obs,
-                       const int64_t *new_row, const int64_t *new_cell, const float *new_reward,
-                       const float *new_discount, float *act_q, float *loss, float beta1, float beta2,
-                       float eps, float step_size, float bias_correction2_sqrt) {
+/* The arguments of one update of networks [g_lo, g_hi) of G, by name (native.py's UpdateArgs: the same
+   fields in the same order; boxpush_dqn_args_layout lets it check). Sizes: minibatch B, observation O,
+   hidden H1 and H2, actions A (1 + A <= 16). params / exp_avg / exp_avg_sq: the eight tensors in the order
+   w1 b1 w2 b2 wv bv wa ba; grad_out: eight tensors like them to receive the gradients, or NULLs. Sample b of
+   network g: observation row rows[g * B + b] of obs, action action[g * B + b], TD target target[g * B + b],
+   or target[cells[g * B + b]] when cells is given. tparams (target parameters, or NULLs), new_*: the newest
+   stored step, whose TD target is written first; act_q [G, A] (or NULL): then, after Adam, the Q-values of
+   that step's next observation. loss [G]: each network's mean squared TD error (before its step). */
+typedef struct {
+    int B, O, H1, H2, A;
+    float *params[8], *exp_avg[8], *exp_avg_sq[8], *grad_out[8], *tparams[8];
+    const float *obs;
+    const int64_t *rows, *action;
+    float *target;
+    const int64_t *cells;
+    const float *new_obs;
+    const int64_t *new_row, *new_cell;
+    const float *new_reward, *new_discount;
+    float *act_q, *loss;
+    float beta1, beta2, eps, step_size, bias_correction2_sqrt;
+} boxpush_dqn_args;
+
+/* The struct's size and the offset of its first float field, for native.py to check its copy against. */
+void boxpush_dqn_args_layout(long out[2]) {
+    out[0] = (long)sizeof(boxpush_dqn_args);
+    out[1] = (long)offsetof(boxpush_dqn_args, beta1);
+}
+
+/* One network's activations, gradients and packed heads during its update. */
+typedef struct {
+    float *h1, *h2, *va, *dva, *dh2, *dh1, *w2_t, *wh, *wh_t, *dwh, *bh, *dbh, *grad[8];
+} update_scratch;
+
+/* The scratch arrays laid out from base, each on its own cache line (the heads' arrays sized for HW <= 16);
+   returns the floats they take. Called with base = NULL for the size, then with the memory: the layout is
+   written once. */
+static long carve_update_scratch(update_scratch *s, float *base, int B, int H1, int H2, const long size[8]) {
+    long used = 0;
+#define TAKE(field, n) (s->field = base ? base + used : NULL, used += ((long)(n) + 15) / 16 * 16)
+    TAKE(h1, B * H1);
+    TAKE(h2, B * H2);
+    TAKE(va, B * 16);
+    TAKE(dva, B * 16);
+    TAKE(dh2, B * H2);
+    TAKE(dh1, B * H1);
+    TAKE(w2_t, H2 * H1);
+    TAKE(wh, H2 * 16);
+    TAKE(wh_t, 16 * H2);
+    TAKE(dwh, H2 * 16);
+    TAKE(bh, 16);
+    TAKE(dbh, 16);
+    for (int t = 0; t < 8; t++) TAKE(grad[t], size[t]);
+#undef TAKE
+    return used;
+}
+
+/* Networks [g_lo, g_hi): one update each (see boxpush_dqn_args). Returns 0, or -1 if the scratch memory
+   could not be allocated. */
+int boxpush_dqn_update(int g_lo, int g_hi, const boxpush_dqn_args *args) {
+    const int B = args->B, O = args->O, H1 = args->H1, H2 = args->H2, A = args->A;
+    float *const *params = args->params, *const *exp_avg = args->exp_avg, *const *exp_avg_sq = args->exp_avg_sq;
+    float *const *grad_out = args->grad_out, *const *tparams = args->tparams;
+    const float *obs = args->obs, *new_obs = args->new_obs, *new_reward = args->new_reward;
+    const float *new_discount = args->new_discount;
+    const int64_t *rows = args->rows, *action = args->action, *cells = args->cells;
+    const int64_t *new_row = args->new_row, *new_cell = args->new_cell;
+    float *target = args->target, *act_q = args->act_q, *loss = args->loss;
     const int NH = 1 + A, HW = heads_width(A); /* the heads [V | A], padded to HW columns with zeros */
     const long size[8] = {(long)O * H1, H1, (long)H1 * H2, H2, H2, 1, (long)H2 * A, A};
-    long total = 0;
-    for (int t = 0; t < 8; t++) total += (size[t] + 15) / 16 * 16;
-    const long n_scratch = total + 16 * ((long)B * H1 * 2 + (long)B * H2 * 2 + (long)B * 16 * 3 +
-                                         (long)H2 * 16 * 3 + (long)H2 * H1 + 16 * 2) / 16;
-    float *scratch = aligned_alloc(64, n_scratch * sizeof(float) + 64 * 32);
+    update_scratch sc;
+    const long n_scratch = carve_update_scratch(&sc, NULL, B, H1, H2, size);
+    float *scratch = aligned_alloc(64, n_scratch * sizeof(float)); /* (a multiple of 64 bytes) */
     const float **xrow = malloc(sizeof(float *) * B * 4);
     if (!scratch || !xrow) {
         free(scratch);
@@ -320,16 +374,11 @@ int boxpush_dqn_update(int g_lo, int g_hi, int B, int O, int H1, int H2, int A,
         return -1;
     }
     memset(scratch, 0, n_scratch * sizeof(float)); /* the heads' padding columns stay 0 */
+    carve_update_scratch(&sc, scratch, B, H1, H2, size);
     const float **h1row = xrow + B, **h2row = xrow + 2 * B, **dvarow = xrow + 3 * B;
-    float *s = scratch; /* each array starts on its own cache line; the heads' arrays are sized for HW <= 16 */
-#define TAKE(n) (s += (((n) + 15) / 16) * 16, s - (((n) + 15) / 16) * 16)
-    float *h1 = TAKE(B * H1), *h2 = TAKE(B * H2), *va = TAKE(B * 16), *dva = TAKE(B * 16);
-    float *dh2 = TAKE(B * H2), *dh1 = TAKE(B * H1), *w2_t = TAKE(H2 * H1);
-    float *wh = TAKE(H2 * 16), *wh_t = TAKE(16 * H2), *dwh = TAKE(H2 * 16), *bh = TAKE(16), *dbh = TAKE(16);
-    float *grad[8];
-    for (int t = 0; t < 8; t++) grad[t] = TAKE(size[t]);
-#undef TAKE
-    const adam_t opt = {beta1, beta2, eps, step_size, bias_correction2_sqrt};
+    float *h1 = sc.h1, *h2 = sc.h2, *va = sc.va, *dva = sc.dva, *dh2 = sc.dh2, *dh1 = sc.dh1, *w2_t = sc.w2_t;
+    float *wh = sc.wh, *wh_t = sc.wh_t, *dwh = sc.dwh, *bh = sc.bh, *dbh = sc.dbh, *const *grad = sc.grad;
+    const adam_t opt = {args->beta1, args->beta2, args->eps, args->step_size, args->bias_correction2_sqrt};
     for (int b = 0; b < B; b++) {
         h1row[b] = h1 + (long)b * H1;
         h2row[b] = h2 + (long)b * H2;

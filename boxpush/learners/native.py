@@ -54,6 +54,16 @@ ISA_ENV = "BOXPUSH_KERNEL_ISA"
 _P8 = ctypes.c_void_p * 8
 
 
+class UpdateArgs(ctypes.Structure):
+    """``boxpush_dqn_args`` of dqn_kernel.c, field for field (its docstring there says what each is);
+    :func:`_load` checks the two layouts agree."""
+    _fields_ = [*((k, ctypes.c_int) for k in ("B", "O", "H1", "H2", "A")),
+                *((k, _P8) for k in ("params", "exp_avg", "exp_avg_sq", "grad_out", "tparams")),
+                *((k, ctypes.c_void_p) for k in ("obs", "rows", "action", "target", "cells", "new_obs", "new_row",
+                                                 "new_cell", "new_reward", "new_discount", "act_q", "loss")),
+                *((k, ctypes.c_float) for k in ("beta1", "beta2", "eps", "step_size", "bias_correction2_sqrt"))]
+
+
 def _cpu_signature() -> str:
     """What ``-march=native`` depends on: the CPU's model name and feature flags."""
     try:
@@ -205,9 +215,12 @@ def _build(profile: bool, isa: str) -> tuple[ctypes.CDLL | None, str]:
     except OSError as e:
         return None, f"the built kernel does not load: {e}"
     dll.path, dll.isa = lib, isa
+    layout = (ctypes.c_long * 2)()
+    dll.boxpush_dqn_args_layout(layout)
+    if tuple(layout) != (ctypes.sizeof(UpdateArgs), UpdateArgs.beta1.offset):
+        return None, f"the built kernel's argument struct ({tuple(layout)}) does not match native.py's UpdateArgs"
     fn = dll.boxpush_dqn_update
-    fn.argtypes = ([ctypes.c_int] * 7 + [_P8] * 4 + [ctypes.c_void_p] * 5 + [_P8] + [ctypes.c_void_p] * 7
-                   + [ctypes.c_float] * 5)
+    fn.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.POINTER(UpdateArgs)]
     fn.restype = ctypes.c_int
     fn = dll.boxpush_dueling_q
     fn.argtypes = [ctypes.c_int] * 7 + [_P8] + [ctypes.c_void_p] * 3
@@ -366,12 +379,13 @@ class NativeDQNUpdate:
                 if p.grad is None or p.grad.shape != p.shape:
                     p.grad = torch.empty_like(p)
             grads = [p.grad.data_ptr() for p in params]
-        args = (B, q.obs_size, q.hidden[0], q.hidden[1], q.n_actions,
-                _P8(*[p.data_ptr() for p in params]), _P8(*[s["exp_avg"].data_ptr() for s in states]),
-                _P8(*[s["exp_avg_sq"].data_ptr() for s in states]), _P8(*grads),
-                obs.data_ptr(), rows.data_ptr(), action.data_ptr(), target.data_ptr(),
-                None if cells is None else cells.data_ptr(), tparams, *new,
-                None if act_q is None else act_q.data_ptr(), loss.data_ptr(),
-                beta1, beta2, group["eps"], group["lr"] / (1 - beta1**step), (1 - beta2**step) ** 0.5)
-        _over_networks(self.fn, G, *args)
+        args = UpdateArgs(
+            B, q.obs_size, q.hidden[0], q.hidden[1], q.n_actions,
+            _P8(*[p.data_ptr() for p in params]), _P8(*[s["exp_avg"].data_ptr() for s in states]),
+            _P8(*[s["exp_avg_sq"].data_ptr() for s in states]), _P8(*grads), tparams,
+            obs.data_ptr(), rows.data_ptr(), action.data_ptr(), target.data_ptr(),
+            None if cells is None else cells.data_ptr(), *new,
+            None if act_q is None else act_q.data_ptr(), loss.data_ptr(),
+            beta1, beta2, group["eps"], group["lr"] / (1 - beta1**step), (1 - beta2**step) ** 0.5)
+        _over_networks(self.fn, G, ctypes.byref(args))
         return loss
