@@ -94,3 +94,24 @@ def test_cluster_bootstrap_of_one_replica_has_no_interval_and_is_reproducible():
     # equal cluster sizes: the t-interval over the cluster means (1.5, 5.5, 9.5), up to the bootstrap's noise
     t_half = 4.303 * np.std([1.5, 5.5, 9.5], ddof=1) / np.sqrt(3)
     assert (high - low) / 2 == pytest.approx(t_half, rel=0.05)
+
+
+def test_tensorboard_gets_no_nan_standard_error_from_a_window_with_one_replica():
+    from boxpush.training.logging import Scalars
+
+    class Writer:
+        def __init__(self):
+            self.tags = {}
+
+        def add_scalar(self, tag, value, step):
+            self.tags[tag] = value
+
+    writer = Writer()
+    scalars = Scalars(writer, 3, {"score": "score"})
+    scalars.add(torch.tensor([0, 2, 2]), {"score": torch.tensor([10.0, 20.0, 40.0])})  # replicas 0 and 2
+    scalars.flush(100)
+    assert writer.tags == {"train/score": 20.0, "train/score_se": pytest.approx(10.0)}  # means 10 and 30
+    writer.tags.clear()
+    scalars.add(torch.tensor([1]), {"score": torch.tensor([7.0])})  # one replica left in the window
+    scalars.flush(200)
+    assert writer.tags == {"train/score": 7.0}

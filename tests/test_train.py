@@ -111,6 +111,8 @@ def test_auto_records_the_update_it_picks_and_a_run_goes_on_with_the_one_it_bega
     choice = json.loads((new / "run.json").read_text())["update_choice"]  # the faster here, timed or cached
     assert update_of(new) == choice["auto"] in ("native", "fused")
     assert re.search(r"(timed now|cached) on .*: native \(\w+ build\) [\d.]+ ms against fused [\d.]+ ms", choice["why"]), choice
+    assert train(*TINY, "train.episodes=5", f"hydra.run.dir={new}")  # finished: the run and its reason stand
+    assert json.loads((new / "run.json").read_text())["update_choice"] == choice
     first = train(*TINY, "train.episodes=5", "algo.update=fused", f"hydra.run.dir={old}")
     again = train(*TINY, "train.episodes=5", f"hydra.run.dir={old}")  # auto now: the finished fused run stands
     assert update_of(old) == "fused" and "update: fused" in first.stdout

@@ -5,12 +5,14 @@
 * TensorBoard (``tb/``): ``train/*`` episode statistics, ``eval/*`` periodic greedy scores, ``time/*``
   throughput, against env steps. Each ``X`` is the mean over replicas and ``X_se`` its standard error
   (each replica first averages its own episodes of the logging window), so one curve summarises S runs;
-  ``X_se`` is NaN for a single replica (``boxpush.stats``).
+  ``X_se`` is left out of a window in which fewer than two replicas report (one value has no spread; a NaN
+  would break TensorBoard's curve, where a gap does not), e.g. once all but one replica retired.
 * A tqdm bar over the episodes of all replicas; tqdm disables itself when stderr is not a terminal.
 """
 
 from __future__ import annotations
 
+import math
 import csv
 import hashlib
 import io
@@ -143,7 +145,8 @@ class Scalars:
                 out[key] = m
                 if self.writer is not None:
                     self.writer.add_scalar(f"{prefix}/{key}", m, step)
-                    self.writer.add_scalar(f"{prefix}/{key}_se", se, step)
+                    if math.isfinite(se):  # (fewer than two replicas in this window: no spread to show)
+                        self.writer.add_scalar(f"{prefix}/{key}_se", se, step)
         self.reset()
         return out
 

@@ -189,11 +189,13 @@ class Trainer:
             return cfg
         run = read_run_file(self.run_dir)
         saved = None if run is None else run["config"].get("algo", {}).get("update", KEYS_ADDED_LATER[("algo", "update")])
-        if saved not in (None, "auto"):
-            update, why = saved, f"this run folder's run began with {saved}; a resume goes on with it"
+        if saved not in (None, "auto"):  # a resume goes on with it, and keeps the reason it was chosen for
+            update, previous = saved, run.get("update_choice") or {}
+            why = previous.get("why") if previous.get("auto") == saved else None
+            self.update_choice = {"auto": update, "why": why or f"this run folder's run began with {saved}"}
         else:
             update, why = cfg.algo.choose_update(cfg.train.n_seeds * cfg.env.n_agents, cfg.env.obs_size)
-        self.update_choice = {"auto": update, "why": why}
+            self.update_choice = {"auto": update, "why": why}
         return replace(cfg, algo=replace(cfg.algo, update=update))  # (re-validated: native must build here)
 
     def _check_folder_without_checkpoint(self) -> dict | None:
@@ -436,7 +438,8 @@ class Trainer:
             for key in ("score", "success", "length"):
                 m, se = mean_and_se(ev[key][training] if bool(training.any()) else ev[key])
                 self.writer.add_scalar(f"eval/{key}", m, self.step)
-                self.writer.add_scalar(f"eval/{key}_se", se, self.step)
+                if math.isfinite(se):  # (one replica left: no spread, and no NaN in TensorBoard)
+                    self.writer.add_scalar(f"eval/{key}_se", se, self.step)
         if tc.checkpoint_every_steps and self.step % tc.checkpoint_every_steps == 0:
             self.save()
 
