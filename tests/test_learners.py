@@ -515,15 +515,18 @@ def test_a_damaged_kernel_in_the_cache_is_built_again(monkeypatch, tmp_path):
 
 
 @pytest.mark.skipif(len(KERNELS) < 2 or bool(_native.unavailable_reason()), reason="one kernel build runs on this CPU")
-def test_the_avx2_and_avx512_builds_compute_the_same_q_values_bit_for_bit():
+def test_the_avx2_and_avx512_builds_compute_the_same_q_values():
     """Each product sums over its inner index in the same order whatever the vector width and register
-    tiling, so the forward is the same float32 computation in both builds (only Adam's estimates differ)."""
+    tiling, so the forward is meant to be the same float32 computation in both builds (only Adam's
+    estimates differ). Held to float32 rounding rather than bit for bit: the two builds are compiled
+    separately, and this equality has only been argued from the code, not yet seen on an AVX-512 CPU."""
     torch.manual_seed(0)
     net = StackedDuelingQNet((3, 5), OBS)
     obs = torch.randn(40, OBS)
     rows = torch.randint(0, 40, (15, 9))
     q = [_native.dueling_q(net.params(), net.architecture(), obs, rows, isa=isa) for isa in KERNELS]
-    assert all(torch.equal(q[0], other) for other in q[1:])
+    for other in q[1:]:
+        torch.testing.assert_close(other, q[0], rtol=1e-6, atol=1e-7)
 
 
 @pytest.mark.parametrize("update", [*NATIVE, "fused"])

@@ -14,7 +14,7 @@ Written with GCC vector extensions of VW floats: VW = 16 (one AVX-512 register) 
 AVX-512, else VW = 8 (one AVX2 register; two NEON registers on ARM64). A 64-byte vector type on a CPU
 without AVX-512 is lowered by GCC largely to scalar code (docs/benchmarks.md), hence the width follows the
 target. Every product sums over its inner index in the same
-order whatever the width and tiling, so the products are bit-identical between the AVX2 and AVX-512 builds;
+order whatever the width and tiling, so the products are meant to be bit-identical between the AVX2 and AVX-512 builds;
 only Adam's square root and division differ (AVX-512: estimates refined by a Newton step, see adam()).
 The two hidden widths must be multiples of 16 and the actions at most 15 (the heads [V | A] are padded to
 HW = 1 + A rounded up to whole vectors, at most 16; the Python side checks); observation size and batch are

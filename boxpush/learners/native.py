@@ -74,14 +74,19 @@ def _cpu_signature() -> str:
         return platform.processor() or platform.machine()
 
 
+def _cpuinfo() -> dict[str, str]:
+    """The first processor's entries of /proc/cpuinfo (none where there is no such file)."""
+    try:
+        block = Path("/proc/cpuinfo").read_text().split("\n\n")[0]
+    except OSError:
+        return {}
+    return {k.strip(): v.strip() for k, v in (ln.split(":", 1) for ln in block.splitlines() if ":" in ln)}
+
+
 def cpu_description() -> str:
     """The CPU's model name, family and model numbers (a VM may name only the vendor's line) and the widest
     vector ISA it runs, e.g. ``AMD EPYC (family 23, model 1; AVX2 + FMA)``."""
-    try:
-        info = dict(ln.split(":", 1) for ln in Path("/proc/cpuinfo").read_text().split("\n\n")[0].splitlines() if ":" in ln)
-        info = {k.strip(): v.strip() for k, v in info.items()}
-    except OSError:
-        info = {}
+    info = _cpuinfo()
     model = info.get("model name") or platform.processor() or platform.machine()
     family = f"family {info['cpu family']}, model {info['model']}; " if "cpu family" in info and "model" in info else ""
     flags = _cpu_flags()
@@ -99,10 +104,7 @@ def machine_summary() -> str:
 
 
 def _cpu_flags() -> set[str]:
-    for ln in _cpu_signature().splitlines():
-        if ln.startswith("flags"):
-            return set(ln.split(":", 1)[1].split())
-    return set()
+    return set(_cpuinfo().get("flags", "").split())
 
 
 def isas() -> list[str]:
