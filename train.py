@@ -10,6 +10,7 @@ Every key is documented in conf/; see README.md.
 import hydra
 from omegaconf import DictConfig
 
+from boxpush import cli
 from boxpush.config import register
 
 register()
@@ -23,4 +24,4 @@ def main(cfg: DictConfig):
 
 
 if __name__ == "__main__":
-    main()
+    cli.run(main)  # a configuration error: one line, exit 2

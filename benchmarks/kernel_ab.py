@@ -24,7 +24,8 @@ from pathlib import Path
 import torch
 
 from boxpush.learners import native
-from boxpush.learners.iql import IQLConfig, IQLearners
+from boxpush.learners.iql import IQLearners
+from boxpush.learners.schema import IQLConfig
 from boxpush.learners.optim import fused_adam_step
 
 OBS = 76

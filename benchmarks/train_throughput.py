@@ -41,7 +41,8 @@ import torch
 from torch import nn
 
 from boxpush.env import BoxPushEnv
-from boxpush.learners.iql import IQLConfig, IQLearners
+from boxpush.learners.iql import IQLearners
+from boxpush.learners.schema import IQLConfig
 from boxpush.learners.native import machine_summary
 from boxpush.learners.optim import fused_adam_step
 

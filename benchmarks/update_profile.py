@@ -28,7 +28,8 @@ import time
 import torch
 from torch.profiler import profile
 
-from boxpush.learners.iql import IQLConfig, IQLearners
+from boxpush.learners.iql import IQLearners
+from boxpush.learners.schema import IQLConfig
 from boxpush.learners.native import machine_summary
 from boxpush.learners.optim import fused_adam_step
 

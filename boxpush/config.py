@@ -3,9 +3,10 @@
 ``conf/config.yaml`` lists ``run_schema`` first in its defaults, so every YAML group merges onto these
 dataclasses: an unknown key or a wrong type fails at composition with Hydra's message naming the key.
 :func:`to_run_config` then builds the dataclasses, whose ``__post_init__`` checks every range.
-The schemas of the parts live beside what they configure (``env/schema.py``, ``learners/``,
-``training/schema.py``, ``evaluation/transfer.py``); this module owns the run schema that gathers them, and
-re-exports the error every schema raises (``boxpush/errors.py``).
+The schemas of the parts live beside what they configure (``env/schema.py``, ``learners/schema.py``,
+``training/schema.py``, ``evaluation/schema.py``); this module owns the run schema that gathers them, and
+re-exports the error every schema raises (``boxpush/errors.py``). It and the schemas import no torch, so
+that composing (and ``--help``) stays fast.
 """
 
 from __future__ import annotations
@@ -22,8 +23,8 @@ from omegaconf.errors import OmegaConfBaseException
 
 from .env.schema import EnvConfig, RewardConfig
 from .errors import ConfigError, require
-from .learners.iql import AlgoConfig
-from .learners.registry import ALGORITHMS
+from .evaluation.schema import TransferConfig
+from .learners.schema import SCHEMAS, AlgoConfig
 from .training.schema import TrainConfig
 
 __all__ = ["AlgoConfig", "ConfigError", "EnvConfig", "RewardConfig", "RunConfig", "TrainConfig", "register", "to_run_config"]
@@ -62,12 +63,10 @@ class RunConfig:
 
 
 def register() -> None:
-    from .evaluation.transfer import TransferConfig  # here, not at the top: the trainer imports this module
-
     cs = ConfigStore.instance()
     cs.store(name="run_schema", node=RunConfig)
     cs.store(name="transfer_schema", node=TransferConfig)
-    for name, (schema, _) in ALGORITHMS.items():  # conf/algo/<name>.yaml lists <name>_schema in its defaults
+    for name, schema in SCHEMAS.items():  # conf/algo/<name>.yaml lists <name>_schema in its defaults
         cs.store(group="algo", name=f"{name}_schema", node=schema)
     # A short random token for folder names, drawn once per launch: cached resolvers are copied from the
     # launching config into every job's config by Hydra, so all jobs of a sweep agree on it.

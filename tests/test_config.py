@@ -9,8 +9,8 @@ from omegaconf import OmegaConf
 
 from boxpush.env import EnvConfig, RewardConfig
 from boxpush.env.schema import REWARD_PRESETS
-from boxpush.learners.iql import IQLConfig
-from boxpush.learners.joint import QMIXConfig, VDNConfig
+from boxpush.learners.schema import IQLConfig
+from boxpush.learners.schema import QMIXConfig, VDNConfig
 from boxpush.config import TrainConfig
 
 CONF = Path(__file__).resolve().parents[1] / "conf"

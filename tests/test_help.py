@@ -49,7 +49,7 @@ def test_plot_help_lists_every_command_with_what_it_draws():
 def test_evaluate_help_names_its_keys_and_no_training_group():
     text = help_of("evaluate.py")
     assert text.startswith("evaluate.py: the transfer matrix N_i^j")
-    from boxpush.evaluation.transfer import TransferConfig
+    from boxpush.evaluation.schema import TransferConfig
 
     keys = {line.split("=")[0] for line in section(text, "Keys (key=value)")}
     assert keys == {f.name for f in fields(TransferConfig)}

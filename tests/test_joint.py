@@ -14,8 +14,9 @@ from torchrl.modules.models.multiagent import QMixer
 
 from boxpush.env import BoxPushEnv
 from boxpush.errors import ConfigError
-from boxpush.learners.iql import IQLConfig
-from boxpush.learners.joint import QMIXConfig, ReplicaMixers, VDNConfig
+from boxpush.learners.schema import IQLConfig
+from boxpush.learners.joint import ReplicaMixers
+from boxpush.learners.schema import QMIXConfig, VDNConfig
 from boxpush.learners.qnet import PARAM_NAMES
 from boxpush.learners.registry import make_learners
 from helpers import filled_learners

@@ -9,7 +9,8 @@ from boxpush.env import BoxPushEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 import helpers
-from boxpush.learners.iql import IQLConfig, IQLearners
+from boxpush.learners.iql import IQLearners
+from boxpush.learners.schema import IQLConfig
 from boxpush.learners.qnet import PARAM_NAMES, StackedDuelingQNet, greedy_actions
 
 S, N, OBS = 3, 4, 76
@@ -443,14 +444,14 @@ def test_native_training_steps_follow_the_fused_ones(kernel):
 @needs_native
 def test_without_a_compiler_auto_falls_back_to_fused_and_native_is_refused(monkeypatch, tmp_path):
     from boxpush.env import ConfigError
-    from boxpush.learners import native
+    from boxpush.learners import auto_update, native
 
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
     monkeypatch.setenv("BOXPUSH_CACHE", str(tmp_path))
     native._build.cache_clear()
     try:
         assert "does not run" in native.unavailable_reason()
-        kind, why = IQLConfig(update="auto").choose_update(8, OBS)
+        kind, why = auto_update.resolve(IQLConfig(update="auto"), 8, OBS)
         assert kind == "fused" and "not available" in why
         assert IQLearners(IQLConfig(), (2, 2), OBS).update_kind == "fused"
         with pytest.raises(ConfigError, match="algo.update=native is not available here: the C compiler"):
@@ -459,7 +460,7 @@ def test_without_a_compiler_auto_falls_back_to_fused_and_native_is_refused(monke
         monkeypatch.undo()
         native._build.cache_clear()
     # layer widths the kernel cannot serve: the same, whatever the compiler
-    assert IQLConfig(hidden=[64, 100]).choose_update(8, OBS)[0] == "fused"
+    assert auto_update.resolve(IQLConfig(hidden=[64, 100]), 8, OBS)[0] == "fused"
     with pytest.raises(ConfigError, match="multiples of 16"):
         IQLConfig(hidden=[64, 100], update="native")
 
@@ -477,11 +478,11 @@ def test_auto_keeps_the_faster_update_times_once_per_shape_and_leaves_the_rng_al
             monkeypatch.setattr(auto_update, "time_updates", lambda *a, t=(native_s, fused_s): calls.append(a) or t)
             G = 4 if expected == "native" else 6  # two shapes: each is timed once
             for _ in range(2):
-                kind, why = IQLConfig().choose_update(G, OBS)
+                kind, why = auto_update.resolve(IQLConfig(), G, OBS)
                 assert kind == expected, why
             assert "cached" in why and "native (" in why and "fused" in why
         assert len(calls) == 2  # once per shape; the second choice of each came from the cache
-        assert IQLConfig(update="fused").choose_update(4, OBS) == ("fused", "set by algo.update")
+        assert auto_update.resolve(IQLConfig(update="fused"), 4, OBS) == ("fused", "set by algo.update")
         # the real timing, at a tiny shape: a number for each, and the global RNG untouched
         state = torch.get_rng_state()
         native_s, fused_s = real(2, OBS, [64, 128], 6, 32)
@@ -493,7 +494,7 @@ def test_auto_keeps_the_faster_update_times_once_per_shape_and_leaves_the_rng_al
 
 
 def test_a_damaged_kernel_in_the_cache_is_built_again(monkeypatch, tmp_path):
-    from boxpush.learners import native
+    from boxpush.learners import auto_update, native
 
     if native.unavailable_reason():
         pytest.skip(f"native kernel: {native.unavailable_reason()}")

@@ -21,7 +21,8 @@ import torch
 from boxpush.config import EVAL_SEED_OFFSET, RunConfig, TrainConfig
 from boxpush.env import EnvConfig, RewardConfig
 from boxpush.errors import ConfigError
-from boxpush.learners.iql import IQLConfig, NumericalError
+from boxpush.learners.iql import NumericalError
+from boxpush.learners.schema import IQLConfig
 from boxpush.training import checkpoint as ckpt
 from boxpush.training.logging import RecordsError
 from boxpush.training.resources import ResourceError, training_memory
@@ -404,6 +405,11 @@ def test_ctrl_c_of_train_py_checkpoints_and_exits_with_one_line(tmp_path):
     # a key Hydra adds with "+" although no schema declares it (to_object would drop it without a word)
     ("+env.n_agnts=3", "unknown key: env.n_agnts (did you mean env.n_agents?)"),
     ("+algo.learning_rate=0.1", "unknown key: algo.learning_rate"),
+    # what Hydra finds while composing (it would print several lines and exit 1): boxpush's one line, exit 2
+    ("env.n_agnts=3", "unknown key: env.n_agnts (did you mean env.n_agents?)"),
+    ("algo=iqll", "Could not find 'algo/iqll' (choose one of: iql, qmix, vdn)"),
+    ("env.n_agents=abc", "env.n_agents=abc: Value 'abc' of type 'str' could not be converted to Integer"),
+    ("env.n_agents=[1,", "cannot parse the override 'env.n_agents=[1,'"),
 ])
 def test_bad_input_stops_at_start_up_with_one_line_and_leaves_no_folder(tmp_path, override, message):
     proc = run_py("train.py", *TINY, override, f"hydra.run.dir={tmp_path / 'run'}")
@@ -438,7 +444,8 @@ def test_memory_estimate_matches_the_replay_memory_and_refuses_what_does_not_fit
 
 
 def test_evaluate_refuses_what_does_not_fit_and_malformed_summaries(tmp_path, finished):
-    from boxpush.evaluation.transfer import EvaluationError, TransferConfig, evaluate_transfer, find_network_files
+    from boxpush.evaluation.transfer import EvaluationError, evaluate_transfer, find_network_files
+    from boxpush.evaluation.schema import TransferConfig
 
     with pytest.raises(EvaluationError, match="test team size 100000 needs about"):
         evaluate_transfer(TransferConfig(sources=[str(finished)], test_sizes=[100000]), log=lambda *_: None)
@@ -448,6 +455,24 @@ def test_evaluate_refuses_what_does_not_fit_and_malformed_summaries(tmp_path, fi
             find_network_files(tmp_path / "summary.json")
     with pytest.raises(ConfigError, match="seed must be in"):
         TransferConfig(sources=["x"], seed=2**64)
+    # nested deeper than Python's json decoder recurses: named like any malformed file, no RecursionError
+    (tmp_path / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(EvaluationError, match="deep.json is not a transfer.json .*RecursionError"):
+        evaluate_transfer(TransferConfig(sources=[str(finished)], add_rows_from=[str(tmp_path / "deep.json")]),
+                          log=lambda *_: None)
+    with pytest.raises(EvaluationError, match="deep.json is not valid JSON"):
+        find_network_files(tmp_path / "deep.json")
+
+
+@pytest.mark.parametrize("override, message", [
+    ("sources=[no-such-run]", "source no-such-run does not exist"),  # refused by the protocol, after Hydra's folder
+    ("topk=3", "unknown key: topk (did you mean top_k?)"),  # refused by Hydra while composing
+])
+def test_a_refused_evaluation_is_one_line_and_leaves_no_folder(tmp_path, override, message):
+    proc = subprocess.run([sys.executable, str(ROOT / "evaluate.py"), override], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=120, env={**os.environ, "HYDRA_FULL_ERROR": "0"})
+    one_line_error(proc, message)
+    assert list(tmp_path.iterdir()) == []  # not even an empty outputs/transfer/
 
 
 def test_a_full_disk_is_named_and_the_previous_checkpoint_kept(tmp_path, monkeypatch):

@@ -10,7 +10,8 @@ import torch
 
 from boxpush.config import RunConfig, TrainConfig
 from boxpush.env import BoxPushEnv, EnvConfig, RewardConfig
-from boxpush.learners.iql import IQLConfig, IQLearners
+from boxpush.learners.iql import IQLearners
+from boxpush.learners.schema import IQLConfig
 from boxpush.training.trainer import Trainer
 
 

@@ -14,9 +14,9 @@ from omegaconf import OmegaConf, open_dict
 
 from boxpush.config import register, to_run_config
 from boxpush.env.schema import EnvConfig, RewardConfig
-from boxpush.evaluation.transfer import TransferConfig
-from boxpush.learners.iql import AlgoConfig, IQLConfig
-from boxpush.learners.joint import QMIXConfig, VDNConfig
+from boxpush.evaluation.schema import TransferConfig
+from boxpush.learners.schema import AlgoConfig, IQLConfig
+from boxpush.learners.schema import QMIXConfig, VDNConfig
 from boxpush.config import TrainConfig
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -153,7 +153,8 @@ def test_tiny_training_run_beats_a_random_team(tmp_path):
 
 def test_non_finite_loss_stops_the_run_naming_step_and_replica(tmp_path):
     from boxpush.env import EnvConfig, RewardConfig
-    from boxpush.learners.iql import IQLConfig, NumericalError
+    from boxpush.learners.iql import NumericalError
+    from boxpush.learners.schema import IQLConfig
     from boxpush.config import RunConfig, TrainConfig
     from boxpush.training.trainer import Trainer
 

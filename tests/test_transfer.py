@@ -10,8 +10,8 @@ import torch
 
 from boxpush.env import BoxPushEnv, EnvConfig
 from boxpush.env.episodes import run_episodes
-from boxpush.evaluation.transfer import (EvaluationError, Pool, TransferConfig, evaluate_transfer, sample_teams,
-                                         top_k)
+from boxpush.evaluation.transfer import EvaluationError, Pool, evaluate_transfer, sample_teams, top_k
+from boxpush.evaluation.schema import TransferConfig
 from boxpush.learners.qnet import PARAM_NAMES, StackedDuelingQNet
 from boxpush.training import checkpoint as ckpt
 

@@ -1,7 +1,18 @@
-"""The box-pushing world: pymunk physics, the box sensor, the paper's rewards, and the TorchRL env."""
+"""The box-pushing world: pymunk physics, the box sensor, the paper's rewards, and the TorchRL env.
 
-from .boxpush_env import BoxPushEnv
+``BoxPushEnv`` is imported on first use (PEP 562), so that the config layer, which imports
+``boxpush.env.schema``, does not pay for torch and torchrl.
+"""
+
 from ..errors import ConfigError
 from .schema import EnvConfig, RewardConfig, reward_preset
 
 __all__ = ["BoxPushEnv", "ConfigError", "EnvConfig", "RewardConfig", "reward_preset"]
+
+
+def __getattr__(name: str):
+    if name == "BoxPushEnv":
+        from .boxpush_env import BoxPushEnv
+
+        return BoxPushEnv
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -30,7 +30,7 @@ pymunk space (``PhysicsWorlds``), so worlds shared with other cells would tie th
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +39,7 @@ import torch
 from ..env import BoxPushEnv, EnvConfig, RewardConfig
 from ..env.episodes import run_episodes
 from ..env.schema import OBS_LAYOUT_KEYS
-from ..errors import require
+from .schema import TransferConfig
 from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet, greedy_actions
 from ..stats import cluster_bootstrap_ci, mean_and_se
 from ..training.checkpoint import FINAL, CheckpointError, load_final
@@ -51,40 +51,14 @@ class EvaluationError(RuntimeError):
     """Bad inputs to the transfer evaluation; the message says what and where."""
 
 
-@dataclass
-class TransferConfig:
-    sources: list = field(default_factory=list)
-    train_sizes: list | None = None
-    test_sizes: list = field(default_factory=lambda: list(range(1, 11)))
-    top_k: int | None = None
-    rotation_weight: float | None = None
-    episodes: int = 100
-    noise: list = field(default_factory=lambda: [0.0, 0.1])
-    seed: int = 0
-    add_rows_from: list = field(default_factory=list)
-    output_dir: str | None = None
-
-    def __post_init__(self) -> None:
-        require(len(self.sources) > 0, "sources is empty: give run folders, sweep folders or summary.json files")
-        require(len(self.test_sizes) > 0 and all(int(j) >= 1 for j in self.test_sizes), f"test_sizes must be team sizes >= 1, got {list(self.test_sizes)}")
-        if self.train_sizes is not None:
-            require(len(self.train_sizes) > 0 and all(int(i) >= 1 for i in self.train_sizes), f"train_sizes must be team sizes >= 1, got {list(self.train_sizes)}")
-        require(self.top_k is None or self.top_k >= 1, f"top_k must be >= 1 (or null for half), got {self.top_k}")
-        require(self.episodes >= 2, f"episodes must be >= 2 (a standard error needs two), got {self.episodes}")
-        require(len(self.noise) > 0 and all(0 <= float(p) <= 1 for p in self.noise), f"noise levels must lie in [0, 1], got {list(self.noise)}")
-        require(0 <= self.seed < 2**64, f"seed must be in [0, 2**64 - 1] (what torch takes), got {self.seed}")
-        require(all(str(f).endswith(".json") for f in self.add_rows_from),
-                f"add_rows_from takes transfer.json files of earlier evaluations, got {list(self.add_rows_from)}")
-
-
 def find_network_files(source: Path) -> list[Path]:
     """The ``final_networks.pt`` files a source names: a run folder, a sweep folder, or a summary.json."""
     source = Path(source)
     if source.is_file() and source.suffix == ".json":
         try:
             data = json.loads(source.read_text())
-        except ValueError as exc:
-            raise EvaluationError(f"{source} is not valid JSON ({exc})") from exc
+        except (ValueError, RecursionError) as exc:  # RecursionError: nested deeper than json can decode
+            raise EvaluationError(f"{source} is not valid JSON ({type(exc).__name__}: {str(exc)[:120]})") from None
         jobs = data.get("jobs") if isinstance(data, dict) else None
         if not isinstance(jobs, list):
             raise EvaluationError(f"{source} is not a sweep summary (no 'jobs' list)")
@@ -325,7 +299,7 @@ def read_rows(path: Path) -> dict:
                "replica_episodes": torch.tensor(data["replica_episodes"], dtype=torch.int64)}
     except FileNotFoundError:
         raise EvaluationError(f"add_rows_from: {path} does not exist") from None
-    except (ValueError, KeyError, TypeError) as exc:
+    except (ValueError, KeyError, TypeError, RecursionError) as exc:  # RecursionError: nested too deep for json
         raise EvaluationError(f"add_rows_from: {path} is not a transfer.json of this version with per-replica "
                               f"cell means ({type(exc).__name__}: {str(exc)[:120]})") from None
     return {**out, "path": str(path)}

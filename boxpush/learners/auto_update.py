@@ -19,7 +19,9 @@ from pathlib import Path
 
 import torch
 
+from ..env.geometry import N_ACTIONS
 from . import native
+from .schema import IQLConfig
 
 TIMED_NETWORKS = 128  # at most this many networks are timed: the per-network cost is flat beyond it
 BUDGET_S = 0.8  # timed rounds stop once both updates together have run this long (after at least MIN_ROUNDS)
@@ -57,7 +59,7 @@ def _write_cache(key: str, entry: dict) -> None:
 def time_updates(group_size: int, obs_size: int, hidden, n_actions: int, batch_size: int) -> tuple[float, float]:
     """Median seconds of one native and one fused update (forward, backward, Adam) of ``min(group_size,
     TIMED_NETWORKS)`` networks on a fixed synthetic minibatch, in interleaved rounds."""
-    from .iql import IQLConfig, IQLearners  # (iql.py imports this module)
+    from .iql import IQLearners  # (iql.py imports this module)
     from .optim import fused_adam_step
 
     G = min(int(group_size), TIMED_NETWORKS)
@@ -114,3 +116,11 @@ def choose(group_size: int, obs_size: int, hidden, n_actions: int, batch_size: i
            f"{entry['fused_ms']} ms per update of {min(int(group_size), TIMED_NETWORKS)} networks ({key}; "
            f"cache {_cache_file()})")
     return entry["choice"], why
+
+
+def resolve(cfg: IQLConfig, group_size: int, obs_size: int) -> tuple[str, str]:
+    """The update ``cfg.update`` names for ``group_size`` networks here, and why: ``auto`` is the faster of
+    ``native`` and ``fused`` (:func:`choose`), any other name is taken as set."""
+    if cfg.update == "auto":
+        return choose(group_size, obs_size, cfg.hidden, N_ACTIONS, cfg.batch_size)
+    return cfg.update, "set by algo.update"

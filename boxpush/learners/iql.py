@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import math
 from copy import copy
-from dataclasses import dataclass, field
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -36,77 +35,12 @@ from torchrl.modules import EGreedyModule, QValueModule
 from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 
 from ..env.geometry import N_ACTIONS
-from ..errors import require
 from . import auto_update, native
 from .dqn_update import FusedDQNUpdate
 from .optim import fused_adam_step
 from .qnet import PARAM_NAMES, StackedDuelingQNet
 from .replay import PerAgentSampler, SharedObservationStorage, transition
-
-UPDATES = ("auto", "native", "fused", "autograd")
-
-
-@dataclass
-class AlgoConfig:
-    """What every learner here shares with the paper's Table 2 (the ``algo`` group's common keys). Each
-    algorithm's preset (``conf/algo/<name>.yaml``) is a subclass; ``name`` says which, and is fixed by it."""
-    name: str = ""
-    hidden: list = field(default_factory=lambda: [64, 128])
-    gamma: float = 0.99
-    lr: float = 1e-3
-    buffer_size: int = 1000
-    batch_size: int = 32
-    learning_starts: int = 32
-    eps_init: float = 1.0
-    eps_end: float = 0.01
-    eps_steps: int = 250_000
-    target_update_steps: int = 200
-
-    def __post_init__(self) -> None:
-        own = type(self).__dataclass_fields__["name"].default
-        require(bool(own), "algo: choose an algorithm preset (algo=iql, algo=vdn or algo=qmix)")
-        require(self.name == own, f"algo.name is {own!r} in this preset, got {self.name!r}; choose the algorithm "
-                f"with algo={self.name} instead")
-        require(len(self.hidden) == 2 and all(int(h) >= 1 for h in self.hidden),
-                f"algo.hidden must be two positive layer widths, got {list(self.hidden)}")
-        self.hidden = [int(h) for h in self.hidden]
-        require(0 <= self.gamma <= 1, f"algo.gamma must be in [0, 1], got {self.gamma}")
-        require(self.lr > 0, f"algo.lr must be positive, got {self.lr}")
-        require(self.buffer_size >= 1, f"algo.buffer_size must be >= 1, got {self.buffer_size}")
-        require(self.batch_size >= 1, f"algo.batch_size must be >= 1, got {self.batch_size}")
-        require(self.batch_size <= self.buffer_size,
-                f"algo.batch_size ({self.batch_size}) must not exceed algo.buffer_size ({self.buffer_size})")
-        require(self.batch_size <= self.learning_starts <= self.buffer_size,
-                f"algo.learning_starts ({self.learning_starts}) must lie in [batch_size, buffer_size] = [{self.batch_size}, {self.buffer_size}]")
-        for key in ("eps_init", "eps_end"):
-            require(0 <= getattr(self, key) <= 1, f"algo.{key} must be in [0, 1], got {getattr(self, key)}")
-        require(self.eps_end <= self.eps_init, f"algo.eps_end ({self.eps_end}) must not exceed algo.eps_init ({self.eps_init})")
-        require(self.eps_steps >= 1, f"algo.eps_steps must be >= 1, got {self.eps_steps}")
-        require(self.target_update_steps >= 1, f"algo.target_update_steps must be >= 1, got {self.target_update_steps}")
-
-
-@dataclass
-class IQLConfig(AlgoConfig):
-    """Independent Q-learning (the paper's method): ``conf/algo/iql.yaml``."""
-    name: str = "iql"
-    double_dqn: bool = False
-    update: str = "auto"
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        require(self.update in UPDATES, f"algo.update must be one of {', '.join(UPDATES)}, got {self.update!r}")
-        if self.update == "native":
-            reason = native.unavailable_reason(self.hidden)
-            require(not reason, f"algo.update=native is not available here: {reason} (algo.update=auto falls back to fused)")
-
-    def choose_update(self, group_size: int, obs_size: int) -> tuple[str, str]:
-        """The update ``update`` names for ``group_size`` networks here, and why: ``auto`` is the faster of
-        ``native`` and ``fused`` (the same algorithm in PyTorch operators) on this machine, timed once per
-        shape and cached (``auto_update.py``), and ``fused`` where the kernel does not build."""
-        if self.update == "auto":
-            return auto_update.choose(group_size, obs_size, self.hidden, N_ACTIONS, self.batch_size)
-        return self.update, "set by algo.update"
-
+from .schema import AlgoConfig, IQLConfig
 
 class NumericalError(RuntimeError):
     """A loss or Q-value became NaN or infinite."""
@@ -130,7 +64,7 @@ class IQLearners:
             storage=SharedObservationStorage(cfg.buffer_size), sampler=self._sampler(), batch_size=cfg.batch_size,
         )
         # which update computes the loss and its gradients: "native", "fused" or "autograd"
-        self.update_kind = (cfg.choose_update(math.prod(group_shape), obs_size)[0] if isinstance(cfg, IQLConfig)
+        self.update_kind = (auto_update.resolve(cfg, math.prod(group_shape), obs_size)[0] if isinstance(cfg, IQLConfig)
                             else getattr(cfg, "update", "autograd"))
         fused = self.update_kind in ("fused", "native")
         # FusedDQNUpdate also computes the TD targets the native update reads

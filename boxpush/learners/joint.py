@@ -22,8 +22,6 @@ mixing for all of them at once.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule
@@ -31,43 +29,10 @@ from torch import nn
 from torchrl.modules.models.multiagent import QMixer, VDNMixer
 from torchrl.objectives import QMixerLoss, ValueEstimators
 
-from ..errors import require
-from .iql import AlgoConfig, IQLearners
+from .iql import IQLearners
 from .qnet import PARAM_NAMES, dueling_forward, flat, q_from_heads
 from .replay import JointSampler
-
-# direct: the team loss from the stacked networks' own forward and the mixer, by autograd; torchrl: TorchRL's
-# QMixerLoss, the reference it is tested against (the same numbers; its per-call bookkeeping made a whole
-# update 2-3x slower at the sizes trained here)
-JOINT_UPDATES = ("direct", "torchrl")
-
-
-@dataclass
-class JointConfig(AlgoConfig):
-    """What VDN and QMIX share beyond Table 2."""
-    update: str = "direct"
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        require(self.update in JOINT_UPDATES, f"algo.update must be one of {', '.join(JOINT_UPDATES)}, got {self.update!r}")
-
-
-@dataclass
-class VDNConfig(JointConfig):
-    """Value decomposition networks: ``conf/algo/vdn.yaml``."""
-    name: str = "vdn"
-
-
-@dataclass
-class QMIXConfig(JointConfig):
-    """QMIX: ``conf/algo/qmix.yaml``."""
-    name: str = "qmix"
-    mixing_embed_dim: int = 32
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        require(self.mixing_embed_dim >= 1, f"algo.mixing_embed_dim must be >= 1, got {self.mixing_embed_dim}")
-
+from .schema import AlgoConfig
 
 class ReplicaMixers(nn.Module):
     """S independent QMIX mixers, one per replica, as one module with stacked parameters.

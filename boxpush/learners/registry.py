@@ -1,21 +1,20 @@
 """The learner algorithms by name (``algo=<name>``): each name's config schema and learner class.
 
-A new algorithm is a config dataclass (a subclass of :class:`AlgoConfig` whose ``name`` default is its
-name), a learner with :class:`IQLearners`' interface, a line here and ``conf/algo/<name>.yaml``.
+A new algorithm is a config dataclass in ``schema.py`` (a subclass of :class:`AlgoConfig` whose ``name``
+default is its name, listed in ``SCHEMAS``), a learner with :class:`IQLearners`' interface in ``LEARNERS``
+here, and ``conf/algo/<name>.yaml``. The config layer reads only ``schema.py`` (no torch to import).
 """
 
 from __future__ import annotations
 
 import torch
 
-from .iql import AlgoConfig, IQLConfig, IQLearners
-from .joint import JointQLearners, QMIXConfig, VDNConfig
+from .iql import IQLearners
+from .joint import JointQLearners
+from .schema import SCHEMAS, AlgoConfig
 
-ALGORITHMS: dict[str, tuple[type[AlgoConfig], type[IQLearners]]] = {
-    "iql": (IQLConfig, IQLearners),
-    "vdn": (VDNConfig, JointQLearners),
-    "qmix": (QMIXConfig, JointQLearners),
-}
+LEARNERS: dict[str, type[IQLearners]] = {"iql": IQLearners, "vdn": JointQLearners, "qmix": JointQLearners}
+ALGORITHMS: dict[str, tuple[type[AlgoConfig], type[IQLearners]]] = {name: (SCHEMAS[name], LEARNERS[name]) for name in SCHEMAS}
 
 
 def make_learners(cfg: AlgoConfig, group_shape: tuple[int, int], obs_size: int,

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import logging
 import platform
-import re
 import shlex
 import shutil
 import sys
@@ -54,19 +53,27 @@ def fail(message: str, code: int = 2):
 
 def remove_unused_run_folder(run_dir: Path) -> None:
     """Remove a run folder that holds only what Hydra wrote on its way to a refused start (``.hydra/`` and
-    the job log), so that a configuration error leaves no folder named like a real run."""
+    the job log), so that a configuration error leaves no folder named like a real run; then the folders
+    above it that are left empty, up to the working directory (``outputs/<kind>/<date>/``)."""
     try:
         entries = list(run_dir.iterdir())
     except OSError:
         return
     if all(p.name == ".hydra" or (p.is_file() and p.suffix == ".log") for p in entries):
         shutil.rmtree(run_dir, ignore_errors=True)
-        parent = run_dir.parent
-        if re.fullmatch(r"\d{4}-\d{2}-\d{2}", parent.name):  # the default layout's date folder, if now empty
-            try:
-                parent.rmdir()
-            except OSError:
-                pass
+        remove_empty_parents(run_dir)
+
+
+def remove_empty_parents(path: Path) -> None:
+    """rmdir each folder above ``path`` while it is empty and below the working directory."""
+    here = Path.cwd().resolve()
+    for parent in Path(path).resolve().parents:
+        if parent == here or here not in parent.parents:
+            return
+        try:
+            parent.rmdir()
+        except OSError:  # not empty (or not ours to remove): the folders above it are not empty either
+            return
 
 
 def keep_hydra_files(run_dir: Path) -> None:

@@ -40,6 +40,7 @@ from ..env import BoxPushEnv, EnvConfig, RewardConfig
 from ..env.boxpush_env import INFO_FLAGS, INFO_KEYS
 from ..env.episodes import run_episodes
 from ..config import EVAL_SEED_OFFSET, RunConfig
+from ..learners import auto_update
 from ..learners.iql import NumericalError
 from ..learners.registry import make_learners
 from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet, greedy_actions
@@ -194,7 +195,7 @@ class Trainer:
             why = previous.get("why") if previous.get("auto") == saved else None
             self.update_choice = {"auto": update, "why": why or f"this run folder's run began with {saved}"}
         else:
-            update, why = cfg.algo.choose_update(cfg.train.n_seeds * cfg.env.n_agents, cfg.env.obs_size)
+            update, why = auto_update.resolve(cfg.algo, cfg.train.n_seeds * cfg.env.n_agents, cfg.env.obs_size)
             self.update_choice = {"auto": update, "why": why}
         return replace(cfg, algo=replace(cfg.algo, update=update))  # (re-validated: native must build here)
 
