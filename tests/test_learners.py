@@ -212,6 +212,36 @@ def test_memory_stores_each_step_once_and_serves_every_agent_its_own_draws(steps
     assert storage.get(slice(0, 5)).batch_size == (5, S)  # any other index goes to the base class
 
 
+def test_the_memory_writes_what_torchrls_own_storage_writes(monkeypatch):
+    """SharedObservationStorage.set writes an env step leaf by leaf; TorchRL's LazyTensorStorage.set, given
+    the same steps through the same replay buffer, must end with the same tensors, length and cursor."""
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+    from boxpush.learners.replay import SharedObservationStorage, transition
+
+    class TorchRLWrites(SharedObservationStorage):
+        set = LazyTensorStorage.set
+
+    base_writes = []
+    torchrl_set = LazyTensorStorage.set
+    monkeypatch.setattr(LazyTensorStorage, "set", lambda self, *a, **k: base_writes.append(1) or torchrl_set(self, *a, **k))
+
+    memories = [TensorDictReplayBuffer(storage=kind(50), batch_size=8) for kind in (SharedObservationStorage, TorchRLWrites)]
+    env = BoxPushEnv(batch_size=S, n_agents=N, seed=4)
+    td = env.reset()
+    torch.manual_seed(4)
+    for _ in range(70):  # past the end: the round-robin cursor wraps around
+        td["agents", "action"] = torch.randint(0, 6, (S, N))
+        out, td = env.step_and_maybe_reset(td)
+        for memory in memories:
+            memory.extend(transition(out).unsqueeze(0))
+    fast, reference = (m.storage for m in memories)
+    assert len(fast) == len(reference) == 50 and fast._last_cursor == reference._last_cursor
+    # (target is NaN until the learners compute it, in both)
+    torch.testing.assert_close(fast._storage.to_dict(), reference._storage.to_dict(), rtol=0, atol=0, equal_nan=True)
+    assert len(base_writes) == 1  # the fast memory's first write (which allocates the storage) went to TorchRL
+
+
 def test_target_network_is_copied_exactly_every_200_env_steps():
     learners = filled_learners(steps=0)
     env = BoxPushEnv(batch_size=S, n_agents=N, seed=1)

@@ -91,6 +91,23 @@ class SharedObservationStorage(LazyTensorStorage):
             ("next", "terminated"))
     PER_AGENT = ("action", "target")  # stored [steps, S, n]; the other keys once per replica, [steps, S, ...]
 
+    def set(self, cursor, data, *, set_cursor: bool = True):
+        """``LazyTensorStorage.set``, with the write of an initialised storage done leaf by leaf. The replay
+        buffer writes one item per env step; the base class's generic write (lists, lazy stacks, locked
+        shared storages, key filtering, tensordict validation) cost about 0.6 ms of it on a 2-core EPYC, more
+        than stepping the physics. Anything but a plain tensordict whose every key is stored goes to the base
+        class."""
+        if not (self.initialized and type(data) is TensorDict and self._storage_keys is None):
+            return super().set(cursor, data, set_cursor=set_cursor)
+        targets = [(self._storage.get(k, None), v) for k, v in data.items(include_nested=True, leaves_only=True)]
+        if any(t is None for t, _ in targets):
+            return super().set(cursor, data, set_cursor=set_cursor)
+        if set_cursor:
+            self._set_last_cursor(cursor)
+            self._get_new_len(data, cursor)
+        for target, value in targets:
+            target[cursor] = value
+
     def get(self, index):
         if not (isinstance(index, torch.Tensor) and index.ndim == 3 and self.initialized):
             return super().get(index)
