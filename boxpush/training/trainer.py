@@ -36,14 +36,14 @@ import torch
 from tensordict import TensorDictBase
 from tqdm import tqdm
 
+from ..config import EVAL_SEED_OFFSET, RunConfig
 from ..env import BoxPushEnv, EnvConfig, RewardConfig
 from ..env.boxpush_env import INFO_FLAGS, INFO_KEYS
 from ..env.episodes import run_episodes
-from ..config import EVAL_SEED_OFFSET, RunConfig
 from ..learners import auto_update
 from ..learners.iql import NumericalError
-from ..learners.registry import make_learners
 from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet, greedy_actions
+from ..learners.registry import make_learners
 from . import checkpoint as ckpt
 from .logging import EpisodeRecords, Scalars, command, flatten_config, mean_and_se
 from .resources import require_memory, training_memory
@@ -56,22 +56,42 @@ SUMMED = INFO_KEYS + INFO_FLAGS
 # Keys added after checkpoints already existed, with the behaviour those checkpoints ran with: resuming one
 # compares against this value (so an old lockstep run resumes with train.retire_finished=false, and a run
 # from before the fused update resumes, bit for bit, with algo.update=autograd).
-KEYS_ADDED_LATER = {("train", "retire_finished"): False, ("algo", "update"): "autograd", ("train", "flush_denormal"): False,
-                    ("algo", "name"): "iql"}
+KEYS_ADDED_LATER = {
+    ("train", "retire_finished"): False,
+    ("algo", "update"): "autograd",
+    ("train", "flush_denormal"): False,
+    ("algo", "name"): "iql",
+}
 
 # Keys that may change between a run's sessions: they change neither its numbers nor its records.
-MAY_CHANGE = {("train", "threads"), ("train", "progress"), ("train", "checkpoint_every_steps"), ("train", "log_every_steps")}
-RUN_FILE = "run.json"  # the run's own configuration, written by the trainer (Hydra's .hydra/ is rewritten by every start)
+MAY_CHANGE = {
+    ("train", "threads"),
+    ("train", "progress"),
+    ("train", "checkpoint_every_steps"),
+    ("train", "log_every_steps"),
+}
+RUN_FILE = (
+    "run.json"  # the run's own configuration, written by the trainer (Hydra's .hydra/ is rewritten by every start)
+)
 RUN_FORMAT = "boxpush.run/1"
-STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGUSR2)  # SIGUSR2: what submitit asks Slurm to send before a time limit
+STOP_SIGNALS = (
+    signal.SIGTERM,
+    signal.SIGINT,
+    signal.SIGUSR2,
+)  # SIGUSR2: what submitit asks Slurm to send before a time limit
 HYDRA_OWN = {".hydra", ".lock", ".boxpush-hydra"}  # what Hydra, the lock and the entry put into a run folder, not a run
 
 
 def config_diffs(saved: dict, current: dict) -> list[str]:
     """``key: saved -> current`` for every setting that differs, except those that may change."""
     was = lambda g, k: saved.get(g, {}).get(k, KEYS_ADDED_LATER.get((g, k)))
-    diffs = [f"{g}.{k}: {was(g, k)!r} -> {current[g][k]!r}" for g in current if isinstance(current[g], dict)
-             for k in current[g] if (g, k) not in MAY_CHANGE and was(g, k) != current[g][k]]
+    diffs = [
+        f"{g}.{k}: {was(g, k)!r} -> {current[g][k]!r}"
+        for g in current
+        if isinstance(current[g], dict)
+        for k in current[g]
+        if (g, k) not in MAY_CHANGE and was(g, k) != current[g][k]
+    ]
     diffs += [f"{k}: {saved.get(k)!r} -> {current[k]!r}" for k in ("seed",) if saved.get(k) != current[k]]
     return diffs
 
@@ -82,11 +102,16 @@ def read_run_file(run_dir: Path) -> dict | None:
         data = json.loads((Path(run_dir) / RUN_FILE).read_text())
     except (OSError, ValueError):
         return None
-    return data if isinstance(data, dict) and data.get("format") == RUN_FORMAT and isinstance(data.get("config"), dict) else None
+    return (
+        data
+        if isinstance(data, dict) and data.get("format") == RUN_FORMAT and isinstance(data.get("config"), dict)
+        else None
+    )
 
 
-def evaluate_greedy(qnet: StackedDuelingQNet, env_cfg: EnvConfig, reward: RewardConfig, episodes: int,
-                    seed: int, noise: float = 0.0) -> dict[str, torch.Tensor]:
+def evaluate_greedy(
+    qnet: StackedDuelingQNet, env_cfg: EnvConfig, reward: RewardConfig, episodes: int, seed: int, noise: float = 0.0
+) -> dict[str, torch.Tensor]:
     """``episodes`` greedy test episodes of each replica of ``qnet`` (group ``[R, n]``), all at once.
 
     The test worlds are seeded by ``seed`` alone, so every replica meets the same start poses. Returns
@@ -121,12 +146,20 @@ class _Clock:
         self.logged = (0, 0)  # (replica_steps, replica_updates) at the last TensorBoard write
 
 
+def flushing_denormals() -> bool:
+    """Whether this thread's float unit flushes subnormals to zero now (torch sets it, but cannot report it)."""
+    return bool(torch.tensor(1e-40, dtype=torch.float32) * 2 == 0)
+
+
 class Trainer:
     def __init__(self, cfg: RunConfig, run_dir: Path, log=print, meta: dict | None = None):
         self.cfg, self.run_dir, self.log = cfg, Path(run_dir), log
         # before anything is allocated or written: a run too large for this machine stops here
-        require_memory(training_memory(cfg), "this run", "use fewer replicas (train.n_seeds) or agents (env.n_agents), "
-                       "or a smaller algo.buffer_size")
+        require_memory(
+            training_memory(cfg),
+            "this run",
+            "use fewer replicas (train.n_seeds) or agents (env.n_agents), or a smaller algo.buffer_size",
+        )
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self._lock = ckpt.RunLock(self.run_dir)  # one process per run folder
         try:
@@ -147,6 +180,8 @@ class Trainer:
         # Adam moments of parameters whose gradient is (nearly) always 0 decay into subnormal floats, which
         # this CPU handles about 50x slower: at env step 20,000 of an 8-agent run 8 % of them were subnormal
         # and an update took 4x as long. Flushing them to 0 (FTZ/DAZ) changes no value above 1.2e-38.
+        # (process-wide: restored when run() returns, so that code run after training is not left flushing)
+        self._flushed_before = flushing_denormals()
         torch.set_flush_denormal(cfg.train.flush_denormal)
         S, n = cfg.train.n_seeds, cfg.env.n_agents
         self.S, self.n = S, n
@@ -164,7 +199,9 @@ class Trainer:
 
         resumed, self.resumed_from, self._current_readable = found if found is not None else (None, None, True)
         fresh = resumed is None and self.finished_result is None
-        if fresh:  # a fresh start of this folder's own run: drop records and events of an attempt that never checkpointed
+        if (
+            fresh
+        ):  # a fresh start of this folder's own run: drop records and events of an attempt that never checkpointed
             shutil.rmtree(self.run_dir / "tb", ignore_errors=True)
         self.records = EpisodeRecords(self.run_dir / "episodes.csv", fresh=fresh)
         try:
@@ -189,7 +226,9 @@ class Trainer:
         if getattr(cfg.algo, "update", None) != "auto":
             return cfg
         run = read_run_file(self.run_dir)
-        saved = None if run is None else run["config"].get("algo", {}).get("update", KEYS_ADDED_LATER[("algo", "update")])
+        saved = (
+            None if run is None else run["config"].get("algo", {}).get("update", KEYS_ADDED_LATER[("algo", "update")])
+        )
         if saved not in (None, "auto"):  # a resume goes on with it, and keeps the reason it was chosen for
             update, previous = saved, run.get("update_choice") or {}
             why = previous.get("why") if previous.get("auto") == saved else None
@@ -204,27 +243,38 @@ class Trainer:
         finished (result and networks kept, checkpoints deleted: returns its result), or refused."""
         run = read_run_file(self.run_dir)
         if run is None and _readable_json(self.run_dir / "result.json") and (self.run_dir / ckpt.FINAL).exists():
-            raise ckpt.CheckpointError(f"{self.run_dir} holds a finished run from before run.json existed, and no "
-                                       "checkpoint to check its settings against; its results stay as they are; "
-                                       "choose a new run folder")
+            raise ckpt.CheckpointError(
+                f"{self.run_dir} holds a finished run from before run.json existed, and no "
+                "checkpoint to check its settings against; its results stay as they are; "
+                "choose a new run folder"
+            )
         if run is None:
-            foreign = sorted(p.name + ("/" if p.is_dir() else "") for p in self.run_dir.iterdir()
-                             if p.name not in HYDRA_OWN and not (p.is_file() and p.suffix == ".log"))
+            foreign = sorted(
+                p.name + ("/" if p.is_dir() else "")
+                for p in self.run_dir.iterdir()
+                if p.name not in HYDRA_OWN and not (p.is_file() and p.suffix == ".log")
+            )
             if foreign:
                 shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
-                raise ckpt.CheckpointError(f"{self.run_dir} holds files but no boxpush run of its own ({shown}); "
-                                           "choose an empty or new run folder")
+                raise ckpt.CheckpointError(
+                    f"{self.run_dir} holds files but no boxpush run of its own ({shown}); "
+                    "choose an empty or new run folder"
+                )
             return None
         diffs = config_diffs(run["config"], asdict(self.cfg))
         if diffs:
-            raise ckpt.CheckpointError(f"{self.run_dir} holds a run with another configuration ({'; '.join(diffs)}); "
-                                       "resume with the original settings or choose a new run folder")
+            raise ckpt.CheckpointError(
+                f"{self.run_dir} holds a run with another configuration ({'; '.join(diffs)}); "
+                "resume with the original settings or choose a new run folder"
+            )
         result_file = self.run_dir / "result.json"
         if result_file.exists() or (self.run_dir / ckpt.FINAL).exists():
             if _readable_json(result_file) and (self.run_dir / ckpt.FINAL).exists():
                 return json.loads(result_file.read_text())
-            raise ckpt.CheckpointError(f"{self.run_dir} holds a finished run whose result.json or {ckpt.FINAL} is "
-                                       "missing or damaged, and no checkpoint to redo its end from; choose a new run folder")
+            raise ckpt.CheckpointError(
+                f"{self.run_dir} holds a finished run whose result.json or {ckpt.FINAL} is "
+                "missing or damaged, and no checkpoint to redo its end from; choose a new run folder"
+            )
         return None
 
     def _write_run_file(self, meta: dict) -> None:
@@ -243,9 +293,12 @@ class Trainer:
     def _state(self) -> dict:
         return {
             "config": asdict(self.cfg),
-            "step": self.step, "updates": self.updates,
-            "episodes": self.episodes.clone(), "acc": self.acc.clone(),
-            "final": {k: v.clone() for k, v in self.final.items()}, "final_step": self.final_step.clone(),
+            "step": self.step,
+            "updates": self.updates,
+            "episodes": self.episodes.clone(),
+            "acc": self.acc.clone(),
+            "final": {k: v.clone() for k, v in self.final.items()},
+            "final_step": self.final_step.clone(),
             "live": self.live.clone(),
             "learners": self.learners.state_dict(),
             "env": self.env.world_state(),
@@ -271,19 +324,27 @@ class Trainer:
             cfg = self.cfg
             self.env = BoxPushEnv(cfg.env, cfg.reward, batch_size=len(self.live))
             # a private generator: initialising parameters that the checkpoint overwrites must not touch the RNG
-            self.learners = make_learners(cfg.algo, (len(self.live), self.n), cfg.env.obs_size, generator=torch.Generator())
+            self.learners = make_learners(
+                cfg.algo, (len(self.live), self.n), cfg.env.obs_size, generator=torch.Generator()
+            )
         self.learners.load_state_dict(state["learners"])
         self.env.load_world_state(state["env"])
         torch.set_rng_state(state["torch_rng"])
         # older checkpoints hold only the file size; the row count follows from the episode counters
         recorded = int(self.episodes.clamp(max=self.cfg.train.episodes).sum())
         self.records.resume(state.get("records") or {"size": state["records_size"], "rows": recorded})
-        self.log(f"resumed from {self.resumed_from} at env step {self.step:,} "
-                 f"({int(self.episodes.clamp(max=self.cfg.train.episodes).sum()):,} episodes done)")
+        self.log(
+            f"resumed from {self.resumed_from} at env step {self.step:,} "
+            f"({int(self.episodes.clamp(max=self.cfg.train.episodes).sum()):,} episodes done)"
+        )
 
     def save(self) -> Path:
         path = ckpt.save_checkpoint(self._state(), self.run_dir, current_readable=self._current_readable)
-        self._current_readable, self._saved_at, self._last_checkpoint = True, self.step, path  # just written and fsynced
+        self._current_readable, self._saved_at, self._last_checkpoint = (
+            True,
+            self.step,
+            path,
+        )  # just written and fsynced
         return path
 
     # ------------------------------------------------------------------ loop
@@ -296,8 +357,13 @@ class Trainer:
         ended = live[rows]  # replica numbers
         if ended.numel():
             acc = self.acc[ended]
-            episode = {"replica": ended, "episode": self.episodes[ended], "step": torch.full_like(ended, self.step),
-                       "length": lengths[rows], **{k: acc[:, j] for j, k in enumerate(SUMMED)}}
+            episode = {
+                "replica": ended,
+                "episode": self.episodes[ended],
+                "step": torch.full_like(ended, self.step),
+                "length": lengths[rows],
+                **{k: acc[:, j] for j, k in enumerate(SUMMED)},
+            }
             episode["total_minus_rotation"] = episode["total"] - episode["rotation"]
             self.scalars.add(ended, episode)
             self.records.write(episode)
@@ -325,6 +391,7 @@ class Trainer:
             return self._run()
         finally:  # whatever stops the run, keep the TensorBoard events and records written so far
             self._restore_handlers()
+            torch.set_flush_denormal(self._flushed_before)
             self.writer.close()
             self.records.close()
             self._lock.release()
@@ -355,8 +422,10 @@ class Trainer:
         bar.close()
         previous = self._previous.get(signum)
         self._restore_handlers()
-        self.log(f"boxpush: stopped by {signal.Signals(signum).name} at env step {self.step:,}; checkpoint {path}; "
-                 "run the same command again to resume")
+        self.log(
+            f"boxpush: stopped by {signal.Signals(signum).name} at env step {self.step:,}; checkpoint {path}; "
+            "run the same command again to resume"
+        )
         sys.stdout.flush()
         if signum == signal.SIGUSR2 and callable(previous):
             previous(signum, None)
@@ -370,35 +439,48 @@ class Trainer:
         if self.finished_result is not None:  # finished, its checkpoints deleted: report, never retrain
             self.log(f"already finished: {result_file} (its checkpoints are gone; the result and networks are kept)")
             return self.finished_result
-        if self.resumed and bool(self.frozen.all()) and _readable_json(result_file) and (self.run_dir / ckpt.FINAL).exists():
+        if (
+            self.resumed
+            and bool(self.frozen.all())
+            and _readable_json(result_file)
+            and (self.run_dir / ckpt.FINAL).exists()
+        ):
             # a finished run (e.g. a sweep job run again): nothing to do, report what it found
             self.log(f"already finished: {result_file}")
             return json.loads(result_file.read_text())
         update = getattr(self.learners, "update_kind", None)
-        self.log(f"team size n={n}, replicas S={S}, seed={cfg.seed}, reward: "
-                 f"C_d={cfg.reward.distance} C_r={cfg.reward.rotation}, episodes per replica: {tc.episodes:,}"
-                 + (f", update: {update}" if update else ""))
+        self.log(
+            f"team size n={n}, replicas S={S}, seed={cfg.seed}, reward: "
+            f"C_d={cfg.reward.distance} C_r={cfg.reward.rotation}, episodes per replica: {tc.episodes:,}"
+            + (f", update: {update}" if update else "")
+        )
         td = self.env.observe() if self.resumed else self.env.reset()
         self._recent, self._recent_score = [], []
-        bar = tqdm(total=S * tc.episodes, initial=int(self.episodes.clamp(max=tc.episodes).sum()), unit="ep",
-                   disable=None if tc.progress else True, dynamic_ncols=True, file=sys.stderr)
+        bar = tqdm(
+            total=S * tc.episodes,
+            initial=int(self.episodes.clamp(max=tc.episodes).sum()),
+            unit="ep",
+            disable=None if tc.progress else True,
+            dynamic_ncols=True,
+            file=sys.stderr,
+        )
         steps0, self._loss = self.step, None
         self._clock = _Clock()
         self._install_handlers()
         while not bool(self.frozen.all()):
-            self.learners.act(td)                                   # ε-greedy actions of every agent
-            lengths = self.env.steps + 1                            # (the env resets the counters of finished worlds)
-            out, td = self.env.step_and_maybe_reset(td)             # one step of every world
+            self.learners.act(td)  # ε-greedy actions of every agent
+            lengths = self.env.steps + 1  # (the env resets the counters of finished worlds)
+            out, td = self.env.step_and_maybe_reset(td)  # one step of every world
             self.step += 1
             self._clock.replica_steps += len(self.live)
-            self.learners.observe(out)                              # into the replay memory; ε and target counter
+            self.learners.observe(out)  # into the replay memory; ε and target counter
             if self.learners.ready():
-                self._learn()                                       # one update of every agent, NaN guard
-            bar.update(self._record(out, lengths))                  # reward sums, finished episodes
+                self._learn()  # one update of every agent, NaN guard
+            bar.update(self._record(out, lengths))  # reward sums, finished episodes
             if tc.retire_finished and bool(self.frozen[self.live].any()) and not bool(self.frozen.all()):
-                td = self._retire_finished()                        # finished replicas leave the batch
-            self._periodic(bar)                                     # TensorBoard, greedy evaluation, checkpoint
-            if self._stop is not None:                              # a stop signal arrived during this step
+                td = self._retire_finished()  # finished replicas leave the batch
+            self._periodic(bar)  # TensorBoard, greedy evaluation, checkpoint
+            if self._stop is not None:  # a stop signal arrived during this step
                 self._stop_on_signal(bar)
         self._restore_handlers()
         bar.close()
@@ -414,10 +496,14 @@ class Trainer:
         training = ~self.frozen[self.live, None]
         if not bool((torch.isfinite(per_agent) | ~training).all()):
             row, agent = (~torch.isfinite(per_agent) & training).nonzero()[0].tolist()
-            kept = (f"the last good checkpoint is {self._last_checkpoint} (env step {self._saved_at:,})"
-                    if self._last_checkpoint is not None else "no checkpoint was written before it")
-            raise NumericalError(f"non-finite loss at env step {self.step} in replica {int(self.live[row])}, agent {agent}; "
-                                 f"{kept}")
+            kept = (
+                f"the last good checkpoint is {self._last_checkpoint} (env step {self._saved_at:,})"
+                if self._last_checkpoint is not None
+                else "no checkpoint was written before it"
+            )
+            raise NumericalError(
+                f"non-finite loss at env step {self.step} in replica {int(self.live[row])}, agent {agent}; {kept}"
+            )
 
     def _record(self, out: TensorDictBase, lengths: torch.Tensor) -> int:
         """Add the step's reward terms to each replica's episode sums and record the episodes that ended;
@@ -455,13 +541,19 @@ class Trainer:
             w.add_scalar("train/loss", per_agent[training].mean().item(), self.step)  # the latest update's
         # replica-steps and agent-updates per second, counted over the replicas that did them
         w.add_scalar("time/env_steps_per_s", (clock.replica_steps - clock.logged[0]) / (now - clock.t_log), self.step)
-        w.add_scalar("time/agent_updates_per_s", self.n * (clock.replica_updates - clock.logged[1]) / (now - clock.t_log), self.step)
+        w.add_scalar(
+            "time/agent_updates_per_s",
+            self.n * (clock.replica_updates - clock.logged[1]) / (now - clock.t_log),
+            self.step,
+        )
         clock.t_log, clock.logged = now, (clock.replica_steps, clock.replica_updates)
-        recent = self._recent[-100 * S:]
-        bar.set_postfix_str(f"return {sum(recent) / max(len(recent), 1):6.1f} "
-                            f"score {sum(self._recent_score[-100 * S:]) / max(len(recent), 1):5.1f} "
-                            f"eps {self.learners.epsilon:.2f} steps/s {clock.replica_steps / (now - clock.t0):,.0f}")
-        self._recent, self._recent_score = recent, self._recent_score[-100 * S:]
+        recent = self._recent[-100 * S :]
+        bar.set_postfix_str(
+            f"return {sum(recent) / max(len(recent), 1):6.1f} "
+            f"score {sum(self._recent_score[-100 * S :]) / max(len(recent), 1):5.1f} "
+            f"eps {self.learners.epsilon:.2f} steps/s {clock.replica_steps / (now - clock.t0):,.0f}"
+        )
+        self._recent, self._recent_score = recent, self._recent_score[-100 * S :]
 
     # ------------------------------------------------------------------ results
     def final_qnet(self) -> StackedDuelingQNet:
@@ -475,35 +567,58 @@ class Trainer:
             "format": ckpt.FINAL_FORMAT,
             "params": {k: v.clone() for k, v in self.final.items()},  # [S, n, ...]
             "architecture": net.architecture(),
-            "n_agents": self.n, "n_seeds": self.S, "seed": cfg.seed,
+            "n_agents": self.n,
+            "n_seeds": self.S,
+            "seed": cfg.seed,
             "obs_layout": cfg.env.obs_layout(),
-            "env": asdict(cfg.env), "reward": asdict(cfg.reward), "name": cfg.name, "algo": cfg.algo.name,
-            "final_score": ev["score"], "final_success": ev["success"], "final_length": ev["length"],
+            "env": asdict(cfg.env),
+            "reward": asdict(cfg.reward),
+            "name": cfg.name,
+            "algo": cfg.algo.name,
+            "final_score": ev["score"],
+            "final_success": ev["success"],
+            "final_length": ev["length"],
             "final_eval_episodes": tc.final_eval_episodes,
-            "env_steps": self.final_step.clone(), "episodes": tc.episodes,
+            "env_steps": self.final_step.clone(),
+            "episodes": tc.episodes,
         }
         ckpt.atomic_save(final, self.run_dir / ckpt.FINAL)
         score_m, score_se = mean_and_se(ev["score"])
         result = {
-            "name": cfg.name, "algo": cfg.algo.name, "n_agents": self.n, "n_seeds": self.S, "seed": cfg.seed,
-            "reward_rotation": cfg.reward.rotation, "episodes": tc.episodes,
-            "final_score_mean": score_m, "final_score_se": score_se if math.isfinite(score_se) else None,  # one replica: none
+            "name": cfg.name,
+            "algo": cfg.algo.name,
+            "n_agents": self.n,
+            "n_seeds": self.S,
+            "seed": cfg.seed,
+            "reward_rotation": cfg.reward.rotation,
+            "episodes": tc.episodes,
+            "final_score_mean": score_m,
+            "final_score_se": score_se if math.isfinite(score_se) else None,  # one replica: none
             "final_scores": [round(x, 4) for x in ev["score"].tolist()],
             "final_success_mean": ev["success"].mean().item(),
-            "env_steps": self.step, "env_steps_this_session": self.step - steps0,
-            "replica_steps_this_session": replica_steps, "wall_seconds_this_session": round(seconds, 1),
+            "env_steps": self.step,
+            "env_steps_this_session": self.step - steps0,
+            "replica_steps_this_session": replica_steps,
+            "wall_seconds_this_session": round(seconds, 1),
             "networks": str((self.run_dir / ckpt.FINAL).resolve()),
         }
         tmp = self.run_dir / ".result.json.tmp"
         tmp.write_text(json.dumps(result, indent=2))
         tmp.replace(self.run_dir / "result.json")  # atomic: a reader never sees half a result
         self.writer.add_scalar("final/score", score_m, self.step)
-        self.writer.add_hparams(flatten_config(asdict(cfg)), {"final/score_mean": score_m, "final/score_se": score_se,
-                                                               "final/success": result["final_success_mean"]}, run_name="hparams")
+        self.writer.add_hparams(
+            flatten_config(asdict(cfg)),
+            {"final/score_mean": score_m, "final/score_se": score_se, "final/success": result["final_success_mean"]},
+            run_name="hparams",
+        )
         self.writer.flush()
         self.save()
         spread = f" ± {score_se:.1f}" if math.isfinite(score_se) else " (one replica: no standard error)"
-        self.log(f"final greedy score over {tc.final_eval_episodes} episodes per replica: "
-                 f"{score_m:.1f}{spread} (replicas: {', '.join(f'{x:.0f}' for x in ev['score'].tolist())})")
-        self.log(f"final networks: {self.run_dir / ckpt.FINAL}; TensorBoard: {command('tensorboard')} --logdir {self.run_dir / 'tb'}")
+        self.log(
+            f"final greedy score over {tc.final_eval_episodes} episodes per replica: "
+            f"{score_m:.1f}{spread} (replicas: {', '.join(f'{x:.0f}' for x in ev['score'].tolist())})"
+        )
+        self.log(
+            f"final networks: {self.run_dir / ckpt.FINAL}; TensorBoard: {command('tensorboard')} --logdir {self.run_dir / 'tb'}"
+        )
         return result
