@@ -25,8 +25,8 @@ import torch
 
 from boxpush.learners import native
 from boxpush.learners.iql import IQLearners
-from boxpush.learners.schema import IQLConfig
 from boxpush.learners.optim import fused_adam_step
+from boxpush.learners.schema import IQLConfig
 
 OBS = 76
 
@@ -35,8 +35,9 @@ def build(source: Path, isa: str, folder: Path):
     """The kernel of ``source`` built as ``native.py`` builds ``isa``; its update function."""
     out = folder / f"{len(list(folder.iterdir()))}-{source.stem}.so"
     flags = [*native.COMMON_FLAGS, *native.ISAS[isa][0]]
-    done = subprocess.run([native._compiler() or "cc", *flags, "-o", str(out), str(source), "-lm"],
-                          capture_output=True, text=True)
+    done = subprocess.run(
+        [native._compiler() or "cc", *flags, "-o", str(out), str(source), "-lm"], capture_output=True, text=True
+    )
     if done.returncode:
         raise SystemExit(f"{source} does not build: {done.stderr.strip()}")
     lib = ctypes.CDLL(str(out))
@@ -46,14 +47,48 @@ def build(source: Path, isa: str, folder: Path):
         fn.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.POINTER(native.UpdateArgs)]
         return fn
     # a kernel from before the struct (e0a4701's, say): the same arguments, positional
-    fn.argtypes = ([ctypes.c_int] * 7 + [native._P8] * 4 + [ctypes.c_void_p] * 5 + [native._P8]
-                   + [ctypes.c_void_p] * 7 + [ctypes.c_float] * 5)
+    fn.argtypes = (
+        [ctypes.c_int] * 7
+        + [native._P8] * 4
+        + [ctypes.c_void_p] * 5
+        + [native._P8]
+        + [ctypes.c_void_p] * 7
+        + [ctypes.c_float] * 5
+    )
 
     def positional(g_lo, g_hi, args_ref):
         a = args_ref._obj
-        return fn(g_lo, g_hi, a.B, a.O, a.H1, a.H2, a.A, a.params, a.exp_avg, a.exp_avg_sq, a.grad_out, a.obs,
-                  a.rows, a.action, a.target, a.cells, a.tparams, a.new_obs, a.new_row, a.new_cell, a.new_reward,
-                  a.new_discount, a.act_q, a.loss, a.beta1, a.beta2, a.eps, a.step_size, a.bias_correction2_sqrt)
+        return fn(
+            g_lo,
+            g_hi,
+            a.B,
+            a.O,
+            a.H1,
+            a.H2,
+            a.A,
+            a.params,
+            a.exp_avg,
+            a.exp_avg_sq,
+            a.grad_out,
+            a.obs,
+            a.rows,
+            a.action,
+            a.target,
+            a.cells,
+            a.tparams,
+            a.new_obs,
+            a.new_row,
+            a.new_cell,
+            a.new_reward,
+            a.new_discount,
+            a.act_q,
+            a.loss,
+            a.beta1,
+            a.beta2,
+            a.eps,
+            a.step_size,
+            a.bias_correction2_sqrt,
+        )
 
     return positional
 
@@ -62,7 +97,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("sources", nargs="+", type=Path, help="kernel sources (C files with boxpush_dqn_update)")
     ap.add_argument("--configs", nargs="+", default=["8x16", "8x32"], help="n_agents x n_seeds")
-    ap.add_argument("--isa", default=None, help=f"the build's flags (one of {', '.join(native.isas())}; default: this CPU's)")
+    ap.add_argument(
+        "--isa", default=None, help=f"the build's flags (one of {', '.join(native.isas())}; default: this CPU's)"
+    )
     ap.add_argument("--rounds", type=int, default=6, help="interleaved rounds; the best counts")
     ap.add_argument("--seconds", type=float, default=0.4, help="timed seconds per source and round")
     args = ap.parse_args()
@@ -90,6 +127,7 @@ def main() -> None:
                 def call():
                     update.fn = fn
                     update(x, rows, action, y)
+
                 return call
 
             def fused():

@@ -42,9 +42,9 @@ from torch import nn
 
 from boxpush.env import BoxPushEnv
 from boxpush.learners.iql import IQLearners
-from boxpush.learners.schema import IQLConfig
 from boxpush.learners.native import machine_summary
 from boxpush.learners.optim import fused_adam_step
+from boxpush.learners.schema import IQLConfig
 
 OBS, ACTIONS = 76, 6
 
@@ -159,8 +159,16 @@ def peer(S: int, n: int):
     from torchrl.modules import MultiAgentMLP
 
     cfg, G = IQLConfig(), S * n
-    make = lambda: MultiAgentMLP(n_agent_inputs=OBS, n_agent_outputs=1 + ACTIONS, n_agents=G, centralized=False,
-                                 share_params=False, depth=2, num_cells=cfg.hidden, activation_class=nn.ReLU)
+    make = lambda: MultiAgentMLP(
+        n_agent_inputs=OBS,
+        n_agent_outputs=1 + ACTIONS,
+        n_agents=G,
+        centralized=False,
+        share_params=False,
+        depth=2,
+        num_cells=cfg.hidden,
+        activation_class=nn.ReLU,
+    )
     net, target = make(), make()
     target.load_state_dict(net.state_dict())
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, fused=True)
@@ -229,11 +237,15 @@ def main() -> None:
     peak = matmul_peak(2.0)
     flop = agent_update_flop()
     print(machine_summary())
-    print(f"torch threads={args.threads}; float32 matmul peak {peak / 1e9:.1f} GFLOP/s; {flop / 1e6:.2f} MFLOP per agent-update "
-          f"(at the peak: {peak / flop:,.0f} agent-updates/s)")
+    print(
+        f"torch threads={args.threads}; float32 matmul peak {peak / 1e9:.1f} GFLOP/s; {flop / 1e6:.2f} MFLOP per agent-update "
+        f"(at the peak: {peak / flop:,.0f} agent-updates/s)"
+    )
     print("agent-updates/s (replica-steps/s); × naive: speed-up over the naive loop; % peak: share of the matmul peak")
-    print("| n | S | native loop | fused loop | autograd loop | naive loop | native × naive | fused × naive | autograd × naive "
-          "| native % peak | peer: MultiAgentMLP bare update | bare native update | bare fused update | bare native % peak |")
+    print(
+        "| n | S | native loop | fused loop | autograd loop | naive loop | native × naive | fused × naive | autograd × naive "
+        "| native % peak | peer: MultiAgentMLP bare update | bare native update | bare fused update | bare native % peak |"
+    )
     print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for spec in args.configs:
         n, S = (int(x) for x in spec.split("x"))
@@ -251,9 +263,12 @@ def main() -> None:
         cell = lambda k: f"{updates[k]:,.0f} ({rate[k] * S:,.0f})"
         pct = lambda k: f"{updates[k] * flop / peak:.0%}"
         x_naive = lambda k: f"{rate[k] / rate['naive']:.1f}x"
-        print(f"| {n} | {S} | {cell('native')} | {cell('fused')} | {cell('autograd')} | {cell('naive')} | "
-              f"{x_naive('native')} | {x_naive('fused')} | {x_naive('autograd')} | {pct('native')} | "
-              f"{updates['peer']:,.0f} | {updates['bare native']:,.0f} | {updates['bare fused']:,.0f} | {pct('bare native')} |", flush=True)
+        print(
+            f"| {n} | {S} | {cell('native')} | {cell('fused')} | {cell('autograd')} | {cell('naive')} | "
+            f"{x_naive('native')} | {x_naive('fused')} | {x_naive('autograd')} | {pct('native')} | "
+            f"{updates['peer']:,.0f} | {updates['bare native']:,.0f} | {updates['bare fused']:,.0f} | {pct('bare native')} |",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -29,15 +29,34 @@ import torch
 from torch.profiler import profile
 
 from boxpush.learners.iql import IQLearners
-from boxpush.learners.schema import IQLConfig
 from boxpush.learners.native import machine_summary
 from boxpush.learners.optim import fused_adam_step
+from boxpush.learners.schema import IQLConfig
 
 OBS, FLOAT = 76, 4
 # operators that only make views (no work, no traffic)
 MATMULS = ("aten::bmm", "aten::baddbmm")
-VIEWS = {f"aten::{v}" for v in ("view", "as_strided", "transpose", "slice", "select", "unsqueeze", "squeeze", "expand",
-                                 "reshape", "detach", "alias", "t", "permute", "_reshape_alias", "empty", "lift_fresh")}
+VIEWS = {
+    f"aten::{v}"
+    for v in (
+        "view",
+        "as_strided",
+        "transpose",
+        "slice",
+        "select",
+        "unsqueeze",
+        "squeeze",
+        "expand",
+        "reshape",
+        "detach",
+        "alias",
+        "t",
+        "permute",
+        "_reshape_alias",
+        "empty",
+        "lift_fresh",
+    )
+}
 
 
 def best_seconds(fn, repeats: int = 5) -> float:
@@ -128,10 +147,14 @@ def native_profile(args) -> None:
     VW = update.lib.vector_width  # the heads are padded to whole vectors, 16 columns on AVX-512 (dqn_kernel.c)
     dims = {"B": B, "O": OBS, "H1": h1, "H2": h2, "NH": 7, "HW": 16 if VW == 16 else -(-7 // VW) * VW}
     print(machine_summary())
-    print(f"n = {n}, S = {S}: {G} networks, {params:,} parameters; one thread; matmul peak {peak / 1e9:.0f} GFLOP/s, "
-          f"copy bandwidth {bandwidth / 1e9:.1f} GB/s in the last-level cache ({dram / 1e9:.1f} GB/s beyond it)")
-    print(f"native update: {wall * 1e3:.2f} ms per update of all networks (mean of {args.updates}), "
-          f"{G / wall:,.0f} agent-updates/s\n")
+    print(
+        f"n = {n}, S = {S}: {G} networks, {params:,} parameters; one thread; matmul peak {peak / 1e9:.0f} GFLOP/s, "
+        f"copy bandwidth {bandwidth / 1e9:.1f} GB/s in the last-level cache ({dram / 1e9:.1f} GB/s beyond it)"
+    )
+    print(
+        f"native update: {wall * 1e3:.2f} ms per update of all networks (mean of {args.updates}), "
+        f"{G / wall:,.0f} agent-updates/s\n"
+    )
     print("| part | ms | GFLOP/s | GB/s | floor ms | ms / floor |")
     print("|---|---:|---:|---:|---:|---:|")
     limit = 0.0
@@ -145,10 +168,15 @@ def native_profile(args) -> None:
         traffic = 6 * FLOAT * params if label.startswith("Adam") else 0.0
         rate = f"{flop / ms / 1e6:.0f}" if products else "-"
         rate_b = f"{traffic / ms / 1e6:.0f}" if traffic else "-"
-        print(f"| {label} | {ms:.3f} | {rate} | {rate_b} | " + (f"{floor * 1e3:.3f} | {ms / floor / 1e3:.1f} |" if floor else "- | - |"))
-    print(f"\nthe products at the matmul peak: {limit * 1e3:.2f} ms = {G / limit:,.0f} agent-updates/s; measured "
-          f"{wall * 1e3:.2f} ms ({wall / limit:.1f}x); Adam's traffic alone at the copy bandwidth would take "
-          f"{6 * FLOAT * params / bandwidth * 1e3:.2f} ms")
+        print(
+            f"| {label} | {ms:.3f} | {rate} | {rate_b} | "
+            + (f"{floor * 1e3:.3f} | {ms / floor / 1e3:.1f} |" if floor else "- | - |")
+        )
+    print(
+        f"\nthe products at the matmul peak: {limit * 1e3:.2f} ms = {G / limit:,.0f} agent-updates/s; measured "
+        f"{wall * 1e3:.2f} ms ({wall / limit:.1f}x); Adam's traffic alone at the copy bandwidth would take "
+        f"{6 * FLOAT * params / bandwidth * 1e3:.2f} ms"
+    )
 
 
 def main() -> None:
@@ -192,33 +220,54 @@ def main() -> None:
         # elementwise passes work in L2 and get none (their cost is what they measure)
         floor = flop / peak if kind == "matmul" else traffic / bandwidth if kind == "adam" else 0.0
         shapes = " ".join("x".join(map(str, s)) for s in ev.input_shapes if s)
-        rows.append((ev.self_cpu_time_total / 1e3 / args.updates, ev.key.replace("aten::", ""), shapes[:48], calls,
-                     flop, traffic, floor * 1e3, kind))
+        rows.append(
+            (
+                ev.self_cpu_time_total / 1e3 / args.updates,
+                ev.key.replace("aten::", ""),
+                shapes[:48],
+                calls,
+                flop,
+                traffic,
+                floor * 1e3,
+                kind,
+            )
+        )
     rows.sort(reverse=True)
     total = sum(r[0] for r in rows)
     print(machine_summary())
-    print(f"n = {n}, S = {S}: {G} networks, {params:,} parameters; one thread; matmul peak {peak / 1e9:.0f} GFLOP/s, "
-          f"copy bandwidth {bandwidth / 1e9:.1f} GB/s in the last-level cache ({dram / 1e9:.1f} GB/s beyond it)")
-    print(f"update: {wall * 1e3:.2f} ms wall (best of 5 x 10 updates), {G / wall:,.0f} agent-updates/s; "
-          f"profiled operators {total:.2f} ms per update\n")
+    print(
+        f"n = {n}, S = {S}: {G} networks, {params:,} parameters; one thread; matmul peak {peak / 1e9:.0f} GFLOP/s, "
+        f"copy bandwidth {bandwidth / 1e9:.1f} GB/s in the last-level cache ({dram / 1e9:.1f} GB/s beyond it)"
+    )
+    print(
+        f"update: {wall * 1e3:.2f} ms wall (best of 5 x 10 updates), {G / wall:,.0f} agent-updates/s; "
+        f"profiled operators {total:.2f} ms per update\n"
+    )
     print("| operator | inputs | calls | ms | GFLOP/s | GB/s | floor ms | ms / floor |")
     print("|---|---|---:|---:|---:|---:|---:|---:|")
-    for ms, name, shapes, calls, flop, traffic, floor, _ in rows[:args.rows]:
-        print(f"| {name} | {shapes} | {calls:g} | {ms:.3f} | {flop / ms / 1e6:.0f} | {traffic / ms / 1e6:.1f} | "
-              + (f"{floor:.3f} | {ms / floor:.1f} |" if floor > 0 else "- | - |"))
-    rest = rows[args.rows:]
+    for ms, name, shapes, calls, flop, traffic, floor, _ in rows[: args.rows]:
+        print(
+            f"| {name} | {shapes} | {calls:g} | {ms:.3f} | {flop / ms / 1e6:.0f} | {traffic / ms / 1e6:.1f} | "
+            + (f"{floor:.3f} | {ms / floor:.1f} |" if floor > 0 else "- | - |")
+        )
+    rest = rows[args.rows :]
     if rest:
         print(f"| {len(rest)} others | | | {sum(r[0] for r in rest):.3f} | | | | |")
     print()
-    for kind, label in (("matmul", "the batched matrix products"), ("adam", "the fused Adam step"),
-                        ("other", "everything else (elementwise passes, copies, dispatch)")):
+    for kind, label in (
+        ("matmul", "the batched matrix products"),
+        ("adam", "the fused Adam step"),
+        ("other", "everything else (elementwise passes, copies, dispatch)"),
+    ):
         part = [r for r in rows if r[7] == kind]
         ms, floor = sum(r[0] for r in part), sum(r[6] for r in part)
         bound = f", floor {floor:.2f} ms ({ms / floor:.1f}x)" if floor else ""
         print(f"{label}: {ms:.2f} ms{bound}")
     limit = sum(r[6] for r in rows)
-    print(f"physical limit (matmuls at the peak, Adam at the copy bandwidth, nothing else): {limit:.2f} ms = "
-          f"{G / limit * 1e3:,.0f} agent-updates/s; measured {wall * 1e3:.2f} ms ({wall * 1e3 / limit:.1f}x)")
+    print(
+        f"physical limit (matmuls at the peak, Adam at the copy bandwidth, nothing else): {limit:.2f} ms = "
+        f"{G / limit * 1e3:,.0f} agent-updates/s; measured {wall * 1e3:.2f} ms ({wall * 1e3 / limit:.1f}x)"
+    )
 
 
 if __name__ == "__main__":

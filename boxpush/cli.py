@@ -71,4 +71,3 @@ def run(main) -> None:
     except CompactHydraException as exc:  # overrides, composition, missing config groups or options
         print(error(hydra_message(exc)), file=sys.stderr)
         sys.exit(USAGE_ERROR)
-

@@ -27,7 +27,16 @@ from .evaluation.schema import TransferConfig
 from .learners.schema import SCHEMAS, AlgoConfig
 from .training.schema import TrainConfig
 
-__all__ = ["AlgoConfig", "ConfigError", "EnvConfig", "RewardConfig", "RunConfig", "TrainConfig", "register", "to_run_config"]
+__all__ = [
+    "AlgoConfig",
+    "ConfigError",
+    "EnvConfig",
+    "RewardConfig",
+    "RunConfig",
+    "TrainConfig",
+    "register",
+    "to_run_config",
+]
 
 EVAL_SEED_OFFSET = 1_000_003  # test worlds draw their start jitter apart from the training worlds
 SEED_MAX = 2**64 - 1 - EVAL_SEED_OFFSET  # torch seeds are < 2**64, and the test worlds add the offset
@@ -48,6 +57,7 @@ def _non_finite(tree, prefix: str = "") -> list[str]:
 @dataclass
 class RunConfig:
     """The whole run: what ``conf/config.yaml`` composes."""
+
     env: EnvConfig
     reward: RewardConfig
     algo: AlgoConfig
@@ -56,8 +66,11 @@ class RunConfig:
     name: str = "run"
 
     def __post_init__(self) -> None:
-        require(0 <= self.seed <= SEED_MAX, f"seed must be in [0, {SEED_MAX}] (torch takes seeds below 2**64 and the "
-                f"test worlds add {EVAL_SEED_OFFSET}), got {self.seed}")
+        require(
+            0 <= self.seed <= SEED_MAX,
+            f"seed must be in [0, {SEED_MAX}] (torch takes seeds below 2**64 and the "
+            f"test worlds add {EVAL_SEED_OFFSET}), got {self.seed}",
+        )
         bad = _non_finite(asdict(self))  # an infinite learning rate or weight only shows as NaN losses later
         require(not bad, f"every number must be finite: {', '.join(bad)}")
 
@@ -98,7 +111,9 @@ def to_run_config(cfg: DictConfig) -> RunConfig:
         run = OmegaConf.to_object(cfg)
     except ConfigError:
         raise
-    except OmegaConfBaseException as exc:  # omegaconf's own validation errors (types, missing values); a bug keeps its traceback
+    except (
+        OmegaConfBaseException
+    ) as exc:  # omegaconf's own validation errors (types, missing values); a bug keeps its traceback
         raise ConfigError(str(exc).splitlines()[0]) from exc
     if not isinstance(run, RunConfig):
         raise ConfigError("the configuration does not use the run schema (conf/config.yaml must list run_schema first)")

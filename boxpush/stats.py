@@ -36,8 +36,9 @@ def standard_error(x, axis: int | None = None):
     return mean_and_se(x, axis)[1]
 
 
-def cluster_bootstrap_ci(values, clusters, confidence: float = 0.95, resamples: int = 4_000,
-                         seed: int = 0) -> tuple[float, float]:
+def cluster_bootstrap_ci(
+    values, clusters, confidence: float = 0.95, resamples: int = 4_000, seed: int = 0
+) -> tuple[float, float]:
     """Interval of the mean of ``values`` when the values come in ``clusters`` (a transfer cell: its episodes,
     clustered by the kept replica that played them).
 

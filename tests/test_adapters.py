@@ -49,7 +49,9 @@ def test_parallel_seed_test(n, world):
 def aec_for_render_test(n):
     # render_test first builds the env with render_mode="human" only to read metadata["render_modes"], then
     # tests each listed mode; there is no "human" mode (no window), so that probe gets an env without one.
-    return lambda render_mode=None: aec_env(n_agents=n, render_mode=None if render_mode == "human" else render_mode, **LONG)
+    return lambda render_mode=None: aec_env(
+        n_agents=n, render_mode=None if render_mode == "human" else render_mode, **LONG
+    )
 
 
 @pytest.mark.parametrize("n", [1, 4, 10])
@@ -117,7 +119,8 @@ def test_parallel_env_equals_torchrl_env_for_200_steps(world, policy, ends):
         out, td = ref.step_and_maybe_reset(td)
         nxt = out["next"]
         obs, rewards, terminations, truncations, infos = pz.step(
-            {agent: int(actions[0, i]) for i, agent in enumerate(pz.possible_agents)})
+            {agent: int(actions[0, i]) for i, agent in enumerate(pz.possible_agents)}
+        )
         for i, agent in enumerate(pz.possible_agents):
             np.testing.assert_array_equal(obs[agent], nxt["agents", "observation"][0, i].numpy())
             assert rewards[agent] == float(nxt["agents", "reward"][0, i, 0])
@@ -150,7 +153,9 @@ def test_gymnasium_env_equals_torchrl_env_for_200_steps():
         nxt = out["next"]
         obs, reward, terminated, truncated, info = env.step(int(a))
         np.testing.assert_array_equal(obs, nxt["agents", "observation"][0, 0].numpy())
-        assert reward == float(nxt["agents", "reward"][0, 0, 0]) and info == {k: v.item() for k, v in nxt["info"].items()}
+        assert reward == float(nxt["agents", "reward"][0, 0, 0]) and info == {
+            k: v.item() for k, v in nxt["info"].items()
+        }
         assert (terminated, truncated) == (bool(nxt["terminated"]), bool(nxt["truncated"]))
         if terminated or truncated:
             episodes += 1

@@ -1,17 +1,15 @@
 """The benchmark scripts run and print their tables (their numbers are measurements, not asserted)."""
 
 import re
-import subprocess
-import sys
-from pathlib import Path
 
+import helpers
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = helpers.ROOT
 
 
-def run(*args: str) -> str:
-    done = subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=600)
+def run(script: str, *args: str) -> str:
+    done = helpers.run_script(script, *args, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     return done.stdout
 

@@ -7,11 +7,10 @@ from pathlib import Path
 import pytest
 from omegaconf import OmegaConf
 
+from boxpush.config import TrainConfig
 from boxpush.env import EnvConfig, RewardConfig
 from boxpush.env.schema import REWARD_PRESETS
-from boxpush.learners.schema import IQLConfig
-from boxpush.learners.schema import QMIXConfig, VDNConfig
-from boxpush.config import TrainConfig
+from boxpush.learners.schema import IQLConfig, QMIXConfig, VDNConfig
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
@@ -20,14 +19,17 @@ def defaults(schema) -> dict:
     return {f.name: getattr(schema(), f.name) for f in dataclasses.fields(schema)}
 
 
-@pytest.mark.parametrize("schema, file", [
-    (EnvConfig, "env/default.yaml"),
-    (IQLConfig, "algo/iql.yaml"),
-    (VDNConfig, "algo/vdn.yaml"),
-    (QMIXConfig, "algo/qmix.yaml"),
-    (TrainConfig, "train/default.yaml"),
-    (RewardConfig, "reward/full.yaml"),
-])
+@pytest.mark.parametrize(
+    "schema, file",
+    [
+        (EnvConfig, "env/default.yaml"),
+        (IQLConfig, "algo/iql.yaml"),
+        (VDNConfig, "algo/vdn.yaml"),
+        (QMIXConfig, "algo/qmix.yaml"),
+        (TrainConfig, "train/default.yaml"),
+        (RewardConfig, "reward/full.yaml"),
+    ],
+)
 def test_yaml_defaults_equal_the_dataclass_defaults(schema, file):
     yaml = OmegaConf.to_container(OmegaConf.load(CONF / file))
     yaml.pop("defaults", None)  # the schema a preset names (Hydra's defaults list), not a key of its own

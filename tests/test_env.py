@@ -9,10 +9,9 @@ from tensordict import TensorDict
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import check_env_specs
 
-from boxpush.env import BoxPushEnv, ConfigError, EnvConfig, RewardConfig, reward_preset
-from boxpush.env import geometry
-from boxpush.env.rewards import TERMS, reward_terms
+from boxpush.env import BoxPushEnv, ConfigError, EnvConfig, RewardConfig, geometry, reward_preset
 from boxpush.env.episodes import run_episodes
+from boxpush.env.rewards import TERMS, reward_terms
 from boxpush.env.scripted import ScriptedTeam
 from boxpush.env.sensing import OBSTACLE, TARGET
 
@@ -23,8 +22,10 @@ def place(env, x, y, angle_deg, index=0):
 
 
 def step(env, actions):
-    td = TensorDict({("agents", "action"): torch.as_tensor(actions).reshape(env.batch_size[0], env.n_agents)},
-                    batch_size=env.batch_size)
+    td = TensorDict(
+        {("agents", "action"): torch.as_tensor(actions).reshape(env.batch_size[0], env.n_agents)},
+        batch_size=env.batch_size,
+    )
     return env.step(td)["next"]
 
 
@@ -124,12 +125,15 @@ def test_perfect_t_scores_100_and_a_30_degree_turn_scores_the_formula():
     assert out["info", "score"].item() == pytest.approx(100 * math.sin(math.radians(120)), abs=3.0)
 
 
-@pytest.mark.parametrize("x, y, team", [
-    (40, 400, [1, 2] * 4),   # left wall: regions 2 + 3 push the +x side straight towards −x
-    (760, 400, [4, 5] * 4),  # right wall: regions 5 + 6 push towards +x
-    (400, 85, [0] * 8),      # bottom wall: region 1 pushes towards −y
-    (400, 715, [3] * 8),     # top wall: region 4 pushes towards +y
-])
+@pytest.mark.parametrize(
+    "x, y, team",
+    [
+        (40, 400, [1, 2] * 4),  # left wall: regions 2 + 3 push the +x side straight towards −x
+        (760, 400, [4, 5] * 4),  # right wall: regions 5 + 6 push towards +x
+        (400, 85, [0] * 8),  # bottom wall: region 1 pushes towards −y
+        (400, 715, [3] * 8),  # top wall: region 4 pushes towards +y
+    ],
+)
 def test_each_wall_contact_is_detected_and_penalised(x, y, team):
     env = BoxPushEnv(n_agents=8)
     env.reset()
@@ -158,7 +162,7 @@ def test_wall_contact_can_continue_with_the_penalty():
 def test_step_cap_truncates_without_goal_reward():
     env = BoxPushEnv(n_agents=2, max_steps=5)
     env.reset()
-    for k in range(5):
+    for _ in range(5):
         out = step(env, [0, 3])  # opposite pushes: the box stays put
     assert out["truncated"].item() and not out["terminated"].item() and out["info", "score"].item() == 0
 
@@ -213,7 +217,9 @@ def test_env_reward_is_the_sum_of_its_terms_and_closer_is_positive():
 
 
 def test_partial_reset_only_resets_finished_worlds():
-    env = BoxPushEnv(batch_size=3, n_agents=1, max_steps=3, start_jitter_px=0.0, start_jitter_deg=0.0)  # the exact start pose
+    env = BoxPushEnv(
+        batch_size=3, n_agents=1, max_steps=3, start_jitter_px=0.0, start_jitter_deg=0.0
+    )  # the exact start pose
     td = env.reset()
     place(env, 400, 400, 0, index=1)
     env.steps[1] = 1  # world 1 is one step behind: it truncates first, alone
@@ -246,8 +252,9 @@ def test_a_reset_keeps_the_final_observation_of_the_finished_episode():
 @pytest.mark.parametrize("on_wall", ["end", "continue"])
 def test_fast_maybe_reset_equals_torchrl_generic_path(on_wall):
     """BoxPushEnv.maybe_reset skips TorchRL's generic merge; its result must be the same, leaf for leaf."""
-    make = lambda: BoxPushEnv(batch_size=16, n_agents=3, max_steps=12, on_wall=on_wall,
-                              start_jitter_px=20, start_jitter_deg=10, seed=5)
+    make = lambda: BoxPushEnv(
+        batch_size=16, n_agents=3, max_steps=12, on_wall=on_wall, start_jitter_px=20, start_jitter_deg=10, seed=5
+    )
     fast, generic = make(), make()
     td_f, td_g = fast.reset(), generic.reset()
     gen = torch.Generator().manual_seed(0)
@@ -309,15 +316,18 @@ def test_scripted_team_solves_the_task_and_random_teams_rarely_score():
     assert lucky <= 0.15 and rnd["score"].mean() < 15
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"n_agents": 0}, "n_agents"),
-    ({"box_size": [60, -1]}, "box_size"),
-    ({"target_size": [0, 210]}, "target_size"),
-    ({"substeps": 0}, "substeps"),
-    ({"on_wall": "bounce"}, "on_wall"),
-    ({"max_steps": 0}, "max_steps"),
-    ({"start_position": [10, 10]}, "start_position"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"n_agents": 0}, "n_agents"),
+        ({"box_size": [60, -1]}, "box_size"),
+        ({"target_size": [0, 210]}, "target_size"),
+        ({"substeps": 0}, "substeps"),
+        ({"on_wall": "bounce"}, "on_wall"),
+        ({"max_steps": 0}, "max_steps"),
+        ({"start_position": [10, 10]}, "start_position"),
+    ],
+)
 def test_bad_settings_fail_at_construction(kwargs, match):
     with pytest.raises(ConfigError, match=match):
         BoxPushEnv(**kwargs)
@@ -342,6 +352,7 @@ def test_render_shows_box_target_and_agents():
     assert img.shape == (400, 400, 3) and img.dtype == np.uint8
     colours = {tuple(c) for c in img.reshape(-1, 3)}
     from boxpush.env import render
+
     assert {render.BOX, render.TARGET, render.AGENT, render.WALL} <= colours
     place(env, 300, 300, 45)
     assert not np.array_equal(img, env.render(0))

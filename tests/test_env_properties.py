@@ -21,11 +21,17 @@ def inside_target(points: np.ndarray, slack: float) -> bool:
 
 
 # A step's team action: everyone pushes the same region (the fastest way to build up speed) or all differ.
-team_step = st.one_of(st.integers(0, 5).map(lambda a: ("same", a)), st.integers(0, 2**31 - 1).map(lambda s: ("random", s)))
+team_step = st.one_of(
+    st.integers(0, 5).map(lambda a: ("same", a)), st.integers(0, 2**31 - 1).map(lambda s: ("random", s))
+)
 
 
-@settings(max_examples=200, deadline=None, derandomize=True,  # the same examples in every CI run
-          suppress_health_check=[HealthCheck.too_slow])
+@settings(
+    max_examples=200,
+    deadline=None,
+    derandomize=True,  # the same examples in every CI run
+    suppress_health_check=[HealthCheck.too_slow],
+)
 @given(
     n=st.integers(1, 10),
     jitter=st.tuples(st.floats(0, 40), st.floats(0, 45)),
@@ -36,8 +42,9 @@ team_step = st.one_of(st.integers(0, 5).map(lambda a: ("same", a)), st.integers(
 )
 def test_random_play_keeps_the_world_sound(n, jitter, on_wall, plan, repeat, seed):
     cap = 60
-    env = BoxPushEnv(n_agents=n, start_jitter_px=jitter[0], start_jitter_deg=jitter[1], on_wall=on_wall,
-                     max_steps=cap, seed=seed)
+    env = BoxPushEnv(
+        n_agents=n, start_jitter_px=jitter[0], start_jitter_deg=jitter[1], on_wall=on_wall, max_steps=cap, seed=seed
+    )
     td = env.reset()
     steps_in_episode = 0
     for kind, value in [p for p in plan for _ in range(repeat)]:

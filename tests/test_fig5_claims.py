@@ -21,8 +21,14 @@ def synthetic(cell_value, noise=(0.0, 0.1), K=5, episodes=20, seed=0, sizes=SIZE
     offset = rng.normal(0, 2, size=(1, n, 1, K))
     value = np.array([[[cell_value(p, i, j) for j in sizes] for i in sizes] for p in noise], float)
     replica_mean = value[..., None] + offset + rng.normal(0, 2, size=(P, n, n, K))
-    return Matrix(list(noise), list(sizes), list(sizes), replica_mean.mean(-1), replica_mean,
-                  np.full((n, n, K), episodes, dtype=np.int64))
+    return Matrix(
+        list(noise),
+        list(sizes),
+        list(sizes),
+        replica_mean.mean(-1),
+        replica_mean,
+        np.full((n, n, K), episodes, dtype=np.int64),
+    )
 
 
 def test_one_cell_interval_is_the_cells_cluster_bootstrap_interval():
@@ -44,7 +50,7 @@ def test_difference_of_rows_with_equal_clusters_is_welchs_interval():
     m = synthetic(lambda p, i, j: 30.0 if i == 1 else 45.0, noise=(0.0,), sizes=[1, 2])
     a, b = m.replica_mean[0, 1, 0], m.replica_mean[0, 0, 0]  # N_2^1 and N_1^1 per replica
     va, vb = a.var(ddof=1) / 5, b.var(ddof=1) / 5
-    df = (va + vb) ** 2 / (va ** 2 / 4 + vb ** 2 / 4)
+    df = (va + vb) ** 2 / (va**2 / 4 + vb**2 / 4)
     half = stats.t.ppf(0.975, df) * math.sqrt(va + vb)
     got = linear_ci(m, group(m, [(2, 1)], 0) - group(m, [(1, 1)], 0))
     assert got["value"] == pytest.approx(a.mean() - b.mean())
@@ -72,8 +78,10 @@ def test_verdicts_follow_the_stated_tests():
     assert list(verdicts.values()) == ["partly"] + ["holds"] * 6  # the diagonal of i <= 4 misses 90
     reversed_ = {c["claim"]: c["verdict"] for c in claims(synthetic(lambda p, i, j: 100 - paper_like(p, i, j)))}
     assert [v.split(" (")[0] for v in reversed_.values()] == ["does not hold"] * 7
-    assert reversed_["upward transfer (j > i) stays high when i >= 4; i = 1, 2 barely scale up"] == \
-        "does not hold (only the first half holds)"  # the gap to the own diagonal flips sign too: +3
+    assert (
+        reversed_["upward transfer (j > i) stays high when i >= 4; i = 1, 2 barely scale up"]
+        == "does not hold (only the first half holds)"
+    )  # the gap to the own diagonal flips sign too: +3
 
 
 def test_a_flat_matrix_rarely_passes_a_test():
@@ -82,8 +90,9 @@ def test_a_flat_matrix_rarely_passes_a_test():
     evidence, or an interval too narrow, passes far more often)."""
     passed = np.zeros(7)
     for seed in range(40):
-        passed += [not c["verdict"].startswith("does not hold")
-                   for c in claims(synthetic(lambda p, i, j: 50.0, seed=seed))]
+        passed += [
+            not c["verdict"].startswith("does not hold") for c in claims(synthetic(lambda p, i, j: 50.0, seed=seed))
+        ]
     assert passed.max() <= 3, passed
 
 
@@ -100,9 +109,12 @@ def test_a_partial_matrix_says_so():
 def test_command_writes_every_number(tmp_path, capsys):
     m = synthetic(paper_like)
     (tmp_path / "transfer").mkdir()
-    data = {"protocol": {"noise": m.noise, "train_sizes": m.train_sizes, "test_sizes": m.test_sizes},
-            "mean": m.mean.tolist(), "replica_mean": m.replica_mean.tolist(),
-            "replica_episodes": m.replica_episodes.tolist()}
+    data = {
+        "protocol": {"noise": m.noise, "train_sizes": m.train_sizes, "test_sizes": m.test_sizes},
+        "mean": m.mean.tolist(),
+        "replica_mean": m.replica_mean.tolist(),
+        "replica_episodes": m.replica_episodes.tolist(),
+    }
     (tmp_path / "transfer" / "transfer.json").write_text(json.dumps(data))
     assert main([str(tmp_path)]) == 0
     written = json.loads((tmp_path / "claims.json").read_text())
@@ -117,8 +129,14 @@ def test_command_writes_every_number(tmp_path, capsys):
 def test_noise_levels_are_found_by_value_and_a_missing_one_is_not_tested():
     m = synthetic(paper_like)
     order = [1, 0]  # the same matrix with its noise levels listed as [0.1, 0]
-    flipped = Matrix([m.noise[k] for k in order], m.train_sizes, m.test_sizes, m.mean[order], m.replica_mean[order],
-                     m.replica_episodes)
+    flipped = Matrix(
+        [m.noise[k] for k in order],
+        m.train_sizes,
+        m.test_sizes,
+        m.mean[order],
+        m.replica_mean[order],
+        m.replica_episodes,
+    )
     assert [c["verdict"] for c in claims(flipped)] == [c["verdict"] for c in claims(m)]
     one = Matrix([0.0], m.train_sizes, m.test_sizes, m.mean[:1], m.replica_mean[:1], m.replica_episodes)
     verdicts = [c["verdict"] for c in claims(one)]

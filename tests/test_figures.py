@@ -2,18 +2,20 @@
 
 import subprocess
 import sys
-from pathlib import Path
 
+import helpers
 import numpy as np
 import pytest
 
 from boxpush.analysis.curves import curve_stats, read_records, smooth
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = helpers.ROOT
 
 
 def test_curve_data_match_a_hand_computation(tmp_path):
-    rows = ["replica,episode,step,length,distance,rotation,collision,goal,total,total_minus_rotation,score,success,wall"]
+    rows = [
+        "replica,episode,step,length,distance,rotation,collision,goal,total,total_minus_rotation,score,success,wall"
+    ]
     totals = {0: [1.0, 3.0, 5.0, 7.0], 1: [2.0, 2.0, 8.0, 0.0]}
     for rep, vals in totals.items():
         for e, v in enumerate(vals, 1):
@@ -37,17 +39,33 @@ def two_runs(tmp_path_factory):
     runs = []
     for seed, rot in ((0, "full"), (1, "no_rotation")):
         run = root / f"run{seed}"
-        proc = subprocess.run([sys.executable, "train.py", "env.n_agents=2", "train.n_seeds=2", "train.episodes=20",
-                               "algo.eps_steps=300", "train.eval_every_steps=0", "train.final_eval_episodes=2",
-                               "train.progress=false", f"seed={seed}", f"reward={rot}", f"hydra.run.dir={run}"],
-                              cwd=ROOT, capture_output=True, text=True, timeout=300)
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "train.py",
+                "env.n_agents=2",
+                "train.n_seeds=2",
+                "train.episodes=20",
+                "algo.eps_steps=300",
+                "train.eval_every_steps=0",
+                "train.final_eval_episodes=2",
+                "train.progress=false",
+                f"seed={seed}",
+                f"reward={rot}",
+                f"hydra.run.dir={run}",
+            ],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert proc.returncode == 0, proc.stderr[-2000:]
         runs.append(run)
     return runs
 
 
 def plot(*args):
-    return subprocess.run([sys.executable, "plot.py", *map(str, args)], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    return helpers.run_script("plot.py", *args)
 
 
 def test_every_figure_command_writes_images_that_differ_between_runs(two_runs):
@@ -96,18 +114,39 @@ def test_report_quotes_the_runs_and_the_transfer_matrix(two_runs, tmp_path):
     # a hand-made matrix: sizes 1..3, noise 0 and 0.1
     mean = [[[90, 80, 70], [60, 95, 85], [50, 40, 99]], [[80, 70, 60], [50, 90, 80], [45, 38, 98]]]
     se = [[[1.0] * 3] * 3] * 2
-    proto = {"train_sizes": [1, 2, 3], "test_sizes": [1, 2, 3], "noise": [0.0, 0.1], "episodes": 100,
-             "top_k": {"1": 1}, "replicas_available": {"1": 2}}
+    proto = {
+        "train_sizes": [1, 2, 3],
+        "test_sizes": [1, 2, 3],
+        "noise": [0.0, 0.1],
+        "episodes": 100,
+        "top_k": {"1": 1},
+        "replicas_available": {"1": 2},
+    }
     transfer = tmp_path / "transfer"
     transfer.mkdir()
     (transfer / "transfer.json").write_text(json.dumps({"protocol": proto, "mean": mean, "se": se}))
     out = tmp_path / "report"
-    assert report(["--runs", *map(str, two_runs), "--transfer", str(transfer), "--out", str(out),
-                   "--ablation-size", "2", "--window", "5"]) == 0
+    assert (
+        report(
+            [
+                "--runs",
+                *map(str, two_runs),
+                "--transfer",
+                str(transfer),
+                "--out",
+                str(out),
+                "--ablation-size",
+                "2",
+                "--window",
+                "5",
+            ]
+        )
+        == 0
+    )
     claims = json.loads((out / "claims.json").read_text())
     t = claims["transfer"]["noise_0"]
-    assert t["upward"] == pytest.approx([(80 + 70 + 85) / 3, 3 ** 0.5 / 3])
-    assert t["downward"] == pytest.approx([(60 + 50 + 40) / 3, 3 ** 0.5 / 3])
+    assert t["upward"] == pytest.approx([(80 + 70 + 85) / 3, 3**0.5 / 3])
+    assert t["downward"] == pytest.approx([(60 + 50 + 40) / 3, 3**0.5 / 3])
     assert t["diagonal_above_90"] == 2 and t["diagonal"]["2"] == [95, 1.0]
     assert claims["transfer"]["noise_drop_diagonal"] == {"1": 10, "2": 5, "3": 1}
     assert claims["transfer"]["noise_drop_vs_team_size_spearman"]["rho"] == pytest.approx(-1.0)
@@ -158,7 +197,7 @@ def video_frames(n=7, h=48, w=64):
     for t in range(n):
         f = np.zeros((h, w, 3), dtype=np.uint8)
         f[...] = (30 * t, 200 - 20 * t, 120)
-        f[8:24, 4 + 6 * t:20 + 6 * t] = 255
+        f[8:24, 4 + 6 * t : 20 + 6 * t] = 255
         frames.append(f)
     return frames
 

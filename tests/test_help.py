@@ -4,16 +4,15 @@ import re
 import subprocess
 import sys
 from dataclasses import fields
-from pathlib import Path
 
+import helpers
 import yaml
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = helpers.ROOT
 
 
 def help_of(script: str, *overrides: str) -> str:
-    proc = subprocess.run([sys.executable, script, *overrides, "--help"], cwd=ROOT, capture_output=True, text=True,
-                          timeout=120)
+    proc = helpers.run_script(script, *overrides, "--help", timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
     return proc.stdout
 
@@ -31,8 +30,9 @@ def options(group: str) -> set[str]:
 
 
 def test_plot_help_lists_every_command_with_what_it_draws():
-    text = subprocess.run([sys.executable, "plot.py", "--help"], cwd=ROOT, capture_output=True, text=True,
-                          timeout=60).stdout
+    text = subprocess.run(
+        [sys.executable, "plot.py", "--help"], cwd=ROOT, capture_output=True, text=True, timeout=60
+    ).stdout
     from boxpush.analysis.cli import COMMANDS
 
     assert set(COMMANDS) == {"all", "curves", "trajectory", "video"}
@@ -41,8 +41,9 @@ def test_plot_help_lists_every_command_with_what_it_draws():
         assert re.search(rf"^ {{4}}{name}\s+{re.escape(what.split()[0])} ", text, re.M), name
         assert f"  plot.py {name} " in text, name
     assert "Fig. 4" in text and "episode.mp4" in text and "evaluate.py" in text
-    video = subprocess.run([sys.executable, "plot.py", "video", "--help"], cwd=ROOT, capture_output=True, text=True,
-                           timeout=60).stdout
+    video = subprocess.run(
+        [sys.executable, "plot.py", "video", "--help"], cwd=ROOT, capture_output=True, text=True, timeout=60
+    ).stdout
     assert "--fps FPS" in video and "--pdf" not in video and "the MP4 goes beside it" in video
 
 
@@ -69,8 +70,12 @@ def test_train_help_names_its_groups_with_their_options_and_keys_that_exist():
     assert set(groups) == {"experiment", "reward", "env", "algo", "train", "hydra/launcher"}  # not evaluate/
     for group, opts in groups.items():
         assert opts == options(group), f"conf/hydra/help/train.yaml lists other {group} options than conf/{group}/"
-    defaults = {k: v for d in yaml.safe_load((ROOT / "conf" / "config.yaml").read_text())["defaults"]
-                if isinstance(d, dict) for k, v in d.items()}
+    defaults = {
+        k: v
+        for d in yaml.safe_load((ROOT / "conf" / "config.yaml").read_text())["defaults"]
+        if isinstance(d, dict)
+        for k, v in d.items()
+    }
     assert f"experiment       {defaults['experiment']} (default) |" in text
     assert f"reward           {defaults['reward']} (default) |" in text
 

@@ -17,6 +17,7 @@ def test_min_detectable_effect_matches_the_exact_power_tables(n, d):
 def test_the_power_of_the_minimal_effect_is_80_percent_by_simulation():
     rng = np.random.default_rng(0)
     from scipy import stats
+
     d = min_detectable_effect(8, 8)
     a = rng.normal(d, 1, (4000, 8))
     b = rng.normal(0, 1, (4000, 8))

@@ -6,20 +6,19 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
+import helpers
 import pytest
 import torch
+from helpers import filled_learners
 from torchrl.modules.models.multiagent import QMixer
 
 from boxpush.env import BoxPushEnv
 from boxpush.errors import ConfigError
-from boxpush.learners.schema import IQLConfig
 from boxpush.learners.joint import ReplicaMixers
-from boxpush.learners.schema import QMIXConfig, VDNConfig
 from boxpush.learners.qnet import PARAM_NAMES
 from boxpush.learners.registry import make_learners
-from helpers import filled_learners
+from boxpush.learners.schema import IQLConfig, QMIXConfig, VDNConfig
 
 S, N, OBS, GAMMA = 3, 4, 76, 0.99
 
@@ -49,7 +48,7 @@ def hand_qmix(mixers_params, E, q, state):
     outs = []
     for r in range(q.shape[1]):
         p = {k: v[r] for k, v in mixers_params.items()}
-        lin = lambda name, x: x @ p[f"{name}.weight"].T + p[f"{name}.bias"]
+        lin = lambda name, x: x @ p[f"{name}.weight"].T + p[f"{name}.bias"]  # noqa: B023 (used in this iteration)
         s = state[:, r]
         w1 = lin("hyper_w_1", s).abs().view(len(s), -1, E)
         hidden = torch.nn.functional.elu(torch.bmm(q[:, r].unsqueeze(1), w1).squeeze(1) + lin("hyper_b_1", s))
@@ -59,8 +58,11 @@ def hand_qmix(mixers_params, E, q, state):
     return torch.stack(outs, 1)  # [B, S]
 
 
-@pytest.mark.parametrize("cfg", [VDNConfig(), QMIXConfig(), VDNConfig(update="torchrl"), QMIXConfig(update="torchrl")],
-                         ids=["vdn", "qmix", "vdn-torchrl", "qmix-torchrl"])
+@pytest.mark.parametrize(
+    "cfg",
+    [VDNConfig(), QMIXConfig(), VDNConfig(update="torchrl"), QMIXConfig(update="torchrl")],
+    ids=["vdn", "qmix", "vdn-torchrl", "qmix-torchrl"],
+)
 def test_team_loss_and_its_gradient_equal_a_hand_computation(cfg):
     learners = filled(cfg)
     td = learners.sample()
@@ -103,7 +105,9 @@ def test_team_loss_and_its_gradient_equal_a_hand_computation(cfg):
                 p.copy_(grads[name])  # the gradient laid out as parameters, read back under QMixer's names
         for k in names:
             want = mix_online[k].grad
-            torch.testing.assert_close(torch.stack([probe.qmixer_params(r)[k] for r in range(S)]), want, rtol=1e-4, atol=1e-6)
+            torch.testing.assert_close(
+                torch.stack([probe.qmixer_params(r)[k] for r in range(S)]), want, rtol=1e-4, atol=1e-6
+            )
 
 
 @pytest.mark.parametrize("name", ["vdn", "qmix"])
@@ -212,13 +216,22 @@ def test_algo_presets_pick_their_learners_and_refuse_a_foreign_name():
 
 
 # ---------------------------------------------------------------- through train.py
-ROOT = Path(__file__).resolve().parents[1]
-TINY = ["env.n_agents=2", "train.n_seeds=2", "train.episodes=30", "algo.eps_steps=600", "train.eval_every_steps=0",
-        "train.final_eval_episodes=2", "train.log_every_steps=100", "train.progress=false", "train.checkpoint_every_steps=100"]
+ROOT = helpers.ROOT
+TINY = [
+    "env.n_agents=2",
+    "train.n_seeds=2",
+    "train.episodes=30",
+    "algo.eps_steps=600",
+    "train.eval_every_steps=0",
+    "train.final_eval_episodes=2",
+    "train.log_every_steps=100",
+    "train.progress=false",
+    "train.checkpoint_every_steps=100",
+]
 
 
 def train(*overrides, timeout=400):
-    proc = subprocess.run([sys.executable, "train.py", *overrides], cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+    proc = helpers.run_script("train.py", *overrides, timeout=timeout)
     assert proc.returncode == 0, f"{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}"
     return proc
 
@@ -231,8 +244,12 @@ def test_killed_joint_run_resumes_bit_identically(algo, tmp_path):
     train(f"algo={algo}", *TINY, f"hydra.run.dir={whole}")
     result = json.loads((whole / "result.json").read_text())
     assert result["algo"] == algo and result["env_steps"] > 300
-    proc = subprocess.Popen([sys.executable, "train.py", f"algo={algo}", *TINY, f"hydra.run.dir={broken}"], cwd=ROOT,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "train.py", f"algo={algo}", *TINY, f"hydra.run.dir={broken}"],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.time() + 300
     while not (broken / "checkpoint.pt").exists():
         assert proc.poll() is None and time.time() < deadline, "ended before its first checkpoint"
@@ -269,12 +286,24 @@ def test_tiny_joint_training_beats_a_random_team(algo, tmp_path):
     from boxpush.env.episodes import run_episodes
 
     run = tmp_path / "run"
-    train(f"algo={algo}", "env.n_agents=2", "train.n_seeds=4", "train.episodes=120", "algo.eps_steps=2000",
-          "train.eval_every_steps=0", "train.final_eval_episodes=20", "train.progress=false", "seed=0",
-          f"hydra.run.dir={run}", timeout=900)
+    train(
+        f"algo={algo}",
+        "env.n_agents=2",
+        "train.n_seeds=4",
+        "train.episodes=120",
+        "algo.eps_steps=2000",
+        "train.eval_every_steps=0",
+        "train.final_eval_episodes=20",
+        "train.progress=false",
+        "seed=0",
+        f"hydra.run.dir={run}",
+        timeout=900,
+    )
     result = json.loads((run / "result.json").read_text())
     env = BoxPushEnv(EnvConfig(n_agents=2, start_jitter_px=20, start_jitter_deg=10), batch_size=40, seed=5)
     random = run_episodes(env, lambda td: torch.randint(0, 6, (40, 2)), episodes_per_world=2)["score"].mean().item()
-    print(f"{algo}: trained greedy score {result['final_score_mean']:.1f} (replicas {result['final_scores']}) "
-          f"vs random team {random:.1f}")
+    print(
+        f"{algo}: trained greedy score {result['final_score_mean']:.1f} (replicas {result['final_scores']}) "
+        f"vs random team {random:.1f}"
+    )
     assert result["final_score_mean"] > max(3 * random, 10)

@@ -22,21 +22,31 @@ def floats(text: str) -> list[float]:
 
 
 def run_build(cc: list[str], flags: tuple, out, runner: list[str] = ()) -> list[float]:
-    subprocess.run([*cc, *native.COMMON_FLAGS[:2], *flags, "-I", str(native.SOURCE.parent), "-o", str(out), str(HARNESS), "-lm"],
-                   check=True, capture_output=True, text=True)
+    subprocess.run(
+        [*cc, *native.COMMON_FLAGS[:2], *flags, "-I", str(native.SOURCE.parent), "-o", str(out), str(HARNESS), "-lm"],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     done = subprocess.run([*runner, str(out)], check=True, capture_output=True, text=True, timeout=300)
     return floats(done.stdout)
 
 
-@pytest.mark.skipif(not (shutil.which("aarch64-linux-gnu-gcc") and shutil.which("qemu-aarch64")),
-                    reason="no aarch64 cross compiler and qemu-aarch64 (apt: gcc-aarch64-linux-gnu qemu-user)")
+@pytest.mark.skipif(
+    not (shutil.which("aarch64-linux-gnu-gcc") and shutil.which("qemu-aarch64")),
+    reason="no aarch64 cross compiler and qemu-aarch64 (apt: gcc-aarch64-linux-gnu qemu-user)",
+)
 def test_the_arm64_build_computes_what_this_cpus_build_computes(tmp_path):
     if native.unavailable_reason():
         pytest.skip(f"native kernel: {native.unavailable_reason()}")
     here = run_build([native._compiler()], native.ISAS[native.default_isa()][0], tmp_path / "here")
     # -mcpu=native means the build machine's CPU; for a cross build, a common ARM64 server core
-    arm = run_build(["aarch64-linux-gnu-gcc"], ("-mcpu=neoverse-n1", "-Wno-psabi", "-static"), tmp_path / "arm",
-                    runner=["qemu-aarch64"])
+    arm = run_build(
+        ["aarch64-linux-gnu-gcc"],
+        ("-mcpu=neoverse-n1", "-Wno-psabi", "-static"),
+        tmp_path / "arm",
+        runner=["qemu-aarch64"],
+    )
     assert len(arm) == len(here) > 100_000
     differ = [(a, b) for a, b in zip(here, arm) if a != b]
     assert all(abs(a - b) <= 1e-6 * max(abs(a), 1e-3) for a, b in differ), differ[:5]

@@ -1,24 +1,25 @@
 """The learners: independence of agents and replicas, the update against a plain-torch reference,
 the target and ε schedules, and a network moved between team sizes."""
 
+import helpers
 import pytest
 import torch
 from torch import nn
-
-from boxpush.env import BoxPushEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-import helpers
+from boxpush.env import BoxPushEnv
 from boxpush.learners.iql import IQLearners
-from boxpush.learners.schema import IQLConfig
 from boxpush.learners.qnet import PARAM_NAMES, StackedDuelingQNet, greedy_actions
+from boxpush.learners.schema import IQLConfig
 
 S, N, OBS = 3, 4, 76
 
 # the native update needs a C compiler that builds its kernel (CI's image has gcc); elsewhere its tests skip
 from boxpush.learners import native as _native  # noqa: E402
 
-needs_native = pytest.mark.skipif(bool(_native.unavailable_reason()), reason=f"native kernel: {_native.unavailable_reason()}")
+needs_native = pytest.mark.skipif(
+    bool(_native.unavailable_reason()), reason=f"native kernel: {_native.unavailable_reason()}"
+)
 # every kernel build this CPU runs (an AVX-512 CPU runs the avx2 build too): each native case runs once per
 # build, the build chosen by the autouse fixture below from the case's `kernel` mark
 KERNELS = _native.isas()
@@ -54,7 +55,11 @@ def test_fused_gradient_of_each_agent_depends_on_its_own_minibatch_only():
     learners = filled_learners()
     sample = learners.sample()
     G = S * N
-    args = lambda smp: (smp["observation"].reshape(G, 32, OBS), smp["action"].reshape(G, 32), smp["target"].reshape(G, 32))
+    args = lambda smp: (
+        smp["observation"].reshape(G, 32, OBS),
+        smp["action"].reshape(G, 32),
+        smp["target"].reshape(G, 32),
+    )
     learners.fused(*args(sample))
     before = {k: getattr(learners.qnet, k).grad.clone() for k in PARAM_NAMES}
     changed = sample.clone()
@@ -122,12 +127,16 @@ def test_vectorized_update_equals_per_agent_reference(update, double_dqn):
             assert losses[r, k].item() == pytest.approx(loss.item(), rel=1e-5, abs=1e-6)
             loss.backward()
             for layer, tag in ((online.l1, "1"), (online.l2, "2"), (online.v, "v"), (online.a, "a")):
-                assert torch.allclose(layer.weight.grad.T, getattr(net, f"w{tag}").grad[r, k], rtol=1e-4, atol=1e-6), tag
+                assert torch.allclose(layer.weight.grad.T, getattr(net, f"w{tag}").grad[r, k], rtol=1e-4, atol=1e-6), (
+                    tag
+                )
                 assert torch.allclose(layer.bias.grad, getattr(net, f"b{tag}").grad[r, k, 0], rtol=1e-4, atol=1e-6), tag
     assert adam_before  # Adam had state, i.e. this was a genuine second step
 
 
-@pytest.mark.parametrize("update,atol", [("fused", 1e-5), *(pytest.param("native", 5e-5, marks=p.marks, id=p.id) for p in NATIVE)])
+@pytest.mark.parametrize(
+    "update,atol", [("fused", 1e-5), *(pytest.param("native", 5e-5, marks=p.marks, id=p.id) for p in NATIVE)]
+)
 def test_25_consecutive_updates_equal_per_agent_torch_learners(update, atol):
     """The whole learning rule against the obvious implementation: one ``nn.Linear`` dueling net, one target
     copy and one Adam per agent, fed the same minibatches, over 25 updates spanning three target copies
@@ -169,8 +178,14 @@ def test_25_consecutive_updates_equal_per_agent_torch_learners(update, atol):
             adams[c].step()
             ref = online[c]
             for layer, tag in ((ref.l1, "1"), (ref.l2, "2"), (ref.v, "v"), (ref.a, "a")):
-                assert torch.allclose(layer.weight.T, getattr(net, f"w{tag}").detach()[c], rtol=1e-4, atol=atol), (c, tag)
-                assert torch.allclose(layer.bias, getattr(net, f"b{tag}").detach()[c][0], rtol=1e-4, atol=atol), (c, tag)
+                assert torch.allclose(layer.weight.T, getattr(net, f"w{tag}").detach()[c], rtol=1e-4, atol=atol), (
+                    c,
+                    tag,
+                )
+                assert torch.allclose(layer.bias, getattr(net, f"b{tag}").detach()[c][0], rtol=1e-4, atol=atol), (
+                    c,
+                    tag,
+                )
     assert copies >= 2 and terminal > 0
 
 
@@ -181,8 +196,9 @@ def test_stored_targets_equal_targets_computed_from_the_sample(steps):
     sample = learners.sample()
     G = S * N
     nxt = sample["next"]
-    fresh = learners.fused.targets(nxt["observation"].reshape(G, 32, OBS), nxt["reward"].reshape(G, 32),
-                                   nxt["terminated"].reshape(G, 32))
+    fresh = learners.fused.targets(
+        nxt["observation"].reshape(G, 32, OBS), nxt["reward"].reshape(G, 32), nxt["terminated"].reshape(G, 32)
+    )
     assert not sample["target"].isnan().any()
     assert torch.allclose(sample["target"].reshape(G, 32), fresh, rtol=1e-5, atol=1e-5)
 
@@ -224,9 +240,13 @@ def test_the_memory_writes_what_torchrls_own_storage_writes(monkeypatch):
 
     base_writes = []
     torchrl_set = LazyTensorStorage.set
-    monkeypatch.setattr(LazyTensorStorage, "set", lambda self, *a, **k: base_writes.append(1) or torchrl_set(self, *a, **k))
+    monkeypatch.setattr(
+        LazyTensorStorage, "set", lambda self, *a, **k: base_writes.append(1) or torchrl_set(self, *a, **k)
+    )
 
-    memories = [TensorDictReplayBuffer(storage=kind(50), batch_size=8) for kind in (SharedObservationStorage, TorchRLWrites)]
+    memories = [
+        TensorDictReplayBuffer(storage=kind(50), batch_size=8) for kind in (SharedObservationStorage, TorchRLWrites)
+    ]
     env = BoxPushEnv(batch_size=S, n_agents=N, seed=4)
     td = env.reset()
     torch.manual_seed(4)
@@ -353,15 +373,18 @@ def test_greedy_actions_serve_each_world_with_its_replica():
         assert torch.equal(act[b], q.argmax(-1))
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"batch_size": 2000}, "batch_size"),
-    ({"eps_init": 1.5}, "eps_init"),
-    ({"eps_end": -0.1}, "eps_end"),
-    ({"gamma": 1.2}, "gamma"),
-    ({"lr": 0}, "lr"),
-    ({"learning_starts": 8}, "learning_starts"),
-    ({"hidden": [64]}, "hidden"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"batch_size": 2000}, "batch_size"),
+        ({"eps_init": 1.5}, "eps_init"),
+        ({"eps_end": -0.1}, "eps_end"),
+        ({"gamma": 1.2}, "gamma"),
+        ({"lr": 0}, "lr"),
+        ({"learning_starts": 8}, "learning_starts"),
+        ({"hidden": [64]}, "hidden"),
+    ],
+)
 def test_bad_algo_settings_fail_with_the_key_named(kwargs, match):
     from boxpush.env import ConfigError
 
@@ -410,7 +433,9 @@ def test_act_takes_the_torchrl_policys_actions_from_the_same_draws(eps):
         assert torch.equal(acted, expected)
         assert torch.equal(torch.rand(()), after_policy)
     with set_exploration_type(ExplorationType.DETERMINISTIC):
-        assert torch.equal(learners.act(td.clone())["agents", "action"], learners.policy(td.clone())["agents", "action"])
+        assert torch.equal(
+            learners.act(td.clone())["agents", "action"], learners.policy(td.clone())["agents", "action"]
+        )
 
 
 def test_fused_adam_step_is_adams_step_bit_for_bit():
@@ -439,7 +464,9 @@ def test_fused_adam_step_is_adams_step_bit_for_bit():
     assert opt_b.state_dict()["state"][0]["step"].item() == 25
 
 
-@pytest.mark.parametrize("kernel", [pytest.param(isa, marks=[needs_native, pytest.mark.kernel(isa)]) for isa in KERNELS])
+@pytest.mark.parametrize(
+    "kernel", [pytest.param(isa, marks=[needs_native, pytest.mark.kernel(isa)]) for isa in KERNELS]
+)
 def test_native_training_steps_follow_the_fused_ones(kernel):
     """The native loop as training runs it (acting through the compiled forward, the newest step's targets
     computed inside the update, minibatches read from the memory in place) against the fused loop from the
@@ -459,7 +486,10 @@ def test_native_training_steps_follow_the_fused_ones(kernel):
             pending += learners._pending_target is not None
             losses.append(learners.update())
         runs[update] = learners, torch.stack(actions), torch.stack(losses), pending
-    (fused, fused_actions, fused_losses, _), (native, native_actions, native_losses, pending) = runs["fused"], runs["native"]
+    (fused, fused_actions, fused_losses, _), (native, native_actions, native_losses, pending) = (
+        runs["fused"],
+        runs["native"],
+    )
     assert pending >= 25  # the newest step's targets were left to the update on every step but the copies
     assert torch.equal(native_actions, fused_actions)
     assert torch.allclose(native_losses, fused_losses, rtol=1e-3, atol=1e-6)
@@ -524,7 +554,7 @@ def test_auto_keeps_the_faster_update_times_once_per_shape_and_leaves_the_rng_al
 
 
 def test_a_damaged_kernel_in_the_cache_is_built_again(monkeypatch, tmp_path):
-    from boxpush.learners import auto_update, native
+    from boxpush.learners import native
 
     if native.unavailable_reason():
         pytest.skip(f"native kernel: {native.unavailable_reason()}")

@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+import helpers
 import numpy as np
 import pytest
 import torch
@@ -28,17 +29,37 @@ from boxpush.training.logging import RecordsError
 from boxpush.training.resources import ResourceError, training_memory
 from boxpush.training.trainer import Trainer
 
-ROOT = Path(__file__).resolve().parents[1]
-TINY = ["env.n_agents=2", "train.n_seeds=2", "train.episodes=8", "algo.eps_steps=300", "train.eval_every_steps=0",
-        "train.final_eval_episodes=2", "train.log_every_steps=100", "train.progress=false"]
+ROOT = helpers.ROOT
+TINY = [
+    "env.n_agents=2",
+    "train.n_seeds=2",
+    "train.episodes=8",
+    "algo.eps_steps=300",
+    "train.eval_every_steps=0",
+    "train.final_eval_episodes=2",
+    "train.log_every_steps=100",
+    "train.progress=false",
+]
 
 
 def config(episodes=12, checkpoint_every=20, seeds=3, **train) -> RunConfig:
     # short episodes near a wall, so replicas finish (and retire) at different steps within ~200 env steps
     env = EnvConfig(n_agents=2, max_steps=20, start_position=[110.0, 400.0], start_jitter_px=20, start_jitter_deg=10)
-    return RunConfig(env, RewardConfig(), IQLConfig(eps_steps=200, target_update_steps=20),
-                     TrainConfig(n_seeds=seeds, episodes=episodes, eval_every_steps=0, final_eval_episodes=2,
-                                 log_every_steps=50, checkpoint_every_steps=checkpoint_every, progress=False, **train))
+    return RunConfig(
+        env,
+        RewardConfig(),
+        IQLConfig(eps_steps=200, target_update_steps=20),
+        TrainConfig(
+            n_seeds=seeds,
+            episodes=episodes,
+            eval_every_steps=0,
+            final_eval_episodes=2,
+            log_every_steps=50,
+            checkpoint_every_steps=checkpoint_every,
+            progress=False,
+            **train,
+        ),
+    )
 
 
 class Killed(Exception):
@@ -56,6 +77,7 @@ def run_until_checkpoints(run_dir: Path, k: int, cfg: RunConfig | None = None) -
         if len(saves) == k:
             raise Killed()
         return path
+
     trainer.save = save
     with pytest.raises(Killed):
         trainer.run()
@@ -83,9 +105,7 @@ def whole(tmp_path_factory) -> Path:
 
 
 def run_py(script, *args, timeout=120, env=None):
-    env = {**os.environ, "HYDRA_FULL_ERROR": "0", **(env or {})}
-    return subprocess.run([sys.executable, script, *map(str, args)], cwd=ROOT, capture_output=True, text=True,
-                          timeout=timeout, env=env)
+    return helpers.run_script(script, *args, timeout=timeout, env=env)
 
 
 def one_line_error(proc, *fragments, code=2):
@@ -252,9 +272,17 @@ def test_one_process_per_run_folder(tmp_path):
     first.run()  # the lock goes with the run
     Trainer(config(), run, log=lambda *_: None).run()
     # across processes, and gone with a killed holder
-    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from boxpush.training.checkpoint import RunLock; "
-                               f"lock = RunLock({str(run)!r}); print('locked', flush=True); time.sleep(60)"],
-                              cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys, time; from boxpush.training.checkpoint import RunLock; "
+            f"lock = RunLock({str(run)!r}); print('locked', flush=True); time.sleep(60)",
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     assert holder.stdout.readline().strip() == "locked"
     records = (run / "episodes.csv").read_bytes()
     proc = run_py("train.py", *TINY, f"hydra.run.dir={run}")
@@ -306,17 +334,22 @@ def test_real_checkpoints_and_final_networks_load_weights_only(tmp_path):
         real_save()
         if len(trainer.live) < trainer.S:
             raise Killed()
+
     trainer.save = save
     with pytest.raises(Killed):
         trainer.run()
     raw = torch.load(run / ckpt.CHECKPOINT, weights_only=True)
     state = ckpt.load_checkpoint(run)
     assert isinstance(state["env"]["physics"]["position"], np.ndarray)
-    assert np.array_equal(state["env"]["physics"]["position"], raw["state"]["env"]["physics"]["position"]["__numpy__"].numpy())
+    assert np.array_equal(
+        state["env"]["physics"]["position"], raw["state"]["env"]["physics"]["position"]["__numpy__"].numpy()
+    )
     legacy = tmp_path / "legacy"
     legacy.mkdir()
     torch.save({"mark": "boxpush.checkpoint/1", "state": state}, legacy / ckpt.CHECKPOINT)  # numpy arrays pickled
-    assert np.array_equal(ckpt.load_checkpoint(legacy)["env"]["physics"]["velocity"], state["env"]["physics"]["velocity"])
+    assert np.array_equal(
+        ckpt.load_checkpoint(legacy)["env"]["physics"]["velocity"], state["env"]["physics"]["velocity"]
+    )
     Trainer(config(), run, log=lambda *_: None).run()
     assert ckpt.load_final(run)["n_seeds"] == 3
 
@@ -329,6 +362,7 @@ def interrupt_at(trainer: Trainer, step: int, signum: int) -> None:
         if trainer.step == step:
             os.kill(os.getpid(), signum)  # arrives in the middle of a step
         return real()
+
     trainer.learners.update = update
 
 
@@ -339,6 +373,7 @@ class Previous(Exception):
 def test_sigterm_checkpoints_at_the_step_boundary_and_resumes_bit_for_bit(tmp_path, whole):
     def previous(signum, frame):  # a handler installed before the run: SIGTERM must not reach it
         raise Previous()
+
     old = signal.signal(signal.SIGTERM, previous)
     try:
         run, logs = tmp_path / "run", []
@@ -348,8 +383,10 @@ def test_sigterm_checkpoints_at_the_step_boundary_and_resumes_bit_for_bit(tmp_pa
             trainer.run()
         assert stop.value.code == 128 + signal.SIGTERM
         assert signal.getsignal(signal.SIGTERM) is previous  # restored when the loop ended
-        assert logs[-1] == (f"boxpush: stopped by SIGTERM at env step 57; checkpoint {run / ckpt.CHECKPOINT}; "
-                            "run the same command again to resume")
+        assert logs[-1] == (
+            f"boxpush: stopped by SIGTERM at env step 57; checkpoint {run / ckpt.CHECKPOINT}; "
+            "run the same command again to resume"
+        )
         assert ckpt.load_checkpoint(run)["step"] == 57
     finally:
         signal.signal(signal.SIGTERM, old)
@@ -363,6 +400,7 @@ def test_sigusr2_checkpoints_then_calls_the_previous_handler(tmp_path, whole):
     def requeue(signum, frame):  # what submitit's handler does: requeue the job and exit
         calls.append((signum, ckpt.load_checkpoint(tmp_path / "run")["step"]))
         raise Previous()
+
     old = signal.signal(signal.SIGUSR2, requeue)
     try:
         trainer = Trainer(config(), tmp_path / "run", log=lambda *_: None)
@@ -380,8 +418,13 @@ def test_sigusr2_checkpoints_then_calls_the_previous_handler(tmp_path, whole):
 def test_ctrl_c_of_train_py_checkpoints_and_exits_with_one_line(tmp_path):
     run = tmp_path / "run"
     args = [*TINY, "train.episodes=200", "train.checkpoint_every_steps=50"]
-    proc = subprocess.Popen([sys.executable, "train.py", *args, f"hydra.run.dir={run}"], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "train.py", *args, f"hydra.run.dir={run}"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.time() + 120
     while not (run / ckpt.CHECKPOINT).exists():
         assert proc.poll() is None and time.time() < deadline, proc.communicate()
@@ -398,19 +441,25 @@ def test_ctrl_c_of_train_py_checkpoints_and_exits_with_one_line(tmp_path):
 
 
 # ---------------------------------------------------------------------------------------------------------- 8
-@pytest.mark.parametrize("override, message", [
-    ("seed=18446744073709551615", "seed must be in [0, 18446744073708551612]"),  # 2**64 - 1: the test worlds add an offset
-    ("algo.lr=inf", "every number must be finite: algo.lr (inf)"),
-    ("train.n_seeds=1000000", "this run needs about"),  # terabytes: refused before any world is built
-    # a key Hydra adds with "+" although no schema declares it (to_object would drop it without a word)
-    ("+env.n_agnts=3", "unknown key: env.n_agnts (did you mean env.n_agents?)"),
-    ("+algo.learning_rate=0.1", "unknown key: algo.learning_rate"),
-    # what Hydra finds while composing (it would print several lines and exit 1): boxpush's one line, exit 2
-    ("env.n_agnts=3", "unknown key: env.n_agnts (did you mean env.n_agents?)"),
-    ("algo=iqll", "Could not find 'algo/iqll' (choose one of: iql, qmix, vdn)"),
-    ("env.n_agents=abc", "env.n_agents=abc: Value 'abc' of type 'str' could not be converted to Integer"),
-    ("env.n_agents=[1,", "cannot parse the override 'env.n_agents=[1,'"),
-])
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        (
+            "seed=18446744073709551615",
+            "seed must be in [0, 18446744073708551612]",
+        ),  # 2**64 - 1: the test worlds add an offset
+        ("algo.lr=inf", "every number must be finite: algo.lr (inf)"),
+        ("train.n_seeds=1000000", "this run needs about"),  # terabytes: refused before any world is built
+        # a key Hydra adds with "+" although no schema declares it (to_object would drop it without a word)
+        ("+env.n_agnts=3", "unknown key: env.n_agnts (did you mean env.n_agents?)"),
+        ("+algo.learning_rate=0.1", "unknown key: algo.learning_rate"),
+        # what Hydra finds while composing (it would print several lines and exit 1): boxpush's one line, exit 2
+        ("env.n_agnts=3", "unknown key: env.n_agnts (did you mean env.n_agents?)"),
+        ("algo=iqll", "Could not find 'algo/iqll' (choose one of: iql, qmix, vdn)"),
+        ("env.n_agents=abc", "env.n_agents=abc: Value 'abc' of type 'str' could not be converted to Integer"),
+        ("env.n_agents=[1,", "cannot parse the override 'env.n_agents=[1,'"),
+    ],
+)
 def test_bad_input_stops_at_start_up_with_one_line_and_leaves_no_folder(tmp_path, override, message):
     proc = run_py("train.py", *TINY, override, f"hydra.run.dir={tmp_path / 'run'}")
     one_line_error(proc, message)
@@ -425,6 +474,16 @@ def test_every_seed_accepted_reaches_the_end(tmp_path):
             RunConfig(cfg.env, cfg.reward, cfg.algo, cfg.train, seed=seed)
     top = RunConfig(cfg.env, cfg.reward, cfg.algo, cfg.train, seed=2**64 - 1 - EVAL_SEED_OFFSET)
     assert Trainer(top, tmp_path / "run", log=lambda *_: None).run()["seed"] == top.seed  # final evaluation included
+
+
+def test_training_flushes_subnormals_and_leaves_the_process_as_it_found_it(tmp_path):
+    from boxpush.training.trainer import flushing_denormals
+
+    assert not flushing_denormals()
+    trainer = Trainer(config(episodes=2, checkpoint_every=0, seeds=1), tmp_path / "run", log=lambda *_: None)
+    assert flushing_denormals()  # train.flush_denormal: true, the default
+    trainer.run()
+    assert not flushing_denormals()  # code run after training (another test, a notebook cell) keeps IEEE floats
 
 
 def test_memory_estimate_matches_the_replay_memory_and_refuses_what_does_not_fit(tmp_path):
@@ -444,12 +503,12 @@ def test_memory_estimate_matches_the_replay_memory_and_refuses_what_does_not_fit
 
 
 def test_evaluate_refuses_what_does_not_fit_and_malformed_summaries(tmp_path, finished):
-    from boxpush.evaluation.transfer import EvaluationError, evaluate_transfer, find_network_files
     from boxpush.evaluation.schema import TransferConfig
+    from boxpush.evaluation.transfer import EvaluationError, evaluate_transfer, find_network_files
 
     with pytest.raises(EvaluationError, match="test team size 100000 needs about"):
         evaluate_transfer(TransferConfig(sources=[str(finished)], test_sizes=[100000]), log=lambda *_: None)
-    for jobs in ('"x"', '[{"status": "finished", "networks": 5}]', '[7]', '[{"status": ["finished"]}]'):
+    for jobs in ('"x"', '[{"status": "finished", "networks": 5}]', "[7]", '[{"status": ["finished"]}]'):
         (tmp_path / "summary.json").write_text(f'{{"jobs": {jobs}}}')
         with pytest.raises(EvaluationError, match="is not a sweep summary"):
             find_network_files(tmp_path / "summary.json")
@@ -458,19 +517,29 @@ def test_evaluate_refuses_what_does_not_fit_and_malformed_summaries(tmp_path, fi
     # nested deeper than Python's json decoder recurses: named like any malformed file, no RecursionError
     (tmp_path / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
     with pytest.raises(EvaluationError, match="deep.json is not a transfer.json .*RecursionError"):
-        evaluate_transfer(TransferConfig(sources=[str(finished)], add_rows_from=[str(tmp_path / "deep.json")]),
-                          log=lambda *_: None)
+        evaluate_transfer(
+            TransferConfig(sources=[str(finished)], add_rows_from=[str(tmp_path / "deep.json")]), log=lambda *_: None
+        )
     with pytest.raises(EvaluationError, match="deep.json is not valid JSON"):
         find_network_files(tmp_path / "deep.json")
 
 
-@pytest.mark.parametrize("override, message", [
-    ("sources=[no-such-run]", "source no-such-run does not exist"),  # refused by the protocol, after Hydra's folder
-    ("topk=3", "unknown key: topk (did you mean top_k?)"),  # refused by Hydra while composing
-])
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("sources=[no-such-run]", "source no-such-run does not exist"),  # refused by the protocol, after Hydra's folder
+        ("topk=3", "unknown key: topk (did you mean top_k?)"),  # refused by Hydra while composing
+    ],
+)
 def test_a_refused_evaluation_is_one_line_and_leaves_no_folder(tmp_path, override, message):
-    proc = subprocess.run([sys.executable, str(ROOT / "evaluate.py"), override], cwd=tmp_path, capture_output=True,
-                          text=True, timeout=120, env={**os.environ, "HYDRA_FULL_ERROR": "0"})
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "evaluate.py"), override],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "HYDRA_FULL_ERROR": "0"},
+    )
     one_line_error(proc, message)
     assert list(tmp_path.iterdir()) == []  # not even an empty outputs/transfer/
 
@@ -482,16 +551,26 @@ def test_a_full_disk_is_named_and_the_previous_checkpoint_kept(tmp_path, monkeyp
     trainer = Trainer(config(), run, log=lambda *_: None)
     with pytest.raises(ckpt.CheckpointError, match=f"no space left on device while writing {run / ckpt.CHECKPOINT}"):
         trainer.run()
-    assert ckpt.load_checkpoint(run)["step"] == 40 and torch.load(run / ckpt.PREVIOUS, weights_only=True)["state"]["step"] == 20
+    assert (
+        ckpt.load_checkpoint(run)["step"] == 40
+        and torch.load(run / ckpt.PREVIOUS, weights_only=True)["state"]["step"] == 20
+    )
     assert not list(run.glob(".*.tmp-*"))
-    proc = run_py("train.py", *TINY, "train.checkpoint_every_steps=20", f"hydra.run.dir={tmp_path / 'cli'}",
-                  env={"BOXPUSH_FAULT": "enospc-in-save:2"})
+    proc = run_py(
+        "train.py",
+        *TINY,
+        "train.checkpoint_every_steps=20",
+        f"hydra.run.dir={tmp_path / 'cli'}",
+        env={"BOXPUSH_FAULT": "enospc-in-save:2"},
+    )
     one_line_error(proc, "no space left on device")
     assert torch.load(tmp_path / "cli" / ckpt.CHECKPOINT, weights_only=True)["state"]["step"] == 20
 
 
-@pytest.mark.parametrize("every, message", [(0, "no checkpoint was written before it"),
-                                             (20, "the last good checkpoint is {run}/checkpoint.pt (env step 40)")])
+@pytest.mark.parametrize(
+    "every, message",
+    [(0, "no checkpoint was written before it"), (20, "the last good checkpoint is {run}/checkpoint.pt (env step 40)")],
+)
 def test_the_nan_guard_names_the_checkpoint_kept_or_says_there_is_none(tmp_path, every, message):
     run = tmp_path / "run"
     trainer = Trainer(config(checkpoint_every=every), run, log=lambda *_: None)
@@ -502,6 +581,7 @@ def test_the_nan_guard_names_the_checkpoint_kept_or_says_there_is_none(tmp_path,
         if trainer.step >= 45:
             loss[0, 0] = float("nan")
         return loss
+
     trainer.learners.update = update
     with pytest.raises(NumericalError, match=re.escape(message.format(run=run))):
         trainer.run()

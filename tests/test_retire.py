@@ -19,11 +19,21 @@ def config(retire: bool, checkpoint_every: int = 0) -> RunConfig:
     # starts near the left wall and short episodes: about a third end on the wall at uneven lengths, so
     # the replicas finish their episodes at different steps
     env = EnvConfig(n_agents=2, max_steps=20, start_position=[110.0, 400.0], start_jitter_px=20, start_jitter_deg=10)
-    return RunConfig(env, RewardConfig(),
-                     IQLConfig(eps_steps=200, target_update_steps=20),
-                     TrainConfig(n_seeds=4, episodes=25, eval_every_steps=0, final_eval_episodes=2,
-                                 log_every_steps=50, checkpoint_every_steps=checkpoint_every, progress=False,
-                                 retire_finished=retire))
+    return RunConfig(
+        env,
+        RewardConfig(),
+        IQLConfig(eps_steps=200, target_update_steps=20),
+        TrainConfig(
+            n_seeds=4,
+            episodes=25,
+            eval_every_steps=0,
+            final_eval_episodes=2,
+            log_every_steps=50,
+            checkpoint_every_steps=checkpoint_every,
+            progress=False,
+            retire_finished=retire,
+        ),
+    )
 
 
 def episodes_by_replica(run_dir):
@@ -48,7 +58,7 @@ def test_finished_replicas_leave_the_batch_and_each_gets_its_episodes(tmp_path):
     trainer._retire_finished = retire
     result = trainer.run()
     assert sizes, "no replica retired before the last one finished"
-    for step, live, worlds, group in sizes:
+    for _, live, worlds, group in sizes:
         assert live == worlds == group[0] < 4 and group[1] == 2
     assert [s[1] for s in sizes] == sorted((s[1] for s in sizes), reverse=True)
     by_replica = episodes_by_replica(tmp_path / "run")
@@ -86,6 +96,7 @@ def test_a_run_killed_after_a_retirement_resumes_to_identical_results(tmp_path):
         if len(trainer.live) < 4:  # the checkpoint holds a smaller group: die a few steps after it
             seen.append(len(trainer.live))
             trainer.save = lambda: (_ for _ in ()).throw(Killed())
+
     trainer.save = save_then_die
     with pytest.raises(Killed):
         trainer.run()
@@ -101,7 +112,10 @@ def test_a_run_killed_after_a_retirement_resumes_to_identical_results(tmp_path):
         assert torch.equal(a["params"][name], b["params"][name]), name
     assert torch.equal(a["env_steps"], b["env_steps"])
     assert (whole / "episodes.csv").read_text() == (broken / "episodes.csv").read_text()
-    assert json.loads((whole / "result.json").read_text())["env_steps"] == json.loads((broken / "result.json").read_text())["env_steps"]
+    assert (
+        json.loads((whole / "result.json").read_text())["env_steps"]
+        == json.loads((broken / "result.json").read_text())["env_steps"]
+    )
 
 
 def test_subsets_carry_the_worlds_and_learners_of_the_chosen_replicas():
@@ -148,6 +162,7 @@ def test_a_checkpoint_from_before_retiring_existed_resumes_in_lockstep_only(tmp_
     def save_then_die():
         real_save()
         raise Killed()
+
     trainer.save = save_then_die
     with pytest.raises(Killed):
         trainer.run()

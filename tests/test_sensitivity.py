@@ -21,13 +21,27 @@ def folder(path, rows, shift=0.0, seed=0, K=5, episodes=20, scores=None, **proto
     rng = np.random.default_rng(seed)
     P, I, J = 2, len(rows), len(TEST_SIZES)
     base = 50 + 3 * np.array(TEST_SIZES) / 10
-    replica_mean = base[None, None, :, None] + shift + rng.normal(0, 3, size=(1, I, 1, K)) + rng.normal(0, 1, size=(P, I, J, K))
+    replica_mean = (
+        base[None, None, :, None] + shift + rng.normal(0, 3, size=(1, I, 1, K)) + rng.normal(0, 1, size=(P, I, J, K))
+    )
     replica_mean[1] -= 2.0  # 10 % random actions cost 2 points in every cell
-    data = {"protocol": {"train_sizes": rows, "test_sizes": TEST_SIZES, "noise": [0.0, 0.1], "episodes": K * episodes,
-                         "seed": 0, "rotation_weight": 0.1, "score": "goal reward",
-                         "top_k": {str(i): K for i in rows}, "replicas_available": {str(i): 2 * K for i in rows}, **protocol},
-            "mean": replica_mean.mean(-1).tolist(), "replica_mean": replica_mean.tolist(),
-            "replica_episodes": np.full((I, J, K), episodes).tolist()}
+    data = {
+        "protocol": {
+            "train_sizes": rows,
+            "test_sizes": TEST_SIZES,
+            "noise": [0.0, 0.1],
+            "episodes": K * episodes,
+            "seed": 0,
+            "rotation_weight": 0.1,
+            "score": "goal reward",
+            "top_k": {str(i): K for i in rows},
+            "replicas_available": {str(i): 2 * K for i in rows},
+            **protocol,
+        },
+        "mean": replica_mean.mean(-1).tolist(),
+        "replica_mean": replica_mean.tolist(),
+        "replica_episodes": np.full((I, J, K), episodes).tolist(),
+    }
     (path / "transfer").mkdir(parents=True)
     (path / "transfer" / "transfer.json").write_text(json.dumps(data))
     if scores is not None:
@@ -35,7 +49,9 @@ def folder(path, rows, shift=0.0, seed=0, K=5, episodes=20, scores=None, **proto
             w = csv.DictWriter(f, fieldnames=FIELDS)
             w.writeheader()
             for i in rows:
-                w.writerow({**{k: 0 for k in FIELDS}, "n_agents": i, "rotation": 0.1, "final_scores": json.dumps(scores)})
+                w.writerow(
+                    {**{k: 0 for k in FIELDS}, "n_agents": i, "rotation": 0.1, "final_scores": json.dumps(scores)}
+                )
     return path, replica_mean
 
 
@@ -45,20 +61,22 @@ def test_each_statistic_and_its_difference_to_the_baseline(tmp_path):
     out = tmp_path / "s.json"
     assert main([str(base), f"wall={var}", "--out", str(out)]) == 0
     res = json.loads(out.read_text())["variants"]["wall"]["numbers"]
-    b8, v8 = bm[:, 1], vm[:, 0]                     # [P, J, K] of the row i = 8
+    b8, v8 = bm[:, 1], vm[:, 0]  # [P, J, K] of the row i = 8
     diag = res["N_i^i"]
     assert diag["baseline"]["value"] == pytest.approx(b8[0, 7].mean())
     assert diag["variant_minus_baseline"]["value"] == pytest.approx(v8[0, 7].mean() - b8[0, 7].mean())
     # equal clusters: the difference's interval is Welch's over the replicas' cell means
     a, b = v8[0, 7], b8[0, 7]
     va, vb = a.var(ddof=1) / 5, b.var(ddof=1) / 5
-    half = stats.t.ppf(0.975, (va + vb) ** 2 / (va ** 2 / 4 + vb ** 2 / 4)) * math.sqrt(va + vb)
+    half = stats.t.ppf(0.975, (va + vb) ** 2 / (va**2 / 4 + vb**2 / 4)) * math.sqrt(va + vb)
     lo, hi = diag["variant_minus_baseline"]["ci95"]
     assert hi - lo == pytest.approx(2 * half, rel=0.1)
     assert res["upward mean (j > i)"]["variant"]["value"] == pytest.approx(v8[0, 8:].mean())
     assert res["downward mean (j < i)"]["baseline"]["value"] == pytest.approx(b8[0, :7].mean())
     change = res["row change, 10 % random actions"]
-    assert change["baseline"]["value"] == pytest.approx(-2.0, abs=0.5) and change["variant"]["value"] == pytest.approx(-2.0, abs=0.5)
+    assert change["baseline"]["value"] == pytest.approx(-2.0, abs=0.5) and change["variant"]["value"] == pytest.approx(
+        -2.0, abs=0.5
+    )
     assert change["variant_minus_baseline"]["ci95"][0] < 0 < change["variant_minus_baseline"]["ci95"][1]
     # the shift of -6 is found in every level statistic
     for s in ("N_i^i", "upward mean (j > i)", "downward mean (j < i)"):
@@ -66,11 +84,13 @@ def test_each_statistic_and_its_difference_to_the_baseline(tmp_path):
         assert lo < -6 < hi < 0, (s, lo, hi)
     greedy = res["final greedy score, all replicas"]["variant_minus_baseline"]
     ref = difference([70.0, 65, 80, 90, 60, 72, 81, 50, 85, 66], [80.0, 85, 90, 95, 70, 88, 91, 60, 99, 75])
-    assert greedy["difference"] == pytest.approx(ref["difference"]) and greedy["welch_p"] == pytest.approx(ref["welch_p"])
+    assert greedy["difference"] == pytest.approx(ref["difference"]) and greedy["welch_p"] == pytest.approx(
+        ref["welch_p"]
+    )
 
 
 def test_a_baseline_without_replica_scores_or_another_protocol(tmp_path, capsys):
-    base, _ = folder(tmp_path / "base", [8])                                  # no training.csv
+    base, _ = folder(tmp_path / "base", [8])  # no training.csv
     var, _ = folder(tmp_path / "var", [8], seed=1, scores=[1.0, 2.0, 3.0])
     assert main([str(base), f"v={var}"]) == 0
     assert "n/a (baseline's replicas not recorded)" in capsys.readouterr().out

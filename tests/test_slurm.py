@@ -18,24 +18,36 @@ import sys
 import time
 from pathlib import Path
 
+import helpers
 import pytest
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = helpers.ROOT
 SCRIPT = ROOT / "scripts" / "slurm_local.sh"
 
 pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
 
 # a small training: two replicas of a 2-agent team, no periodic evaluation
-SMALL = ["experiment=quick", "env.n_agents=2", "train.n_seeds=2", "train.eval_every_steps=0",
-         "train.final_eval_episodes=2", "train.progress=false", "train.log_every_steps=100"]
+SMALL = [
+    "experiment=quick",
+    "env.n_agents=2",
+    "train.n_seeds=2",
+    "train.eval_every_steps=0",
+    "train.final_eval_episodes=2",
+    "train.progress=false",
+    "train.log_every_steps=100",
+]
 # long enough to be interrupted 15-20 s in (300 episodes, about 14,000 env steps, ran out before the
 # time-limit signal once the native update made them take 25 s with start-up, as 100 did with the fused
 # update); checkpoints only when stopped and at the end, so a resume at a step after 0 proves that the
 # signal's own checkpoint was used
 LONG = [*SMALL, "train.episodes=900", "train.checkpoint_every_steps=0"]
-SLURM = ["hydra/launcher=slurm", "hydra.launcher.partition=debug", "hydra.launcher.cpus_per_task=1",
-         "hydra.launcher.mem_gb=1"]
+SLURM = [
+    "hydra/launcher=slurm",
+    "hydra.launcher.partition=debug",
+    "hydra.launcher.cpus_per_task=1",
+    "hydra.launcher.mem_gb=1",
+]
 # A guard against a hang, not a measure of speed: LONG takes about a minute on a fast 2-core machine and
 # more than four, beside the reference run, on a slow one (an AVX2-only EPYC).
 HANG_S = 1200
@@ -48,8 +60,12 @@ NO_LIMIT = "hydra.launcher.timeout_min=60"
 class Cluster:
     def __init__(self, folder: Path):
         self.folder = folder
-        self.env = {**os.environ, "SLURM_CONF": str(folder / "slurm.conf"),
-                    "PATH": f"{folder / 'bin'}{os.pathsep}{os.environ.get('PATH', '')}", "HYDRA_FULL_ERROR": "1"}
+        self.env = {
+            **os.environ,
+            "SLURM_CONF": str(folder / "slurm.conf"),
+            "PATH": f"{folder / 'bin'}{os.pathsep}{os.environ.get('PATH', '')}",
+            "HYDRA_FULL_ERROR": "1",
+        }
 
     def run(self, *cmd: str, check: bool = True) -> str:
         proc = subprocess.run(list(cmd), env=self.env, capture_output=True, text=True, timeout=60)
@@ -84,7 +100,7 @@ def finish(proc: subprocess.Popen, timeout: float) -> subprocess.Popen:
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
-        raise AssertionError(f"{proc.args} still running after {timeout} s:\n{tail(proc)}")
+        raise AssertionError(f"{proc.args} still running after {timeout} s:\n{tail(proc)}") from None
     return proc
 
 
@@ -124,7 +140,9 @@ def assert_same_run(job: Path, reference: Path) -> None:
     assert a["params"].keys() == b["params"].keys()
     for name in a["params"]:
         assert torch.equal(a["params"][name], b["params"][name]), f"{job}: {name} differs from the uninterrupted run"
-    assert (job / "episodes.csv").read_text() == (reference / "episodes.csv").read_text(), f"{job}: episodes.csv differs"
+    assert (job / "episodes.csv").read_text() == (reference / "episodes.csv").read_text(), (
+        f"{job}: episodes.csv differs"
+    )
     ra, rb = (json.loads((d / "result.json").read_text()) for d in (job, reference))
     for key in ("final_score_mean", "final_score_se", "final_scores", "final_success_mean", "env_steps"):
         assert ra[key] == rb[key], key
@@ -140,8 +158,13 @@ def reference(cluster, tmp_path_factory):
     """The uninterrupted run of LONG, started in the background at first use (beside a Slurm job)."""
     folder = tmp_path_factory.mktemp("reference") / "run"
     log = open(folder.parent / "train.log", "w")
-    proc = subprocess.Popen(["nice", "-n", "5", sys.executable, "train.py", *LONG, f"hydra.run.dir={folder}"], cwd=ROOT,
-                            stdout=log, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        ["nice", "-n", "5", sys.executable, "train.py", *LONG, f"hydra.run.dir={folder}"],
+        cwd=ROOT,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     proc.log_path = log.name
 
     def wait() -> Path:
@@ -163,11 +186,14 @@ def test_time_limit_signals_checkpoints_requeues_and_resumes_bit_for_bit(cluster
     speed). The uninterrupted reference run runs meanwhile, beside it."""
     sweep = tmp_path / "sweep"
     t0 = time.perf_counter()
-    proc = cluster.train("-m", *SLURM, "hydra.launcher.timeout_min=1", "hydra.launcher.signal_delay_s=40", *LONG,
-                         sweep=sweep, wait=False)
+    proc = cluster.train(
+        "-m", *SLURM, "hydra.launcher.timeout_min=1", "hydra.launcher.signal_delay_s=40", *LONG, sweep=sweep, wait=False
+    )
     try:
         while "Requeued job" not in job_logs(sweep):
-            assert proc.poll() is None and time.perf_counter() - t0 < HANG_S, f"never requeued:\n{job_logs(sweep)[-3000:]}"
+            assert proc.poll() is None and time.perf_counter() - t0 < HANG_S, (
+                f"never requeued:\n{job_logs(sweep)[-3000:]}"
+            )
             time.sleep(0.5)
         ours = next(p.name for p in (sweep / ".submitit").iterdir() if p.name.isdigit())
         cluster.run("scontrol", "update", f"jobid={ours}", "TimeLimit=60")
@@ -190,8 +216,10 @@ def test_time_limit_signals_checkpoints_requeues_and_resumes_bit_for_bit(cluster
     started = re.findall(stamp + "Starting with", logs)
     t = lambda x: time.mktime(time.strptime(x.split(",")[0], "%Y-%m-%d %H:%M:%S")) + int(x.split(",")[1]) / 1000
     delays = [f"{t(b) - t(a):.1f} s" for a, b in zip(requeued, started[1:])]
-    print(f"\ntime limit: {len(stops)} requeue(s) at env steps {stops}, started again after {delays}; "
-          f"launcher wall {wall:.1f} s")
+    print(
+        f"\ntime limit: {len(stops)} requeue(s) at env steps {stops}, started again after {delays}; "
+        f"launcher wall {wall:.1f} s"
+    )
 
 
 def test_preemption_by_scontrol_requeue_resumes_bit_for_bit(cluster, reference, sweep_with_a_bad_job, tmp_path):
@@ -231,20 +259,42 @@ def test_preemption_by_scontrol_requeue_resumes_bit_for_bit(cluster, reference, 
     resumes = re.findall(r"resumed from \S+ at env step ([\d,]+)", logs)
     assert len(stops) == 1 and resumes == stops, (stops, resumes, logs[-3000:])
     assert_same_run(sweep / "n2_s0_full_j0", reference())
-    print(f"\npre-emption: stopped at env step {stops[0]}, states {sorted(seen)}, running again {restarted:.1f} s after "
-          f"scontrol requeue; "
-          f"launcher wall {wall:.1f} s")
+    print(
+        f"\npre-emption: stopped at env step {stops[0]}, states {sorted(seen)}, running again {restarted:.1f} s after "
+        f"scontrol requeue; "
+        f"launcher wall {wall:.1f} s"
+    )
 
 
-RESULT_FIELDS = ("status", "n_agents", "reward", "reward_rotation", "seed", "n_seeds", "episodes",
-                 "final_score_mean", "final_score_se", "final_scores", "final_success_mean", "env_steps")
+RESULT_FIELDS = (
+    "status",
+    "n_agents",
+    "reward",
+    "reward_rotation",
+    "seed",
+    "n_seeds",
+    "episodes",
+    "final_score_mean",
+    "final_score_se",
+    "final_scores",
+    "final_success_mean",
+    "env_steps",
+)
 
 
 def test_four_job_sweep_through_slurm_equals_the_local_sweep(cluster, tmp_path):
-    args = [*SMALL, "train.episodes=6", "train.checkpoint_every_steps=50", "env.n_agents=1,2", "reward=full,no_rotation"]
+    args = [
+        *SMALL,
+        "train.episodes=6",
+        "train.checkpoint_every_steps=50",
+        "env.n_agents=1,2",
+        "reward=full,no_rotation",
+    ]
     t0 = time.perf_counter()  # both at once: the launchers mostly wait, and 2 + 2 jobs fill the 2 cores
-    procs = {"slurm": cluster.train("-m", *SLURM, NO_LIMIT, *args, sweep=tmp_path / "slurm", wait=False),
-             "local": cluster.train("-m", "hydra/launcher=local", *args, sweep=tmp_path / "local", wait=False)}
+    procs = {
+        "slurm": cluster.train("-m", *SLURM, NO_LIMIT, *args, sweep=tmp_path / "slurm", wait=False),
+        "local": cluster.train("-m", "hydra/launcher=local", *args, sweep=tmp_path / "local", wait=False),
+    }
     walls = {}
     while len(walls) < 2:
         for name, proc in procs.items():
@@ -253,7 +303,9 @@ def test_four_job_sweep_through_slurm_equals_the_local_sweep(cluster, tmp_path):
         if time.perf_counter() - t0 > HANG_S:
             for proc in procs.values():
                 proc.kill()
-            raise AssertionError(f"sweeps still running after {HANG_S} s:\n{tail(procs['slurm'])}\n{tail(procs['local'])}")
+            raise AssertionError(
+                f"sweeps still running after {HANG_S} s:\n{tail(procs['slurm'])}\n{tail(procs['local'])}"
+            )
         time.sleep(0.2)
     for proc in procs.values():
         assert proc.returncode == 0, tail(proc)
@@ -264,15 +316,20 @@ def test_four_job_sweep_through_slurm_equals_the_local_sweep(cluster, tmp_path):
         rows[name] = {r["job"]: r for r in summary}
         for r in summary:  # the networks named are this sweep's own
             assert Path(r["networks"]) == (tmp_path / name / r["job"] / "final_networks.pt").resolve()
-    assert rows["slurm"].keys() == rows["local"].keys() == {"n1_s0_full_j0", "n1_s0_no_rotation_j1", "n2_s0_full_j2",
-                                                             "n2_s0_no_rotation_j3"}
+    assert (
+        rows["slurm"].keys()
+        == rows["local"].keys()
+        == {"n1_s0_full_j0", "n1_s0_no_rotation_j1", "n2_s0_full_j2", "n2_s0_no_rotation_j3"}
+    )
     for job, r in rows["slurm"].items():
         for key in RESULT_FIELDS:
             assert r[key] == rows["local"][job][key], (job, key)
     csvs = [(tmp_path / name / "summary.csv").read_text().splitlines() for name in ("slurm", "local")]
     strip = lambda lines: [ln.rsplit(",", 1)[0] for ln in lines]  # the last column: the networks' path
     assert strip(csvs[0]) == strip(csvs[1])
-    print(f"\n4-job sweeps side by side: slurm {walls['slurm']:.1f} s, local (joblib, 2 at once) {walls['local']:.1f} s")
+    print(
+        f"\n4-job sweeps side by side: slurm {walls['slurm']:.1f} s, local (joblib, 2 at once) {walls['local']:.1f} s"
+    )
 
 
 class BackgroundSweep:
@@ -287,16 +344,29 @@ class BackgroundSweep:
     def start(self) -> None:
         if self.proc is None:
             self.t0 = time.perf_counter()
-            self.proc = self.cluster.train("-m", *SLURM, NO_LIMIT, *SMALL, "train.episodes=6",
-                                           "algo.batch_size=16,5000,32", sweep=self.sweep, wait=False)
+            self.proc = self.cluster.train(
+                "-m",
+                *SLURM,
+                NO_LIMIT,
+                *SMALL,
+                "train.episodes=6",
+                "algo.batch_size=16,5000,32",
+                sweep=self.sweep,
+                wait=False,
+            )
 
     def wait(self):
         self.start()
         if not hasattr(self.proc, "wall"):
             finish(self.proc, HANG_S)
             self.proc.wall = time.perf_counter() - self.t0
-            subprocess.run([sys.executable, "-m", "boxpush.training.sweep", str(self.sweep)], cwd=ROOT,
-                           capture_output=True, text=True, timeout=60)  # the summary, also where the multirun wrote none
+            subprocess.run(
+                [sys.executable, "-m", "boxpush.training.sweep", str(self.sweep)],
+                cwd=ROOT,
+                capture_output=True,
+                text=True,
+                timeout=60,
+            )  # the summary, also where the multirun wrote none
         return self.sweep, self.proc
 
 
@@ -312,8 +382,11 @@ def sweep_with_a_bad_job(cluster, tmp_path_factory):
 def test_a_bad_job_fails_alone_and_the_others_finish(sweep_with_a_bad_job):
     sweep, proc = sweep_with_a_bad_job.wait()
     rows = {r["job"]: r for r in json.loads((sweep / "summary.json").read_text())["jobs"]}
-    assert {j: r["status"] for j, r in rows.items()} == {"n2_s0_full_j0": "finished", "n2_s0_full_j1": "failed",
-                                                         "n2_s0_full_j2": "finished"}, rows
+    assert {j: r["status"] for j, r in rows.items()} == {
+        "n2_s0_full_j0": "finished",
+        "n2_s0_full_j1": "failed",
+        "n2_s0_full_j2": "finished",
+    }, rows
     message = "algo.batch_size (5000) must not exceed algo.buffer_size (1000)"
     assert message in job_logs(sweep)  # the job's own one-line error, in its Slurm log
     assert message in tail(proc, 100_000)  # and named by the launcher

@@ -8,18 +8,17 @@ import subprocess
 import sys
 from pathlib import Path
 
+import helpers
 import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf, open_dict
 
-from boxpush.config import register, to_run_config
+from boxpush.config import TrainConfig, register, to_run_config
 from boxpush.env.schema import EnvConfig, RewardConfig
 from boxpush.evaluation.schema import TransferConfig
-from boxpush.learners.schema import AlgoConfig, IQLConfig
-from boxpush.learners.schema import QMIXConfig, VDNConfig
-from boxpush.config import TrainConfig
+from boxpush.learners.schema import AlgoConfig, IQLConfig, QMIXConfig, VDNConfig
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = helpers.ROOT
 CONF = ROOT / "conf"
 register()
 
@@ -48,8 +47,16 @@ def test_paper_experiment_is_table_2():
         cfg = compose("config", overrides=["experiment=paper", "name=paper"])
     run = to_run_config(cfg)
     a = run.algo
-    assert (a.buffer_size, a.batch_size, a.gamma, a.lr, a.eps_init, a.eps_end, a.eps_steps, a.target_update_steps) == \
-        (1000, 32, 0.99, 0.001, 1.0, 0.01, 250_000, 200)
+    assert (a.buffer_size, a.batch_size, a.gamma, a.lr, a.eps_init, a.eps_end, a.eps_steps, a.target_update_steps) == (
+        1000,
+        32,
+        0.99,
+        0.001,
+        1.0,
+        0.01,
+        250_000,
+        200,
+    )
     assert run.train.episodes == 16_000 and a.hidden == [64, 128] and not a.double_dqn
 
 
@@ -73,15 +80,18 @@ def yaml_keys(path: Path) -> set:
     return keys
 
 
-@pytest.mark.parametrize("schema, files", [
-    (EnvConfig, ["env/default.yaml"]),
-    (RewardConfig, ["reward/full.yaml"]),
-    (IQLConfig, ["algo/iql.yaml"]),
-    (VDNConfig, ["algo/vdn.yaml"]),
-    (QMIXConfig, ["algo/qmix.yaml"]),
-    (TrainConfig, ["train/default.yaml"]),
-    (TransferConfig, ["evaluate/default.yaml"]),
-])
+@pytest.mark.parametrize(
+    "schema, files",
+    [
+        (EnvConfig, ["env/default.yaml"]),
+        (RewardConfig, ["reward/full.yaml"]),
+        (IQLConfig, ["algo/iql.yaml"]),
+        (VDNConfig, ["algo/vdn.yaml"]),
+        (QMIXConfig, ["algo/qmix.yaml"]),
+        (TrainConfig, ["train/default.yaml"]),
+        (TransferConfig, ["evaluate/default.yaml"]),
+    ],
+)
 def test_every_key_is_documented_and_read_by_the_code(schema, files):
     fields = {f.name for f in dataclasses.fields(schema)}
     lines = "\n".join((CONF / f).read_text() for f in files)
@@ -111,30 +121,54 @@ def test_experiment_files_only_set_known_keys():
     for path in (CONF / "experiment").glob("*.yaml"):
         for key in yaml_keys(path):
             group, _, name = key.partition(".")
-            assert group in groups and name in {f.name for f in dataclasses.fields(groups[group])}, f"{path.name}: {key}"
+            assert group in groups and name in {f.name for f in dataclasses.fields(groups[group])}, (
+                f"{path.name}: {key}"
+            )
 
 
 def run_train(*args, timeout=300):
-    return subprocess.run([sys.executable, "train.py", *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+    return helpers.run_script("train.py", *args, timeout=timeout)
 
 
 def test_four_job_multirun_through_joblib_writes_the_summary(tmp_path):
     sweep = tmp_path / "sweep"
-    proc = run_train("-m", "hydra/launcher=local", "env.n_agents=1,2", "reward=full,no_rotation",
-                     "train.n_seeds=2", "train.episodes=4", "algo.eps_steps=100", "train.eval_every_steps=0",
-                     "train.final_eval_episodes=2", "train.progress=false", f"hydra.sweep.dir={sweep}")
+    proc = run_train(
+        "-m",
+        "hydra/launcher=local",
+        "env.n_agents=1,2",
+        "reward=full,no_rotation",
+        "train.n_seeds=2",
+        "train.episodes=4",
+        "algo.eps_steps=100",
+        "train.eval_every_steps=0",
+        "train.final_eval_episodes=2",
+        "train.progress=false",
+        f"hydra.sweep.dir={sweep}",
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     rows = json.loads((sweep / "summary.json").read_text())["jobs"]
     assert len(rows) == 4 and all(r["status"] == "finished" for r in rows)
-    assert sorted((r["n_agents"], r["reward"]) for r in rows) == [(1, "full"), (1, "no_rotation"), (2, "full"), (2, "no_rotation")]
-    assert {r["job"] for r in rows} == {"n1_s0_full_j0", "n1_s0_no_rotation_j1", "n2_s0_full_j2", "n2_s0_no_rotation_j3"}
+    assert sorted((r["n_agents"], r["reward"]) for r in rows) == [
+        (1, "full"),
+        (1, "no_rotation"),
+        (2, "full"),
+        (2, "no_rotation"),
+    ]
+    assert {r["job"] for r in rows} == {
+        "n1_s0_full_j0",
+        "n1_s0_no_rotation_j1",
+        "n2_s0_full_j2",
+        "n2_s0_no_rotation_j3",
+    }
     assert all(len(r["final_scores"]) == 2 and Path(r["networks"]).exists() for r in rows)
     csv_lines = (sweep / "summary.csv").read_text().strip().splitlines()
     assert len(csv_lines) == 5 and csv_lines[0].startswith("job,status,reason,n_agents")
 
     # the standalone command rebuilds it, and names jobs that did not finish
     (sweep / "n2_s0_full_j2" / "result.json").unlink()
-    out = subprocess.run([sys.executable, "-m", "boxpush.training.sweep", str(sweep)], cwd=ROOT, capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "boxpush.training.sweep", str(sweep)], cwd=ROOT, capture_output=True, text=True
+    )
     assert out.returncode == 0 and "3 of 4 jobs finished" in out.stdout and "unfinished: n2_s0_full_j2" in out.stdout
     rows = json.loads((sweep / "summary.json").read_text())["jobs"]
     assert [r["status"] for r in rows].count("unfinished") == 1
@@ -144,9 +178,17 @@ def test_a_bad_job_fails_alone_and_the_summary_names_its_reason(tmp_path):
     """A job of a multirun that stops on bad input does not abort the sweep: the other jobs run, the summary
     is written with the job as failed and its one-line reason, and the multirun exits 1."""
     sweep = tmp_path / "sweep"
-    proc = run_train("-m", "algo.batch_size=16,5000", "env.n_agents=1", "train.episodes=3", "algo.eps_steps=100",
-                     "train.eval_every_steps=0", "train.final_eval_episodes=1", "train.progress=false",
-                     f"hydra.sweep.dir={sweep}")
+    proc = run_train(
+        "-m",
+        "algo.batch_size=16,5000",
+        "env.n_agents=1",
+        "train.episodes=3",
+        "algo.eps_steps=100",
+        "train.eval_every_steps=0",
+        "train.final_eval_episodes=1",
+        "train.progress=false",
+        f"hydra.sweep.dir={sweep}",
+    )
     assert proc.returncode == 1, proc.stderr[-3000:]
     rows = {r["job"]: r for r in json.loads((sweep / "summary.json").read_text())["jobs"]}
     assert {j: r["status"] for j, r in rows.items()} == {"n1_s0_full_j0": "finished", "n1_s0_full_j1": "failed"}
@@ -164,10 +206,13 @@ def test_two_sweeps_in_the_same_second_do_not_collide():
     assert a.d == a.d and a.d != b.d  # cached within one launch, drawn anew for the next
 
 
-@pytest.mark.parametrize("args, message", [
-    (["env.n_agnts=3"], "n_agnts"),
-    (["train.episodes=-1"], "train.episodes must be >= 1"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["env.n_agnts=3"], "n_agnts"),
+        (["train.episodes=-1"], "train.episodes must be >= 1"),
+    ],
+)
 def test_bad_multirun_overrides_fail_with_a_clear_message(args, message, tmp_path):
     proc = run_train("-m", "seed=0,1", *args, f"hydra.sweep.dir={tmp_path / 's'}", timeout=120)
     assert proc.returncode != 0
@@ -186,9 +231,19 @@ def test_slurm_preset_composes_with_its_documented_keys():
 
 def test_rerunning_an_interrupted_multirun_only_finishes_what_is_unfinished(tmp_path):
     sweep = tmp_path / "sweep"
-    args = ["-m", "hydra/launcher=local", "env.n_agents=1,2", "train.n_seeds=2", "train.episodes=4", "algo.eps_steps=100",
-            "train.eval_every_steps=0", "train.final_eval_episodes=2", "train.checkpoint_every_steps=20",
-            "train.progress=false", f"hydra.sweep.dir={sweep}"]
+    args = [
+        "-m",
+        "hydra/launcher=local",
+        "env.n_agents=1,2",
+        "train.n_seeds=2",
+        "train.episodes=4",
+        "algo.eps_steps=100",
+        "train.eval_every_steps=0",
+        "train.final_eval_episodes=2",
+        "train.checkpoint_every_steps=20",
+        "train.progress=false",
+        f"hydra.sweep.dir={sweep}",
+    ]
     assert run_train(*args).returncode == 0
     done, cut = sweep / "n1_s0_full_j0", sweep / "n2_s0_full_j1"
     # job 1 "was killed" after its last checkpoint: no result, no final networks

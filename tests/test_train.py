@@ -9,29 +9,39 @@ import sys
 import time
 from pathlib import Path
 
+import helpers
 import pytest
 import torch
 
 from boxpush.learners import native
 
-ROOT = Path(__file__).resolve().parents[1]
-TINY = ["env.n_agents=2", "train.n_seeds=2", "train.episodes=40", "algo.eps_steps=600",
-        "train.eval_every_steps=0", "train.final_eval_episodes=2", "train.log_every_steps=100", "train.progress=false"]
+ROOT = helpers.ROOT
+TINY = [
+    "env.n_agents=2",
+    "train.n_seeds=2",
+    "train.episodes=40",
+    "algo.eps_steps=600",
+    "train.eval_every_steps=0",
+    "train.final_eval_episodes=2",
+    "train.log_every_steps=100",
+    "train.progress=false",
+]
 
 
 def train(*overrides, timeout=300, check=True):
-    env = {**os.environ, "HYDRA_FULL_ERROR": "0"}
-    proc = subprocess.run([sys.executable, "train.py", *overrides], cwd=ROOT, capture_output=True, text=True,
-                          timeout=timeout, env=env)
+    proc = helpers.run_script("train.py", *overrides, timeout=timeout)
     if check and proc.returncode != 0:
         raise AssertionError(f"train.py failed ({proc.returncode}):\n{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}")
     return proc
 
 
-@pytest.mark.parametrize("override, message", [
-    ("env.n_agnts=3", "n_agnts"),                 # misspelt key: Hydra's own message
-    ("algo.batch_size=5000", "algo.batch_size (5000) must not exceed algo.buffer_size"),  # ours
-])
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("env.n_agnts=3", "n_agnts"),  # misspelt key: Hydra's own message
+        ("algo.batch_size=5000", "algo.batch_size (5000) must not exceed algo.buffer_size"),  # ours
+    ],
+)
 def test_bad_input_fails_at_start_up_with_a_clear_message(override, message, tmp_path):
     proc = train(override, f"hydra.run.dir={tmp_path / 'run'}", check=False, timeout=120)
     assert proc.returncode != 0
@@ -41,13 +51,16 @@ def test_bad_input_fails_at_start_up_with_a_clear_message(override, message, tmp
     assert not (tmp_path / "run" / "checkpoint.pt").exists()
 
 
-@pytest.mark.parametrize("override, message", [
-    ("train.n_seeds=0", "train.n_seeds must be >= 1"),
-    ("algo.eps_init=1.5", "algo.eps_init must be in [0, 1]"),
-    ("env.substeps=abc", "substeps"),              # wrong type
-    ("reward=nonexistent", "nonexistent"),         # unknown preset
-    ("env.box_size=[60,-1]", "env.box_size must be positive"),
-])
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("train.n_seeds=0", "train.n_seeds must be >= 1"),
+        ("algo.eps_init=1.5", "algo.eps_init must be in [0, 1]"),
+        ("env.substeps=abc", "substeps"),  # wrong type
+        ("reward=nonexistent", "nonexistent"),  # unknown preset
+        ("env.box_size=[60,-1]", "env.box_size must be positive"),
+    ],
+)
 def test_bad_values_are_refused_when_the_config_is_built(override, message):
     from hydra import compose, initialize_config_dir
 
@@ -58,7 +71,11 @@ def test_bad_values_are_refused_when_the_config_is_built(override, message):
     with pytest.raises(Exception, match=re.escape(message)) as info:
         with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
             to_run_config(compose("config", overrides=[override, "name=x"]))
-    assert isinstance(info.value, ConfigError) or "hydra" in type(info.value).__module__ or "omegaconf" in type(info.value).__module__
+    assert (
+        isinstance(info.value, ConfigError)
+        or "hydra" in type(info.value).__module__
+        or "omegaconf" in type(info.value).__module__
+    )
 
 
 def final_state(run_dir: Path):
@@ -110,7 +127,9 @@ def test_auto_records_the_update_it_picks_and_a_run_goes_on_with_the_one_it_bega
     train(*TINY, "train.episodes=5", f"hydra.run.dir={new}")  # the default, algo.update=auto
     choice = json.loads((new / "run.json").read_text())["update_choice"]  # the faster here, timed or cached
     assert update_of(new) == choice["auto"] in ("native", "fused")
-    assert re.search(r"(timed now|cached) on .*: native \(\w+ build\) [\d.]+ ms against fused [\d.]+ ms", choice["why"]), choice
+    assert re.search(
+        r"(timed now|cached) on .*: native \(\w+ build\) [\d.]+ ms against fused [\d.]+ ms", choice["why"]
+    ), choice
     assert train(*TINY, "train.episodes=5", f"hydra.run.dir={new}")  # finished: the run and its reason stand
     assert json.loads((new / "run.json").read_text())["update_choice"] == choice
     first = train(*TINY, "train.episodes=5", "algo.update=fused", f"hydra.run.dir={old}")
@@ -139,27 +158,42 @@ def test_tiny_training_run_beats_a_random_team(tmp_path):
 
     run = tmp_path / "run"
     t0 = time.time()
-    train("env.n_agents=4", "train.n_seeds=4", "train.episodes=300", "algo.eps_steps=4000",
-          "train.eval_every_steps=0", "train.final_eval_episodes=20", "train.progress=false", "seed=0",
-          f"hydra.run.dir={run}", timeout=400)
+    train(
+        "env.n_agents=4",
+        "train.n_seeds=4",
+        "train.episodes=300",
+        "algo.eps_steps=4000",
+        "train.eval_every_steps=0",
+        "train.final_eval_episodes=20",
+        "train.progress=false",
+        "seed=0",
+        f"hydra.run.dir={run}",
+        timeout=400,
+    )
     seconds = time.time() - t0
     result = json.loads((run / "result.json").read_text())
     env = BoxPushEnv(EnvConfig(n_agents=4, start_jitter_px=20, start_jitter_deg=10), batch_size=40, seed=5)
     random = run_episodes(env, lambda td: torch.randint(0, 6, (40, 4)), episodes_per_world=2)["score"].mean().item()
-    print(f"trained greedy score {result['final_score_mean']:.1f} (replicas {result['final_scores']}) "
-          f"vs random team {random:.1f}, {seconds:.0f} s")  # the time is printed, not asserted: benchmarks measure speed
+    print(
+        f"trained greedy score {result['final_score_mean']:.1f} (replicas {result['final_scores']}) "
+        f"vs random team {random:.1f}, {seconds:.0f} s"
+    )  # the time is printed, not asserted: benchmarks measure speed
     assert result["final_score_mean"] > max(3 * random, 15)
 
 
 def test_non_finite_loss_stops_the_run_naming_step_and_replica(tmp_path):
+    from boxpush.config import RunConfig, TrainConfig
     from boxpush.env import EnvConfig, RewardConfig
     from boxpush.learners.iql import NumericalError
     from boxpush.learners.schema import IQLConfig
-    from boxpush.config import RunConfig, TrainConfig
     from boxpush.training.trainer import Trainer
 
-    cfg = RunConfig(EnvConfig(n_agents=2), RewardConfig(), IQLConfig(eps_steps=100),
-                    TrainConfig(n_seeds=3, episodes=50, eval_every_steps=0, checkpoint_every_steps=40, progress=False))
+    cfg = RunConfig(
+        EnvConfig(n_agents=2),
+        RewardConfig(),
+        IQLConfig(eps_steps=100),
+        TrainConfig(n_seeds=3, episodes=50, eval_every_steps=0, checkpoint_every_steps=40, progress=False),
+    )
     trainer = Trainer(cfg, tmp_path / "run", log=lambda *_: None)
     real_update = trainer.learners.update
 

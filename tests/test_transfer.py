@@ -5,17 +5,18 @@ import subprocess
 import sys
 from pathlib import Path
 
+import helpers
 import pytest
 import torch
 
 from boxpush.env import BoxPushEnv, EnvConfig
 from boxpush.env.episodes import run_episodes
-from boxpush.evaluation.transfer import EvaluationError, Pool, evaluate_transfer, sample_teams, top_k
 from boxpush.evaluation.schema import TransferConfig
+from boxpush.evaluation.transfer import EvaluationError, Pool, evaluate_transfer, sample_teams, top_k
 from boxpush.learners.qnet import PARAM_NAMES, StackedDuelingQNet
 from boxpush.training import checkpoint as ckpt
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = helpers.ROOT
 
 
 def fake_run(path: Path, n_agents: int, scores, seed=0, rotation=0.1, **env_overrides) -> Path:
@@ -26,14 +27,27 @@ def fake_run(path: Path, n_agents: int, scores, seed=0, rotation=0.1, **env_over
     from dataclasses import asdict
 
     path.mkdir(parents=True, exist_ok=True)
-    ckpt.atomic_save({
-        "format": ckpt.FINAL_FORMAT, "params": {k: getattr(net, k).detach().clone() for k in PARAM_NAMES},
-        "architecture": net.architecture(), "n_agents": n_agents, "n_seeds": len(scores), "seed": seed,
-        "obs_layout": env.obs_layout(),
-        "env": asdict(env), "reward": {"rotation": rotation}, "name": "fake", "final_score": torch.tensor(scores, dtype=torch.float64),
-        "final_success": torch.zeros(len(scores)), "final_length": torch.zeros(len(scores)),
-        "final_eval_episodes": 1, "env_steps": torch.zeros(len(scores)), "episodes": 1,
-    }, path / ckpt.FINAL)
+    ckpt.atomic_save(
+        {
+            "format": ckpt.FINAL_FORMAT,
+            "params": {k: getattr(net, k).detach().clone() for k in PARAM_NAMES},
+            "architecture": net.architecture(),
+            "n_agents": n_agents,
+            "n_seeds": len(scores),
+            "seed": seed,
+            "obs_layout": env.obs_layout(),
+            "env": asdict(env),
+            "reward": {"rotation": rotation},
+            "name": "fake",
+            "final_score": torch.tensor(scores, dtype=torch.float64),
+            "final_success": torch.zeros(len(scores)),
+            "final_length": torch.zeros(len(scores)),
+            "final_eval_episodes": 1,
+            "env_steps": torch.zeros(len(scores)),
+            "episodes": 1,
+        },
+        path / ckpt.FINAL,
+    )
     return path
 
 
@@ -73,8 +87,12 @@ def test_bad_sources_fail_clearly(tmp_path):
     fake_run(tmp_path / "c", 3, [50.0, 60.0], rotation=0.0)
     with pytest.raises(EvaluationError, match="mix runs trained with different rotation weights"):
         evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a"), str(tmp_path / "c")], test_sizes=[1]))
-    res = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a"), str(tmp_path / "c")], rotation_weight=0.0,
-                                           test_sizes=[1], episodes=2), log=lambda *_: None)
+    res = evaluate_transfer(
+        TransferConfig(
+            sources=[str(tmp_path / "a"), str(tmp_path / "c")], rotation_weight=0.0, test_sizes=[1], episodes=2
+        ),
+        log=lambda *_: None,
+    )
     assert res["protocol"]["train_sizes"] == [3]
     with pytest.raises(EvaluationError, match="top_k=5"):
         evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a")], top_k=5, test_sizes=[1]))
@@ -82,8 +100,10 @@ def test_bad_sources_fail_clearly(tmp_path):
 
 def test_full_noise_scores_like_a_random_team(tmp_path):
     fake_run(tmp_path / "a", 3, [50.0, 60.0])
-    res = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a")], test_sizes=[3], noise=[1.0], episodes=400, seed=1),
-                            log=lambda *_: None)
+    res = evaluate_transfer(
+        TransferConfig(sources=[str(tmp_path / "a")], test_sizes=[3], noise=[1.0], episodes=400, seed=1),
+        log=lambda *_: None,
+    )
     ours = res["mean"][0, 0, 0].item()
     env = BoxPushEnv(EnvConfig(n_agents=3), batch_size=400, seed=9)
     rnd = run_episodes(env, lambda td: torch.randint(0, 6, (400, 3)))["score"]
@@ -101,7 +121,7 @@ def test_same_seed_same_matrix(tmp_path):
 
 
 def evaluate_cli(*args, timeout=300):
-    return subprocess.run([sys.executable, "evaluate.py", *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+    return helpers.run_script("evaluate.py", *args, timeout=timeout)
 
 
 def test_cli_refuses_bad_input_without_leaving_results(tmp_path):
@@ -121,14 +141,32 @@ def test_cli_refuses_bad_input_without_leaving_results(tmp_path):
 @pytest.mark.slow
 def test_tiny_end_to_end_trains_two_sizes_and_writes_every_output(tmp_path):
     sweep = tmp_path / "sweep"
-    proc = subprocess.run([sys.executable, "train.py", "-m", "hydra/launcher=local", "env.n_agents=2,3", "train.n_seeds=2",
-                           "train.episodes=250", "algo.eps_steps=3000", "train.eval_every_steps=0", "seed=2",
-                           "train.final_eval_episodes=10", "train.progress=false", f"hydra.sweep.dir={sweep}"],
-                          cwd=ROOT, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "train.py",
+            "-m",
+            "hydra/launcher=local",
+            "env.n_agents=2,3",
+            "train.n_seeds=2",
+            "train.episodes=250",
+            "algo.eps_steps=3000",
+            "train.eval_every_steps=0",
+            "seed=2",
+            "train.final_eval_episodes=10",
+            "train.progress=false",
+            f"hydra.sweep.dir={sweep}",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = tmp_path / "transfer"
-    proc = evaluate_cli(f"sources=[{sweep / 'summary.json'}]", "test_sizes=[1,2,3]", "episodes=40", "top_k=2",
-                        f"output_dir={out}")
+    proc = evaluate_cli(
+        f"sources=[{sweep / 'summary.json'}]", "test_sizes=[1,2,3]", "episodes=40", "top_k=2", f"output_dir={out}"
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     files = sorted(p.name for p in out.iterdir() if p.is_file())
     assert files == ["fig5.png", "heatmap_noise0.1.png", "heatmap_noise0.png", "transfer.csv", "transfer.json"]
@@ -142,9 +180,19 @@ def test_tiny_end_to_end_trains_two_sizes_and_writes_every_output(tmp_path):
     assert (low <= mean + 1e-9).all() and (mean <= high + 1e-9).all() and (low >= 0).all() and (high <= 100).all()
     # trained networks beat random ones on the diagonal (i = j = 2 and 3, no noise); an untrained
     # network is a fixed policy that can be lucky, so the random side pools 8 of them per size
-    random = evaluate_transfer(TransferConfig(sources=[str(fake_run(tmp_path / "r2", 2, [0.0] * 8)),
-                                                       str(fake_run(tmp_path / "r3", 3, [0.0] * 8, seed=1))],
-                                              test_sizes=[2, 3], noise=[0.0], episodes=80, top_k=8), log=lambda *_: None)
+    random = evaluate_transfer(
+        TransferConfig(
+            sources=[
+                str(fake_run(tmp_path / "r2", 2, [0.0] * 8)),
+                str(fake_run(tmp_path / "r3", 3, [0.0] * 8, seed=1)),
+            ],
+            test_sizes=[2, 3],
+            noise=[0.0],
+            episodes=80,
+            top_k=8,
+        ),
+        log=lambda *_: None,
+    )
     trained_diag = [mean[0, 0, 1].item(), mean[0, 1, 2].item()]
     random_diag = [random["mean"][0, 0, 0].item(), random["mean"][0, 1, 1].item()]
     print("diagonal scores trained", trained_diag, "random networks", random_diag)
@@ -164,15 +212,16 @@ def test_a_cell_depends_on_its_own_sources_and_seed_only(tmp_path):
     assert alone["mean"].gt(0).any(), "every episode scored 0: the comparison below would show nothing"
     assert not alone["ci95_low"].isnan().any()
     # the per-replica means, weighted by their episodes, give back each cell's mean
-    n = alone["replica_episodes"]                                   # [i, j, K]
+    n = alone["replica_episodes"]  # [i, j, K]
     assert (n.sum(-1) == 8).all() and alone["replica_mean"].shape == (2, 1, 2, 2)
     pooled = (alone["replica_mean"].nan_to_num() * n).sum(-1) / 8
     assert torch.allclose(pooled, alone["mean"], atol=1e-12)
     for key in ("mean", "se", "ci95_low", "ci95_high", "success"):
         assert torch.equal(more[key][:, 1], alone[key][:, 0]), key
     # the same holds for the other axes: a cell does not depend on which other test sizes or noise levels run
-    part = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a")], **{**cfg, "test_sizes": [3], "noise": [1.0]}),
-                             log=lambda *_: None)
+    part = evaluate_transfer(
+        TransferConfig(sources=[str(tmp_path / "a")], **{**cfg, "test_sizes": [3], "noise": [1.0]}), log=lambda *_: None
+    )
     assert torch.equal(part["mean"][0, 0, 0], alone["mean"][1, 0, 1])
 
 
@@ -180,17 +229,23 @@ def test_rows_added_from_an_earlier_evaluation_are_the_rows_a_joint_evaluation_c
     from boxpush.evaluation.entry import write_outputs
 
     fake_run(tmp_path / "a", 1, [50.0, 60.0, 70.0, 80.0])
-    fake_run(tmp_path / "b", 2, [50.0, 60.0], seed=1)           # one kept replica: a shorter replica axis, padded
+    fake_run(tmp_path / "b", 2, [50.0, 60.0], seed=1)  # one kept replica: a shorter replica axis, padded
     fake_run(tmp_path / "c", 3, [50.0, 60.0, 70.0, 80.0], seed=2)
     cfg = dict(test_sizes=[1, 3], noise=[0.0, 0.5], episodes=8, seed=5)
     quiet = lambda *_: None
     joint = evaluate_transfer(TransferConfig(sources=[str(tmp_path / s) for s in "abc"], **cfg), log=quiet)
-    write_outputs(evaluate_transfer(TransferConfig(sources=[str(tmp_path / s) for s in "ac"], **cfg), log=quiet),
-                  tmp_path / "earlier")
+    write_outputs(
+        evaluate_transfer(TransferConfig(sources=[str(tmp_path / s) for s in "ac"], **cfg), log=quiet),
+        tmp_path / "earlier",
+    )
     earlier = str(tmp_path / "earlier" / "transfer.json")
     said = []
-    merged = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "b")], add_rows_from=[earlier], **cfg), log=said.append)
-    assert merged["protocol"]["train_sizes"] == [1, 2, 3] and merged["replica_mean"].shape == joint["replica_mean"].shape
+    merged = evaluate_transfer(
+        TransferConfig(sources=[str(tmp_path / "b")], add_rows_from=[earlier], **cfg), log=said.append
+    )
+    assert (
+        merged["protocol"]["train_sizes"] == [1, 2, 3] and merged["replica_mean"].shape == joint["replica_mean"].shape
+    )
     assert merged["replica_mean"][..., 1:, :].isnan().any() and not joint["ci95_low"][:, [0, 2]].isnan().any()
     for key in ("mean", "se", "ci95_low", "ci95_high", "success", "replica_mean", "replica_episodes"):
         torch.testing.assert_close(merged[key], joint[key], rtol=0, atol=0, equal_nan=True, msg=key)
@@ -200,7 +255,9 @@ def test_rows_added_from_an_earlier_evaluation_are_the_rows_a_joint_evaluation_c
     assert merged["sources"] == joint["sources"]
     assert any("training size 1: row from" in line for line in said)
     # a size evaluated here replaces the earlier file's row; the earlier file's other rows are kept
-    again = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a")], add_rows_from=[earlier], **cfg), log=said.append)
+    again = evaluate_transfer(
+        TransferConfig(sources=[str(tmp_path / "a")], add_rows_from=[earlier], **cfg), log=said.append
+    )
     assert again["protocol"]["rows_from"]["1"] == "evaluated" and torch.equal(again["mean"], joint["mean"][:, [0, 2]])
     # a merged file used again: its rows keep the file they were evaluated in
     write_outputs(merged, tmp_path / "merged")
@@ -213,27 +270,42 @@ def test_rows_added_from_an_earlier_evaluation_are_the_rows_a_joint_evaluation_c
     old = json.loads(Path(earlier).read_text())
     del old["protocol"]["world"]
     (tmp_path / "old_world.json").write_text(json.dumps(old))
-    unchecked = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "b")], add_rows_from=[str(tmp_path / "old_world.json")],
-                                                 **cfg), log=said.append)
+    unchecked = evaluate_transfer(
+        TransferConfig(sources=[str(tmp_path / "b")], add_rows_from=[str(tmp_path / "old_world.json")], **cfg),
+        log=said.append,
+    )
     assert unchecked["protocol"]["world_unchecked"] == [1, 3] and any("does not record its world" in x for x in said)
     # rows from another protocol, world, top_k rule or a second file with the same size are refused before
     # the first cell is played
     import boxpush.evaluation.transfer as transfer
+
     monkeypatch.setattr(transfer, "run_episodes", lambda *a, **k: pytest.fail("a cell was played before the refusal"))
-    for change, message in [({"episodes": 9}, "episodes = 8, this evaluation 9"), ({"noise": [0.0]}, "noise"),
-                            ({"seed": 6}, "seed"), ({"top_k": 1}, "keeps 2 of 4 replicas of size 1; this evaluation's top_k=1 keeps 1")]:
+    for change, message in [
+        ({"episodes": 9}, "episodes = 8, this evaluation 9"),
+        ({"noise": [0.0]}, "noise"),
+        ({"seed": 6}, "seed"),
+        ({"top_k": 1}, "keeps 2 of 4 replicas of size 1; this evaluation's top_k=1 keeps 1"),
+    ]:
         with pytest.raises(EvaluationError, match=message):
-            evaluate_transfer(TransferConfig(sources=[str(tmp_path / "b")], add_rows_from=[earlier], **{**cfg, **change}), log=quiet)
+            evaluate_transfer(
+                TransferConfig(sources=[str(tmp_path / "b")], add_rows_from=[earlier], **{**cfg, **change}), log=quiet
+            )
     fake_run(tmp_path / "wall", 2, [50.0, 60.0], on_wall="continue")
     with pytest.raises(EvaluationError, match="another world.*on_wall"):
         evaluate_transfer(TransferConfig(sources=[str(tmp_path / "wall")], add_rows_from=[earlier], **cfg), log=quiet)
     with pytest.raises(EvaluationError, match="training size 1 is in both"):
-        evaluate_transfer(TransferConfig(sources=[str(tmp_path / "b")], add_rows_from=[earlier, earlier], **cfg), log=quiet)
+        evaluate_transfer(
+            TransferConfig(sources=[str(tmp_path / "b")], add_rows_from=[earlier, earlier], **cfg), log=quiet
+        )
     (tmp_path / "old.json").write_text(json.dumps({"protocol": {"train_sizes": [1]}, "mean": [[[1.0]]]}))
     with pytest.raises(EvaluationError, match="not a transfer.json of this version"):
-        evaluate_transfer(TransferConfig(sources=[str(tmp_path / "b")], add_rows_from=[str(tmp_path / "old.json")], **cfg), log=quiet)
+        evaluate_transfer(
+            TransferConfig(sources=[str(tmp_path / "b")], add_rows_from=[str(tmp_path / "old.json")], **cfg), log=quiet
+        )
     with pytest.raises(EvaluationError, match="does not exist"):
-        evaluate_transfer(TransferConfig(sources=[str(tmp_path / "b")], add_rows_from=[str(tmp_path / "no.json")], **cfg), log=quiet)
+        evaluate_transfer(
+            TransferConfig(sources=[str(tmp_path / "b")], add_rows_from=[str(tmp_path / "no.json")], **cfg), log=quiet
+        )
 
 
 def test_only_omegaconf_errors_are_reported_as_bad_configuration(monkeypatch, capsys):
@@ -243,7 +315,9 @@ def test_only_omegaconf_errors_are_reported_as_bad_configuration(monkeypatch, ca
     from boxpush.evaluation import entry
 
     cfg = OmegaConf.create({"sources": ["x"]})
-    monkeypatch.setattr(entry.OmegaConf, "to_object", lambda c: (_ for _ in ()).throw(InterpolationKeyError("key 'k' not found")))
+    monkeypatch.setattr(
+        entry.OmegaConf, "to_object", lambda c: (_ for _ in ()).throw(InterpolationKeyError("key 'k' not found"))
+    )
     with pytest.raises(SystemExit) as info:
         entry.evaluate_from_hydra(cfg)
     assert info.value.code == 2 and "bad configuration: key 'k' not found" in capsys.readouterr().err

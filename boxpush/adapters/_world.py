@@ -23,10 +23,10 @@ class Transition:
     """What one step of the world returns, already as numpy arrays and Python scalars."""
 
     observations: np.ndarray  # [n, obs] float32: row i is agent i's observation (the same shared state)
-    rewards: np.ndarray      # [n] float32: each agent's reward (the shared R_tot, repeated)
-    terminated: bool         # the box touched the target, or a wall with on_wall="end"
-    truncated: bool          # max_steps reached without terminating
-    info: dict               # every reward term, the score, success and wall flags of this step
+    rewards: np.ndarray  # [n] float32: each agent's reward (the shared R_tot, repeated)
+    terminated: bool  # the box touched the target, or a wall with on_wall="end"
+    truncated: bool  # max_steps reached without terminating
+    info: dict  # every reward term, the score, success and wall flags of this step
 
 
 class OneWorld:
@@ -103,7 +103,9 @@ class OneWorld:
         return Transition(
             observations=nxt["agents", "observation"][0].numpy().copy(),
             rewards=nxt["agents", "reward"][0, :, 0].numpy().copy(),
-            terminated=terminated, truncated=truncated, info=info,
+            terminated=terminated,
+            truncated=truncated,
+            info=info,
         )
 
     def render(self, size: int = 400) -> np.ndarray:

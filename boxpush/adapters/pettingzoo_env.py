@@ -126,7 +126,9 @@ class BoxPushParallelEnv(ParallelEnv):
     def render(self) -> np.ndarray | None:
         """An RGB frame ``[render_size, render_size, 3]`` uint8 in ``rgb_array`` mode; None (with a warning) without a mode."""
         if self.render_mode is None:
-            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' to the constructor")
+            gymnasium.logger.warn(
+                "render() called without a render_mode; pass render_mode='rgb_array' to the constructor"
+            )
             return None
         return self._world.render(self.render_size)
 

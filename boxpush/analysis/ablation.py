@@ -35,28 +35,47 @@ from .inference import bootstrap_ci, difference
 from .report import ablation, training_rows
 
 # (curve label, preset, term): the paper's Fig. 4 panels
-PANELS = (("(a) R_tot with R_rot", "full", "total"), ("(b) R_rot", "full", "rotation"),
-          ("(c) R_tot - R_rot with R_rot", "full", "total_minus_rotation"), ("(d) R_tot without R_rot", "no_rotation", "total"))
+PANELS = (
+    ("(a) R_tot with R_rot", "full", "total"),
+    ("(b) R_rot", "full", "rotation"),
+    ("(c) R_tot - R_rot with R_rot", "full", "total_minus_rotation"),
+    ("(d) R_tot without R_rot", "no_rotation", "total"),
+)
 
 
 def inference(rows: list[dict], size: int, window: int) -> dict:
-    runs = {p: next(r for r in rows if r["n_agents"] == size and (r["rotation"] > 0) == (p == "full"))
-            for p in ("full", "no_rotation")}
+    runs = {
+        p: next(r for r in rows if r["n_agents"] == size and (r["rotation"] > 0) == (p == "full"))
+        for p in ("full", "no_rotation")
+    }
     finals = {}
     for p, row in runs.items():
         rec = read_records(row["_dir"])
         finals[p] = {k: smooth(rec[k], window)[:, -1] for k in ("total", "rotation", "total_minus_rotation")}
         finals[p]["greedy"] = np.asarray(row["final_scores"], float)
-    out = {"team_size": size, "window": window, "replicas": {p: len(f["greedy"]) for p, f in finals.items()},
-           "episodes": {p: runs[p]["episodes"] for p in runs}, "env_steps": {p: runs[p]["env_steps"] for p in runs}}
+    out = {
+        "team_size": size,
+        "window": window,
+        "replicas": {p: len(f["greedy"]) for p, f in finals.items()},
+        "episodes": {p: runs[p]["episodes"] for p in runs},
+        "env_steps": {p: runs[p]["env_steps"] for p in runs},
+    }
     for label, p, k in PANELS:
         x = finals[p][k]
         out[label] = {"mean": float(x.mean()), "ci95": bootstrap_ci(x), "per_replica": [round(float(v), 3) for v in x]}
     for p in finals:
         x = finals[p]["greedy"]
-        out[f"final greedy score, {p}"] = {"mean": float(x.mean()), "ci95": bootstrap_ci(x), "per_replica": x.round(3).tolist()}
-    out["(c) - (d): training return without the rotation term"] = difference(finals["full"]["total_minus_rotation"], finals["no_rotation"]["total"])
-    out["final greedy score, with - without R_rot"] = difference(finals["full"]["greedy"], finals["no_rotation"]["greedy"])
+        out[f"final greedy score, {p}"] = {
+            "mean": float(x.mean()),
+            "ci95": bootstrap_ci(x),
+            "per_replica": x.round(3).tolist(),
+        }
+    out["(c) - (d): training return without the rotation term"] = difference(
+        finals["full"]["total_minus_rotation"], finals["no_rotation"]["total"]
+    )
+    out["final greedy score, with - without R_rot"] = difference(
+        finals["full"]["greedy"], finals["no_rotation"]["greedy"]
+    )
     return out
 
 
@@ -76,8 +95,14 @@ def plot(curves: list[dict], path: Path, then: list[dict] | None, size: int, tit
         ax.plot(ep, m, color=c, lw=1.2, label=label)
         ax.fill_between(ep, m - se, m + se, color=c, alpha=0.2, lw=0)
         if then:
-            ax.plot([int(r["episode"]) for r in then], [float(r[f"{p}_{k}_mean"]) for r in then], color=c, lw=1, ls="--",
-                    label=f"{label[:3]} earlier study ({len(then):,} episodes)")
+            ax.plot(
+                [int(r["episode"]) for r in then],
+                [float(r[f"{p}_{k}_mean"]) for r in then],
+                color=c,
+                lw=1,
+                ls="--",
+                label=f"{label[:3]} earlier study ({len(then):,} episodes)",
+            )
     for ax in axes:
         ax.set_xlabel("episode")
         ax.grid(alpha=0.3)
@@ -91,14 +116,24 @@ def plot(curves: list[dict], path: Path, then: list[dict] | None, size: int, tit
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("runs", nargs="+", type=Path, help="the two run folders (with and without R_rot), or a sweep holding them")
+    ap = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "runs", nargs="+", type=Path, help="the two run folders (with and without R_rot), or a sweep holding them"
+    )
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--then", type=Path, default=None, help="an earlier study's fig4_curves.csv, drawn dashed")
     ap.add_argument("--size", type=int, default=8, help="the team size of the ablation runs")
-    ap.add_argument("--window", type=int, default=100, help="moving-average window in episodes (the paper's curves: 100)")
-    ap.add_argument("--csv-every", type=int, default=10,
-                    help="write every k-th episode's curve values (a moving average of 100 changes little in 10)")
+    ap.add_argument(
+        "--window", type=int, default=100, help="moving-average window in episodes (the paper's curves: 100)"
+    )
+    ap.add_argument(
+        "--csv-every",
+        type=int,
+        default=10,
+        help="write every k-th episode's curve values (a moving average of 100 changes little in 10)",
+    )
     args = ap.parse_args(argv)
     rows = training_rows(expand_runs(args.runs), args.window)
     try:
@@ -115,9 +150,14 @@ def main(argv: list[str] | None = None) -> int:
     (args.out / "fig4_inference.json").write_text(json.dumps(result, indent=2))
     then = list(csv.DictReader(open(args.then))) if args.then else None
     reps = result["replicas"]
-    plot(curves, args.out / "fig4.png", then, args.size,
-         f"Fig. 4 at the paper's length: n = {args.size}, {reps['full']} + {reps['no_rotation']} replicas, "
-         f"{len(curves):,} episodes; band: SE over replicas")
+    plot(
+        curves,
+        args.out / "fig4.png",
+        then,
+        args.size,
+        f"Fig. 4 at the paper's length: n = {args.size}, {reps['full']} + {reps['no_rotation']} replicas, "
+        f"{len(curves):,} episodes; band: SE over replicas",
+    )
     print(json.dumps(result, indent=2))
     return 0
 

@@ -31,11 +31,23 @@ def rows_by_method(runs: list[Path], window: int) -> list[dict]:
         algo = run_info(row["_dir"])["algo"]
         scores = np.asarray(row["final_scores"], float)
         lo, hi = bootstrap_ci(scores)
-        out.append({"n_agents": row["n_agents"], "algo": algo, "replicas": len(scores), "episodes": row["episodes"],
-                    "final_score_mean": float(scores.mean()), "final_score_ci_low": lo, "final_score_ci_high": hi,
-                    "final_scores": scores.round(2).tolist(), "train_return_last_mean": row["train_return_last_mean"],
-                    "train_score_last_mean": row["train_score_last_mean"], "wall_seconds": row["wall_seconds"],
-                    "replica_steps_per_second": row["replica_steps_per_second"], "run": str(row["_dir"])})
+        out.append(
+            {
+                "n_agents": row["n_agents"],
+                "algo": algo,
+                "replicas": len(scores),
+                "episodes": row["episodes"],
+                "final_score_mean": float(scores.mean()),
+                "final_score_ci_low": lo,
+                "final_score_ci_high": hi,
+                "final_scores": scores.round(2).tolist(),
+                "train_return_last_mean": row["train_return_last_mean"],
+                "train_score_last_mean": row["train_score_last_mean"],
+                "wall_seconds": row["wall_seconds"],
+                "replica_steps_per_second": row["replica_steps_per_second"],
+                "run": str(row["_dir"]),
+            }
+        )
     order = {"iql": 0, "vdn": 1, "qmix": 2}
     return sorted(out, key=lambda r: (r["n_agents"], order.get(r["algo"], 9), r["algo"]))
 
@@ -52,7 +64,9 @@ def main(argv: list[str] | None = None) -> int:
         iql = [r for r in rows if r["n_agents"] == n and r["algo"] == "iql"]
         for r in rows:
             if r["n_agents"] == n and r["algo"] != "iql" and iql:
-                versus.append({"n_agents": n, "method": r["algo"], **difference(r["final_scores"], iql[0]["final_scores"])})
+                versus.append(
+                    {"n_agents": n, "method": r["algo"], **difference(r["final_scores"], iql[0]["final_scores"])}
+                )
     args.out.mkdir(parents=True, exist_ok=True)
     fields = [k for k in rows[0] if k not in ("final_scores", "run")]
     with open(args.out / "baselines.csv", "w", newline="") as f:
@@ -60,17 +74,23 @@ def main(argv: list[str] | None = None) -> int:
         w.writeheader()
         w.writerows(rows)
     (args.out / "baselines.json").write_text(json.dumps({"runs": rows, "against_iql": versus}, indent=2))
-    print("| n | method | replicas | final greedy score (95 % CI) | training return, last 100 | wall time | replica-steps/s |")
+    print(
+        "| n | method | replicas | final greedy score (95 % CI) | training return, last 100 | wall time | replica-steps/s |"
+    )
     print("|---:|---|---:|---|---:|---:|---:|")
     for r in rows:
-        print(f"| {r['n_agents']} | {r['algo']} | {r['replicas']} | {r['final_score_mean']:.1f} "
-              f"({r['final_score_ci_low']:.1f}–{r['final_score_ci_high']:.1f}) | {r['train_return_last_mean']:.1f} | "
-              f"{r['wall_seconds'] / 60:.1f} min | {r['replica_steps_per_second']:.0f} |")
+        print(
+            f"| {r['n_agents']} | {r['algo']} | {r['replicas']} | {r['final_score_mean']:.1f} "
+            f"({r['final_score_ci_low']:.1f}–{r['final_score_ci_high']:.1f}) | {r['train_return_last_mean']:.1f} | "
+            f"{r['wall_seconds'] / 60:.1f} min | {r['replica_steps_per_second']:.0f} |"
+        )
     print("\n| n | method − IQL | difference (95 % CI) | Welch p | Hedges' g | detectable at 80 % power |")
     print("|---:|---|---|---:|---:|---:|")
     for v in versus:
-        print(f"| {v['n_agents']} | {v['method']} | {v['difference']:+.1f} ({v['ci95'][0]:+.1f} to {v['ci95'][1]:+.1f}) | "
-              f"{v['welch_p']:.2f} | {v['hedges_g']:+.2f} | {v['min_detectable_difference']:.1f} |")
+        print(
+            f"| {v['n_agents']} | {v['method']} | {v['difference']:+.1f} ({v['ci95'][0]:+.1f} to {v['ci95'][1]:+.1f}) | "
+            f"{v['welch_p']:.2f} | {v['hedges_g']:+.2f} | {v['min_detectable_difference']:.1f} |"
+        )
     return 0
 
 

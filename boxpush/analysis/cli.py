@@ -22,13 +22,19 @@ def expand_runs(paths: list[str]) -> list[Path]:
 
 # name: (what it draws, an example); the help of each subcommand and the list in ``plot.py --help``
 COMMANDS = {
-    "all": ("Fig. 4 curves, the Fig. 3 trajectory and the episode video of one run, into RUN/figures/",
-            "plot.py all outputs/runs/<run>"),
-    "curves": ("Fig. 4: learning curves, the mean over replicas with a band, one row of panels per team size "
-               "(runs trained without R_rot fill panel d)",
-               "plot.py curves <run with R_rot> <run without R_rot> --window 100"),
-    "trajectory": ("Fig. 3: one greedy episode of one replica, the box drawn every few steps",
-                   "plot.py trajectory <run> --replica 3"),
+    "all": (
+        "Fig. 4 curves, the Fig. 3 trajectory and the episode video of one run, into RUN/figures/",
+        "plot.py all outputs/runs/<run>",
+    ),
+    "curves": (
+        "Fig. 4: learning curves, the mean over replicas with a band, one row of panels per team size "
+        "(runs trained without R_rot fill panel d)",
+        "plot.py curves <run with R_rot> <run without R_rot> --window 100",
+    ),
+    "trajectory": (
+        "Fig. 3: one greedy episode of one replica, the box drawn every few steps",
+        "plot.py trajectory <run> --replica 3",
+    ),
     "video": ("one greedy episode of one replica as episode.gif and episode.mp4", "plot.py video <run> --fps 4"),
 }
 
@@ -36,30 +42,39 @@ COMMANDS = {
 def parser() -> argparse.ArgumentParser:
     examples = "\n".join(f"  {example}" for _, example in COMMANDS.values())
     ap = argparse.ArgumentParser(
-        prog="plot.py", formatter_class=argparse.RawDescriptionHelpFormatter,
+        prog="plot.py",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Figures and videos of trained runs and sweeps (a run folder holds episodes.csv and\n"
-                    "final_networks.pt). The transfer heatmaps and Fig. 5 are written by evaluate.py.",
+        "final_networks.pt). The transfer heatmaps and Fig. 5 are written by evaluate.py.",
         epilog=f"examples:\n{examples}\n\n'plot.py COMMAND --help' lists a command's options; "
-               "README.md, 'Figures and videos', describes the figures.")
+        "README.md, 'Figures and videos', describes the figures.",
+    )
     sub = ap.add_subparsers(dest="what", required=True, title="commands", metavar="COMMAND")
     for name, (what, example) in COMMANDS.items():
         p = sub.add_parser(name, help=what, description=f"{what}.", epilog=f"example: {example}")
         if name == "curves":
-            p.add_argument("runs", nargs="+", metavar="RUN",
-                           help="run folders, or sweep folders (each of their jobs is one run)")
+            p.add_argument(
+                "runs", nargs="+", metavar="RUN", help="run folders, or sweep folders (each of their jobs is one run)"
+            )
         else:
             first = "curves of all its jobs, the rest of its first" if name == "all" else "its first job"
             p.add_argument("runs", nargs=1, metavar="RUN", help=f"a run folder (a sweep folder: {first})")
         if name != "all":  # all writes several files under their default names
             default = {"curves": "learning_curves.png", "trajectory": "trajectory.png", "video": "episode.gif"}[name]
             also = "; the MP4 goes beside it" if name == "video" else ", .pdf with --pdf"
-            p.add_argument("--out", type=Path, default=None, help=f"output file (default: the first RUN's figures/{default}{also})")
+            p.add_argument(
+                "--out", type=Path, default=None, help=f"output file (default: the first RUN's figures/{default}{also})"
+            )
         if name != "video":
             p.add_argument("--pdf", action="store_true", help="write PDF instead of PNG")
         if name in ("all", "curves"):
             p.add_argument("--window", type=int, default=100, help="moving-average window in episodes (default: 100)")
-            p.add_argument("--ci", choices=("se", "bootstrap"), default="se",
-                           help="band: standard error over replicas, or a 95%% bootstrap interval (default: se)")
+            p.add_argument(
+                "--ci",
+                choices=("se", "bootstrap"),
+                default="se",
+                help="band: standard error over replicas, or a 95%% bootstrap interval (default: se)",
+            )
         if name in ("all", "trajectory", "video"):
             p.add_argument("--replica", type=int, default=None, help="replica to show (default: best final score)")
         if name in ("all", "trajectory"):
@@ -72,10 +87,9 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     ap = parser()
     args = ap.parse_args(argv)
+    from ..training.checkpoint import CheckpointError
     from .curves import learning_curves
     from .episode import VideoError, trajectory_figure, video
-
-    from ..training.checkpoint import CheckpointError
 
     ext = ".pdf" if getattr(args, "pdf", False) else ".png"
     folder, made = None, False

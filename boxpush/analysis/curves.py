@@ -44,8 +44,12 @@ def read_records(run_dir: Path) -> dict[str, np.ndarray]:
         per = {rep: [r for r in rows if int(r["replica"]) == rep] for rep in replicas}
         E = min(len(v) for v in per.values())
         cols = [c for c in rows[0] if c != "replica"]
-        out = {c: np.array([[float(r[c]) for r in sorted(per[rep], key=lambda r: int(r["episode"]))[:E]] for rep in replicas])
-               for c in cols}
+        out = {
+            c: np.array(
+                [[float(r[c]) for r in sorted(per[rep], key=lambda r: int(r["episode"]))[:E]] for rep in replicas]
+            )
+            for c in cols
+        }
     except (csv.Error, UnicodeDecodeError, TypeError, ValueError) as exc:  # cut short, NUL bytes, foreign file
         if str(exc).startswith(str(path)):
             raise
@@ -62,8 +66,12 @@ def run_info(run_dir: Path) -> dict:
     run = read_run_file(run_dir)
     if run is not None:
         cfg = run["config"]
-        return {"n_agents": int(cfg["env"]["n_agents"]), "rotation": float(cfg["reward"]["rotation"]), "name": str(run_dir.name),
-                "algo": str(cfg["algo"].get("name", "iql"))}  # runs from before VDN/QMIX have no algo.name: IQL
+        return {
+            "n_agents": int(cfg["env"]["n_agents"]),
+            "rotation": float(cfg["reward"]["rotation"]),
+            "name": str(run_dir.name),
+            "algo": str(cfg["algo"].get("name", "iql")),
+        }  # runs from before VDN/QMIX have no algo.name: IQL
     if (run_dir / "result.json").exists():
         result = json.loads((run_dir / "result.json").read_text())
         return {"n_agents": result["n_agents"], "rotation": result["reward_rotation"], "name": str(run_dir.name)}
@@ -98,8 +106,11 @@ def curve_stats(values: np.ndarray, window: int = 1, ci: str = "se") -> tuple[np
     return mean, mean - se, mean + se  # NaN for one replica: no band (matplotlib leaves NaN undrawn)
 
 
-PANELS = (("a", "total", "cumulative reward (with $R_{rot}$)"), ("b", "rotation", "$R_{rot}$"),
-          ("c", "total_minus_rotation", "cumulative reward − $R_{rot}$"))
+PANELS = (
+    ("a", "total", "cumulative reward (with $R_{rot}$)"),
+    ("b", "rotation", "$R_{rot}$"),
+    ("c", "total_minus_rotation", "cumulative reward − $R_{rot}$"),
+)
 
 
 def learning_curves(runs: list[Path], path: Path, window: int = 100, ci: str = "se") -> Path:
@@ -114,16 +125,27 @@ def learning_curves(runs: list[Path], path: Path, window: int = 100, ci: str = "
         ax = axes[row]
         for r, info in with_rot:
             rec = read_records(r)
-            for k, (tag, key, label) in enumerate(PANELS):
+            for k, (_, key, _) in enumerate(PANELS):
                 m, lo, hi = curve_stats(rec[key], window, ci)
                 x = np.arange(1, len(m) + 1)
-                ax[k].plot(x, m, lw=1.2, label=f"{info.get('algo', 'iql')}, C_r={info['rotation']:g} ({rec[key].shape[0]} replicas)")
+                ax[k].plot(
+                    x,
+                    m,
+                    lw=1.2,
+                    label=f"{info.get('algo', 'iql')}, C_r={info['rotation']:g} ({rec[key].shape[0]} replicas)",
+                )
                 ax[k].fill_between(x, lo, hi, alpha=0.25)
         for r, info in without:
             rec = read_records(r)
             m, lo, hi = curve_stats(rec["total"], window, ci)
             x = np.arange(1, len(m) + 1)
-            ax[3].plot(x, m, lw=1.2, color="tab:red", label=f"{info.get('algo', 'iql')}, no R_rot ({rec['total'].shape[0]} replicas)")
+            ax[3].plot(
+                x,
+                m,
+                lw=1.2,
+                color="tab:red",
+                label=f"{info.get('algo', 'iql')}, no R_rot ({rec['total'].shape[0]} replicas)",
+            )
             ax[3].fill_between(x, lo, hi, alpha=0.25, color="tab:red")
         titles = [f"({t}) {lab}" for t, _, lab in PANELS] + ["(d) cumulative reward, trained without $R_{rot}$"]
         for k in range(4):
@@ -133,14 +155,18 @@ def learning_curves(runs: list[Path], path: Path, window: int = 100, ci: str = "
             if ax[k].lines:
                 ax[k].legend(fontsize=7, loc="lower right")
             else:
-                ax[k].text(0.5, 0.5, "no such run given", ha="center", va="center", transform=ax[k].transAxes, color="grey")
+                ax[k].text(
+                    0.5, 0.5, "no such run given", ha="center", va="center", transform=ax[k].transAxes, color="grey"
+                )
         ax[0].set_ylabel("reward per episode")
         lims = [a.get_ylim() for a in (ax[2], ax[3]) if a.lines]
         if lims:
             lo, hi = min(l[0] for l in lims), max(l[1] for l in lims)
             ax[2].set_ylim(lo, hi)
             ax[3].set_ylim(lo, hi)
-    fig.suptitle(f"Learning curves: mean over replicas, {band} band, moving average over {window} episodes", fontsize=11)
+    fig.suptitle(
+        f"Learning curves: mean over replicas, {band} band, moving average over {window} episodes", fontsize=11
+    )
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.3 / fig.get_figheight()))  # room for the title above the top row
     fig.savefig(path)
     plt.close(fig)

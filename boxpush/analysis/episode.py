@@ -55,8 +55,14 @@ def greedy_episode(env_cfg: EnvConfig, reward: RewardConfig, net: StackedDueling
         if bool(nxt["done"]):
             break
         td = env.step_mdp(td)
-    return {"env": cfg, "poses": np.stack(poses), "actions": np.stack(actions), "info": infos,
-            "score": infos[-1]["score"], "success": bool(infos[-1]["success"])}
+    return {
+        "env": cfg,
+        "poses": np.stack(poses),
+        "actions": np.stack(actions),
+        "info": infos,
+        "score": infos[-1]["score"],
+        "success": bool(infos[-1]["success"]),
+    }
 
 
 def trajectory_figure(run_dir: Path, path: Path, replica: int | None = None, every: int = 3) -> Path:
@@ -69,7 +75,9 @@ def trajectory_figure(run_dir: Path, path: Path, replica: int | None = None, eve
     ax.add_patch(Rectangle((0, 0), s, s, fill=False, lw=2.5, edgecolor="0.2"))
     tw, tl = cfg.target_size
     tc = np.array(cfg.target_position)
-    t_corners = box_corners(torch.tensor(tc), torch.tensor(math.radians(cfg.target_angle_deg), dtype=torch.float64), tw, tl).numpy()
+    t_corners = box_corners(
+        torch.tensor(tc), torch.tensor(math.radians(cfg.target_angle_deg), dtype=torch.float64), tw, tl
+    ).numpy()
     ax.add_patch(Polygon(t_corners, closed=True, color="0.6", label="target"))
     steps = list(range(0, len(poses), max(1, every)))
     if steps[-1] != len(poses) - 1:
@@ -79,8 +87,15 @@ def trajectory_figure(run_dir: Path, path: Path, replica: int | None = None, eve
         alpha = 0.12 + 0.88 * (k + 1) / len(steps)
         c = box_corners(torch.tensor(poses[t, :2]), torch.tensor(poses[t, 2]), w, l).numpy()
         last = t == len(poses) - 1
-        ax.add_patch(Polygon(c, closed=True, facecolor=(0.59, 0.37, 0.18, alpha if not last else 1.0),
-                             edgecolor=(0.3, 0.18, 0.08, alpha), lw=0.6))
+        ax.add_patch(
+            Polygon(
+                c,
+                closed=True,
+                facecolor=(0.59, 0.37, 0.18, alpha if not last else 1.0),
+                edgecolor=(0.3, 0.18, 0.08, alpha),
+                lw=0.6,
+            )
+        )
     ax.plot(poses[:, 0], poses[:, 1], color="tab:green", lw=1.2, alpha=0.8, label="box centre")
     ax.plot(*poses[0, :2], "o", color="tab:green", ms=4)
     ax.set_xlim(-10, s + 10)
@@ -89,9 +104,16 @@ def trajectory_figure(run_dir: Path, path: Path, replica: int | None = None, eve
     ax.set_xlabel("x (px)")
     ax.set_ylabel("y (px)")
     last = ep["info"][-1]
-    outcome = "target reached" if last["success"] else ("wall hit" if last["wall"] and len(poses) - 1 < cfg.max_steps else "time out")
-    ax.set_title(f"Greedy trajectory, n={net.group_shape[1]} agents (replica {r}): {outcome}, "
-                 f"score {ep['score']:.1f}\n{len(poses) - 1} steps, box drawn every {every} steps", fontsize=9)
+    outcome = (
+        "target reached"
+        if last["success"]
+        else ("wall hit" if last["wall"] and len(poses) - 1 < cfg.max_steps else "time out")
+    )
+    ax.set_title(
+        f"Greedy trajectory, n={net.group_shape[1]} agents (replica {r}): {outcome}, "
+        f"score {ep['score']:.1f}\n{len(poses) - 1} steps, box drawn every {every} steps",
+        fontsize=9,
+    )
     ax.legend(loc="upper left", fontsize=7)
     fig.tight_layout()
     fig.savefig(path)
@@ -117,8 +139,9 @@ def save_video(frames: list[np.ndarray], path: Path, fps: int) -> list[Path]:
     try:
         # yuv420p needs even sides: macro_block_size=2 scales only odd ones, by a pixel (imageio's default,
         # 16, would also scale a 300-px frame to 304)
-        with imageio.get_writer(mp4, format="FFMPEG", fps=fps, codec="libx264", pixelformat="yuv420p",
-                                macro_block_size=2) as writer:
+        with imageio.get_writer(
+            mp4, format="FFMPEG", fps=fps, codec="libx264", pixelformat="yuv420p", macro_block_size=2
+        ) as writer:
             for frame in frames:
                 writer.append_data(frame)
     # ImportError: imageio-ffmpeg is not installed (imageio loads the plugin at first use); OSError and
@@ -147,12 +170,23 @@ def video(run_dir: Path, path: Path, replica: int | None = None, fps: int = 4, s
         ax.axis("off")
         if t > 0:
             i = ep["info"][t - 1]
-            text = (f"step {t}\nR_dis {i['distance']:+.2f}\nR_rot {i['rotation']:+.3f}\n"
-                    f"R_col {i['collision'] + 0.0:+.0f}\nR_goal {i['goal']:.1f}")
+            text = (
+                f"step {t}\nR_dis {i['distance']:+.2f}\nR_rot {i['rotation']:+.3f}\n"
+                f"R_col {i['collision'] + 0.0:+.0f}\nR_goal {i['goal']:.1f}"
+            )
         else:
             text = "step 0"
-        ax.text(0.98, 0.98, text, transform=ax.transAxes, ha="right", va="top", fontsize=7, family="monospace",
-                bbox=dict(facecolor="white", alpha=0.8, edgecolor="none"))
+        ax.text(
+            0.98,
+            0.98,
+            text,
+            transform=ax.transAxes,
+            ha="right",
+            va="top",
+            fontsize=7,
+            family="monospace",
+            bbox=dict(facecolor="white", alpha=0.8, edgecolor="none"),
+        )
         fig.canvas.draw()
         frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
     plt.close(fig)

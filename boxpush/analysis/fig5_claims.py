@@ -39,23 +39,32 @@ RESAMPLES = 4_000
 @dataclass(frozen=True)
 class Matrix:
     """A transfer.json's cells and per-replica data as arrays; axes [noise, i, j] and [.., kept replica]."""
+
     noise: list[float]
     train_sizes: list[int]
     test_sizes: list[int]
-    mean: np.ndarray              # [P, I, J] cell means over all test episodes
-    replica_mean: np.ndarray      # [P, I, J, K] each kept replica's mean in a cell (NaN: not kept / no episode)
+    mean: np.ndarray  # [P, I, J] cell means over all test episodes
+    replica_mean: np.ndarray  # [P, I, J, K] each kept replica's mean in a cell (NaN: not kept / no episode)
     replica_episodes: np.ndarray  # [I, J, K] episodes each kept replica played in a cell
 
     @classmethod
-    def load(cls, path: Path) -> "Matrix":
+    def load(cls, path: Path) -> Matrix:
         data = json.loads(Path(path).read_text())
         if "replica_mean" not in data:
-            raise ValueError(f"{path} has no per-replica cell means (written by an evaluate.py older than the "
-                             "replica-level intervals); evaluate the sources again")
+            raise ValueError(
+                f"{path} has no per-replica cell means (written by an evaluate.py older than the "
+                "replica-level intervals); evaluate the sources again"
+            )
         p = data["protocol"]
         arr = lambda k, dt=np.float64: np.array(data[k], dtype=dt)  # JSON null (NaN) -> nan
-        return cls(p["noise"], p["train_sizes"], p["test_sizes"], arr("mean"), arr("replica_mean"),
-                   arr("replica_episodes", np.int64))
+        return cls(
+            p["noise"],
+            p["train_sizes"],
+            p["test_sizes"],
+            arr("mean"),
+            arr("replica_mean"),
+            arr("replica_episodes", np.int64),
+        )
 
     def zeros(self) -> np.ndarray:
         """Weights of no cell: the start of a statistic."""
@@ -66,8 +75,9 @@ def group(m: Matrix, cells, noise: int) -> np.ndarray | None:
     """Weights [P, I, J] of the mean over ``cells`` (pairs of sizes (i, j)) at noise index ``noise``; None when
     the matrix holds none of them (a size not trained or tested yet)."""
     w = m.zeros()
-    pairs = [(m.train_sizes.index(i), m.test_sizes.index(j)) for i, j in cells
-             if i in m.train_sizes and j in m.test_sizes]
+    pairs = [
+        (m.train_sizes.index(i), m.test_sizes.index(j)) for i, j in cells if i in m.train_sizes and j in m.test_sizes
+    ]
     if not pairs:
         return None
     for a, b in pairs:
@@ -79,27 +89,28 @@ def contrast(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray | None:
     return None if a is None or b is None else a - b
 
 
-def linear_ci(m: Matrix, weights: np.ndarray, confidence: float = CONFIDENCE, resamples: int = RESAMPLES,
-              seed: int = 0) -> dict:
+def linear_ci(
+    m: Matrix, weights: np.ndarray, confidence: float = CONFIDENCE, resamples: int = RESAMPLES, seed: int = 0
+) -> dict:
     """The statistic Σ weights · cell means with its replica-level interval (the module's docstring)."""
     used = weights != 0
     point = float(np.sum(weights[used] * m.mean[used]))
     rng = np.random.default_rng(seed)
     var_terms, dfs = [], []
     for r in range(len(m.train_sizes)):
-        w = weights[:, r]                                  # [P, J]
+        w = weights[:, r]  # [P, J]
         if not np.any(w):
             continue
-        count = m.replica_episodes[r].astype(np.float64)   # [J, K]
-        kept = np.flatnonzero(count.sum(0) > 0)            # the row's kept replicas
+        count = m.replica_episodes[r].astype(np.float64)  # [J, K]
+        kept = np.flatnonzero(count.sum(0) > 0)  # the row's kept replicas
         K = len(kept)
         if K < 2:
             return {"value": point, "ci95": (math.nan, math.nan), "se": math.nan, "df": math.nan}
         count = count[:, kept]
         total = np.nan_to_num(m.replica_mean[:, r][..., kept]) * count  # [P, J, K] score sums
         picks = rng.integers(K, size=(resamples, K))
-        c = count[:, picks].sum(-1)                        # [J, B]
-        s = total[:, :, picks].sum(-1)                     # [P, J, B]
+        c = count[:, picks].sum(-1)  # [J, B]
+        s = total[:, :, picks].sum(-1)  # [P, J, B]
         cell = np.divide(s, c, out=np.full(s.shape, np.nan), where=c > 0)
         contrib = np.einsum("pj,pjb->b", w, np.where(w[..., None] != 0, cell, 0.0))
         # a resample that drew only replicas without an episode in a weighted cell leaves it undefined (about
@@ -111,7 +122,7 @@ def linear_ci(m: Matrix, weights: np.ndarray, confidence: float = CONFIDENCE, re
         dfs.append(K - 1)
     u = np.array(var_terms)
     se = float(np.sqrt(u.sum()))
-    df = float(u.sum() ** 2 / np.sum(u ** 2 / np.array(dfs))) if u.sum() > 0 else float(max(dfs))
+    df = float(u.sum() ** 2 / np.sum(u**2 / np.array(dfs))) if u.sum() > 0 else float(max(dfs))
     half = stats.t.ppf(1 - (1 - confidence) / 2, df) * se
     return {"value": point, "ci95": (point - half, point + half), "se": se, "df": df}
 
@@ -150,19 +161,32 @@ def claims(m: Matrix) -> list[dict]:
 
     diag = {i: ci(group(m, [(i, i)], k0)) for i in I if i in J}
     reach = [i for i, d in diag.items() if d["ci95"][1] >= 90]
-    verdict = (UNTESTED if not diag or not _tested(*diag.values()) else "holds" if len(reach) == len(diag)
-               else "partly" if 2 * len(reach) >= len(diag) else "does not hold")
-    add("same-size score N_i^i above 90", "interval of every diagonal cell reaches 90 (partly: at least half)",
-        {"diagonal": diag, "reaching_90": reach}, verdict)
+    verdict = (
+        UNTESTED
+        if not diag or not _tested(*diag.values())
+        else "holds"
+        if len(reach) == len(diag)
+        else "partly"
+        if 2 * len(reach) >= len(diag)
+        else "does not hold"
+    )
+    add(
+        "same-size score N_i^i above 90",
+        "interval of every diagonal cell reaches 90 (partly: at least half)",
+        {"diagonal": diag, "reaching_90": reach},
+        verdict,
+    )
 
     rise = ci(contrast(group(m, [(i, i) for i in range(5, 11)], k0), group(m, [(i, i) for i in range(1, 5)], k0)))
     plateau = [diag[i]["value"] for i in range(5, 11) if i in diag]
     spread = max(plateau) - min(plateau) if plateau else math.nan
-    verdict = (UNTESTED if not _tested(rise) else
-               "holds" if rise["ci95"][0] > 0 and spread < 10 else "does not hold")
-    add("N_i^i rises with i and plateaus from about i = 5",
+    verdict = UNTESTED if not _tested(rise) else "holds" if rise["ci95"][0] > 0 and spread < 10 else "does not hold"
+    add(
+        "N_i^i rises with i and plateaus from about i = 5",
         "mean(i = 5-10) - mean(i = 1-4) on the diagonal, interval above 0; diagonal over i = 5-10 within 10 points",
-        {"rise": rise, "plateau_spread": spread}, verdict)
+        {"rise": rise, "plateau_spread": spread},
+        verdict,
+    )
 
     up = lambda rows, k=k0: group(m, [(i, j) for i in rows for j in J if j > i], k)
     gap = m.zeros()  # mean over the upward cells of i >= 4 of N_i^j - N_i^i
@@ -176,48 +200,91 @@ def claims(m: Matrix) -> list[dict]:
         verdict = UNTESTED
     else:
         near_diag, above_small = up_vs_diag["ci95"][0] > -10, up_vs_small["ci95"][0] > 0
-        verdict = ("holds" if near_diag and above_small else
-                   "does not hold (" + ("only the first half holds" if near_diag else "only the second half holds"
-                                        if above_small else "neither half holds") + ")")
-    add("upward transfer (j > i) stays high when i >= 4; i = 1, 2 barely scale up",
+        verdict = (
+            "holds"
+            if near_diag and above_small
+            else "does not hold ("
+            + (
+                "only the first half holds"
+                if near_diag
+                else "only the second half holds"
+                if above_small
+                else "neither half holds"
+            )
+            + ")"
+        )
+    add(
+        "upward transfer (j > i) stays high when i >= 4; i = 1, 2 barely scale up",
         "upward cells of i >= 4 minus their own diagonal, interval above -10; upward mean of i >= 4 minus that "
         "of i <= 2, interval above 0",
-        {"upward_i_ge_4": ci(up(range(4, 11))), "upward_i_le_2": ci(up((1, 2))),
-         "upward_i_ge_4_minus_own_diagonal": up_vs_diag, "upward_i_ge_4_minus_i_le_2": up_vs_small},
-        verdict)
+        {
+            "upward_i_ge_4": ci(up(range(4, 11))),
+            "upward_i_le_2": ci(up((1, 2))),
+            "upward_i_ge_4_minus_own_diagonal": up_vs_diag,
+            "upward_i_ge_4_minus_i_le_2": up_vs_small,
+        },
+        verdict,
+    )
 
     down = lambda rows, k=k0: group(m, [(i, j) for i in rows for j in J if j < i], k)
     d = ci(contrast(down(range(6, 11)), down(range(2, 5))))
-    add("downward transfer (j < i) holds for i = 5-10, weaker for i = 2-5",
+    add(
+        "downward transfer (j < i) holds for i = 5-10, weaker for i = 2-5",
         "downward mean of i = 6-10 minus that of i = 2-4 (disjoint groups), interval above 0",
         {"downward_i_6_10": ci(down(range(6, 11))), "downward_i_2_4": ci(down(range(2, 5))), "difference": d},
-        UNTESTED if not _tested(d) else "holds" if d["ci95"][0] > 0 else "does not hold")
+        UNTESTED if not _tested(d) else "holds" if d["ci95"][0] > 0 else "does not hold",
+    )
 
     levels = {0.0: k0} if k1 is None else {0.0: k0, 0.1: k1}
     ud = {f"noise {p:g}": ci(contrast(up(I, k), down(I, k))) for p, k in levels.items()}
-    verdict = ("not tested (no noise-0.1 level)" if k1 is None else UNTESTED if not _tested(*ud.values())
-               else "holds" if all(v["ci95"][0] > 0 for v in ud.values()) else "does not hold")
-    add("upward beats downward", "upward mean minus downward mean, interval above 0 at noise 0 and 0.1",
-        {"upward_minus_downward": ud}, verdict)
+    verdict = (
+        "not tested (no noise-0.1 level)"
+        if k1 is None
+        else UNTESTED
+        if not _tested(*ud.values())
+        else "holds"
+        if all(v["ci95"][0] > 0 for v in ud.values())
+        else "does not hold"
+    )
+    add(
+        "upward beats downward",
+        "upward mean minus downward mean, interval above 0 at noise 0 and 0.1",
+        {"upward_minus_downward": ud},
+        verdict,
+    )
 
     if k1 is None:
         rho, verdict = None, "not tested (no noise-0.1 level)"
     else:
         drop = np.nanmean(m.mean[k0] - m.mean[k1], axis=1)  # each row's mean drop over its test sizes
         test = stats.spearmanr(I, drop)
-        rho = {"drop_by_i": {i: float(x) for i, x in zip(I, drop)}, "rho": float(test.statistic), "p": float(test.pvalue)}
-        verdict = (UNTESTED if len(I) < 3 or not math.isfinite(rho["p"]) else
-                   "holds" if rho["rho"] < 0 and rho["p"] < 0.05 else "does not hold")
-    add("larger teams resist random actions better",
+        rho = {
+            "drop_by_i": {i: float(x) for i, x in zip(I, drop)},
+            "rho": float(test.statistic),
+            "p": float(test.pvalue),
+        }
+        verdict = (
+            UNTESTED
+            if len(I) < 3 or not math.isfinite(rho["p"])
+            else "holds"
+            if rho["rho"] < 0 and rho["p"] < 0.05
+            else "does not hold"
+        )
+    add(
+        "larger teams resist random actions better",
         "Spearman rho of i with each row's mean drop from noise 0 to 0.1: negative at p < 0.05",
-        {"spearman": rho}, verdict)
+        {"spearman": rho},
+        verdict,
+    )
 
     small = lambda rows: group(m, [(i, j) for i in rows for j in J if j <= 2], k0)
     t = ci(contrast(small(range(8, 11)), small(range(3, 8))))
-    add('"too many agents" transfer poorly to small teams',
+    add(
+        '"too many agents" transfer poorly to small teams',
         "cells of i >= 8 at j <= 2 minus those of i = 3-7 at j <= 2, interval below 0",
         {"i_ge_8_at_j_le_2": ci(small(range(8, 11))), "i_3_7_at_j_le_2": ci(small(range(3, 8))), "difference": t},
-        UNTESTED if not _tested(t) else "holds" if t["ci95"][1] < 0 else "does not hold")
+        UNTESTED if not _tested(t) else "holds" if t["ci95"][1] < 0 else "does not hold",
+    )
     return out
 
 
@@ -252,8 +319,10 @@ def markdown(results: list[dict]) -> str:
             elif k == "upward_minus_downward":
                 nums.append("; ".join(f"{p}: {fmt(c)}" for p, c in v.items()))
             elif k == "spearman" and v:
-                nums.append(f"drop by i: {', '.join(f'{i}: {d:.1f}' for i, d in v['drop_by_i'].items())}; "
-                            f"rho = {v['rho']:.2f}, p = {v['p']:.3f}")
+                nums.append(
+                    f"drop by i: {', '.join(f'{i}: {d:.1f}' for i, d in v['drop_by_i'].items())}; "
+                    f"rho = {v['rho']:.2f}, p = {v['p']:.3f}"
+                )
             elif isinstance(v, float):
                 nums.append(f"{k}: {v:.1f}")
             elif isinstance(v, list):
@@ -263,8 +332,11 @@ def markdown(results: list[dict]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m boxpush.analysis.fig5_claims", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m boxpush.analysis.fig5_claims",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     ap.add_argument("folder", type=Path, help="the fig5-report folder (transfer/, noise_diagonal/)")
     ap.add_argument("--out", type=Path, default=None, help="JSON of every number (default: FOLDER/claims.json)")
     args = ap.parse_args(argv)
@@ -276,8 +348,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"boxpush: error: {exc}", file=sys.stderr)
         return 2
     out = args.out or args.folder / "claims.json"
-    out.write_text(json.dumps({"train_sizes": m.train_sizes, "claims": results, "diagonal_noise_curve": curve},
-                              indent=1, default=float) + "\n")
+    out.write_text(
+        json.dumps(
+            {"train_sizes": m.train_sizes, "claims": results, "diagonal_noise_curve": curve}, indent=1, default=float
+        )
+        + "\n"
+    )
     print(markdown(results))
     if curve:
         print("\ndiagonal under random actions (N_i^i, noise: value (interval)):")

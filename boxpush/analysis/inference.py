@@ -22,8 +22,14 @@ def bootstrap_ci(x, confidence: float = CONFIDENCE, seed: int = 0) -> tuple[floa
     x = np.asarray(x, float)
     if len(x) < 2:
         return (math.nan, math.nan)
-    res = stats.bootstrap((x,), np.mean, confidence_level=confidence, n_resamples=RESAMPLES, method="percentile",
-                          random_state=np.random.default_rng(seed))
+    res = stats.bootstrap(
+        (x,),
+        np.mean,
+        confidence_level=confidence,
+        n_resamples=RESAMPLES,
+        method="percentile",
+        random_state=np.random.default_rng(seed),
+    )
     return float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
@@ -32,17 +38,31 @@ def difference(a, b, confidence: float = CONFIDENCE, seed: int = 0) -> dict:
     t-test, Hedges' g, and the smallest true difference this design (len(a), len(b), their pooled SD)
     detects with 80 % power at the 5 % level (two-sided)."""
     a, b = np.asarray(a, float), np.asarray(b, float)
-    res = stats.bootstrap((a, b), lambda x, y: np.mean(x) - np.mean(y), confidence_level=confidence,
-                          n_resamples=RESAMPLES, method="percentile", random_state=np.random.default_rng(seed))
+    res = stats.bootstrap(
+        (a, b),
+        lambda x, y: np.mean(x) - np.mean(y),
+        confidence_level=confidence,
+        n_resamples=RESAMPLES,
+        method="percentile",
+        random_state=np.random.default_rng(seed),
+    )
     n1, n2 = len(a), len(b)
     sd = math.sqrt(((n1 - 1) * a.var(ddof=1) + (n2 - 1) * b.var(ddof=1)) / (n1 + n2 - 2))
     d = (a.mean() - b.mean()) / sd if sd > 0 else math.nan
     g = d * (1 - 3 / (4 * (n1 + n2) - 9))  # Hedges' small-sample correction
     welch = stats.ttest_ind(a, b, equal_var=False)
     d_min = min_detectable_effect(n1, n2)
-    return {"difference": float(a.mean() - b.mean()), "ci95": (float(res.confidence_interval.low), float(res.confidence_interval.high)),
-            "welch_t": float(welch.statistic), "welch_p": float(welch.pvalue), "hedges_g": float(g), "pooled_sd": sd,
-            "min_detectable_effect_d": d_min, "min_detectable_difference": d_min * sd, "n": (n1, n2)}
+    return {
+        "difference": float(a.mean() - b.mean()),
+        "ci95": (float(res.confidence_interval.low), float(res.confidence_interval.high)),
+        "welch_t": float(welch.statistic),
+        "welch_p": float(welch.pvalue),
+        "hedges_g": float(g),
+        "pooled_sd": sd,
+        "min_detectable_effect_d": d_min,
+        "min_detectable_difference": d_min * sd,
+        "n": (n1, n2),
+    }
 
 
 def min_detectable_effect(n1: int, n2: int, alpha: float = 0.05, power: float = POWER) -> float:

@@ -46,19 +46,31 @@ def training_rows(runs: list[Path], window: int) -> list[dict]:
         info = run_info(run)
         rec = read_records(run)
         last_mean, last_se = mean_and_se(rec["total"][:, -window:].mean(1))
-        rows.append({
-            "run": run.name, "n_agents": info["n_agents"], "rotation": info["rotation"],
-            "replicas": len(result["final_scores"]), "episodes": result["episodes"],
-            "env_steps": result["env_steps"], "wall_seconds": result.get("wall_seconds_this_session"),
-            "final_score_mean": result["final_score_mean"], "final_score_se": result["final_score_se"],
-            "final_scores": result["final_scores"], "final_success_mean": result["final_success_mean"],
-            "train_return_last_mean": last_mean, "train_return_last_se": last_se,
-            "train_score_last_mean": float(rec["score"][:, -window:].mean()),
-            "length_last_mean": float(rec["length"][:, -window:].mean()),
-            "replica_steps_per_second": (replica_steps(result) / result["wall_seconds_this_session"]
-                                         if result.get("wall_seconds_this_session") else None),
-            "_dir": run,
-        })
+        rows.append(
+            {
+                "run": run.name,
+                "n_agents": info["n_agents"],
+                "rotation": info["rotation"],
+                "replicas": len(result["final_scores"]),
+                "episodes": result["episodes"],
+                "env_steps": result["env_steps"],
+                "wall_seconds": result.get("wall_seconds_this_session"),
+                "final_score_mean": result["final_score_mean"],
+                "final_score_se": result["final_score_se"],
+                "final_scores": result["final_scores"],
+                "final_success_mean": result["final_success_mean"],
+                "train_return_last_mean": last_mean,
+                "train_return_last_se": last_se,
+                "train_score_last_mean": float(rec["score"][:, -window:].mean()),
+                "length_last_mean": float(rec["length"][:, -window:].mean()),
+                "replica_steps_per_second": (
+                    replica_steps(result) / result["wall_seconds_this_session"]
+                    if result.get("wall_seconds_this_session")
+                    else None
+                ),
+                "_dir": run,
+            }
+        )
     return sorted(rows, key=lambda r: (r["n_agents"], -r["rotation"]))
 
 
@@ -76,29 +88,37 @@ def ablation(rows: list[dict], size: int, window: int) -> tuple[dict, list[dict]
     with_rot = [r for r in rows if r["n_agents"] == size and r["rotation"] > 0]
     without = [r for r in rows if r["n_agents"] == size and r["rotation"] == 0]
     if len(with_rot) != 1 or len(without) != 1:
-        raise ValueError(f"the ablation needs exactly one run of n={size} with R_rot and one without; "
-                         f"found {len(with_rot)} and {len(without)}")
+        raise ValueError(
+            f"the ablation needs exactly one run of n={size} with R_rot and one without; "
+            f"found {len(with_rot)} and {len(without)}"
+        )
     recs = {"full": read_records(with_rot[0]["_dir"]), "no_rotation": read_records(without[0]["_dir"])}
     E = min(r["total"].shape[1] for r in recs.values())
     if E < max(window, 4):
         raise ValueError(f"the ablation runs have {E} episodes, fewer than the window ({window}) or 4")
     out: dict = {"team_size": size, "window": window, "episodes": E}
     curve = {}  # (preset, term) -> (mean, SE) per episode: the data behind fig4_curves.csv
-    smoothed = {p: {k: smooth(rec[k][:, :E], window) for k in ("total", "rotation", "total_minus_rotation")}
-                for p, rec in recs.items()}
+    smoothed = {
+        p: {k: smooth(rec[k][:, :E], window) for k in ("total", "rotation", "total_minus_rotation")}
+        for p, rec in recs.items()
+    }
     for p, s in smoothed.items():
         R = s["total"].shape[0]
         q = {}
         for k, v in s.items():
             m = v.mean(0)
             se = standard_error(v, axis=0)
-            full = m[window - 1:]  # the first window - 1 points average fewer episodes: left out of min/argmin
-            q[k] = {"final": mean_and_se(v[:, -1]), "min": float(full.min()), "argmin_episode": int(full.argmin()) + window,
-                    "at_quarters": [float(m[int(E * f) - 1]) for f in (0.25, 0.5, 0.75, 1.0)],
-                    "first": float(m[window - 1])}
+            full = m[window - 1 :]  # the first window - 1 points average fewer episodes: left out of min/argmin
+            q[k] = {
+                "final": mean_and_se(v[:, -1]),
+                "min": float(full.min()),
+                "argmin_episode": int(full.argmin()) + window,
+                "at_quarters": [float(m[int(E * f) - 1]) for f in (0.25, 0.5, 0.75, 1.0)],
+                "first": float(m[window - 1]),
+            }
             curve[p, k] = (m, se)
         # stability: how far each replica's curve falls below its own best in the last third of training
-        tail = s["total"][:, 2 * E // 3:]
+        tail = s["total"][:, 2 * E // 3 :]
         q["last_third_drop"] = mean_and_se(tail.max(1) - tail[:, -1])
         q["replicas"] = R
         out[p] = q
@@ -106,9 +126,13 @@ def ablation(rows: list[dict], size: int, window: int) -> tuple[dict, list[dict]
     for p, row in run_rows.items():
         out[p]["final_greedy"] = (row["final_score_mean"], row["final_score_se"])
     fr = lambda p, k: smoothed[p][k][:, -1]
-    out["welch_total_minus_rotation_vs_no_rotation"] = _welch(fr("full", "total_minus_rotation"), fr("no_rotation", "total"))
+    out["welch_total_minus_rotation_vs_no_rotation"] = _welch(
+        fr("full", "total_minus_rotation"), fr("no_rotation", "total")
+    )
     out["welch_final_greedy"] = _welch(run_rows["full"]["final_scores"], run_rows["no_rotation"]["final_scores"])
-    out["ratio_no_rotation_to_full"] = float(fr("no_rotation", "total").mean() / fr("full", "total_minus_rotation").mean())
+    out["ratio_no_rotation_to_full"] = float(
+        fr("no_rotation", "total").mean() / fr("full", "total_minus_rotation").mean()
+    )
     curves = []
     for e in range(E):
         row = {"episode": e + 1}
@@ -136,8 +160,14 @@ def transfer_claims(path: Path) -> dict:
     I, J, P = proto["train_sizes"], proto["test_sizes"], proto["noise"]
     mean, se = np.array(data["mean"], float), np.array(data["se"], float)  # [noise, i, j]; null (one value): NaN
     cell = lambda k, i, j: (float(mean[k, I.index(i), J.index(j)]), float(se[k, I.index(i), J.index(j)]))
-    out = {"noise": P, "train_sizes": I, "test_sizes": J, "episodes": proto["episodes"], "top_k": proto["top_k"],
-           "replicas_available": proto["replicas_available"]}
+    out = {
+        "noise": P,
+        "train_sizes": I,
+        "test_sizes": J,
+        "episodes": proto["episodes"],
+        "top_k": proto["top_k"],
+        "replicas_available": proto["replicas_available"],
+    }
     for k, p in enumerate(P):
         q = {}
         q["diagonal"] = {i: cell(k, i, i) for i in I if i in J}
@@ -159,8 +189,10 @@ def transfer_claims(path: Path) -> dict:
     if len(P) >= 2:
         a, b = f"noise_{P[0]:g}", f"noise_{P[-1]:g}"
         drop = {i: out[a]["diagonal"][i][0] - out[b]["diagonal"][i][0] for i in out[a]["diagonal"]}
-        rows_drop = {i: float(np.mean([mean[0, I.index(i), J.index(j)] - mean[-1, I.index(i), J.index(j)] for j in J]))
-                     for i in I}
+        rows_drop = {
+            i: float(np.mean([mean[0, I.index(i), J.index(j)] - mean[-1, I.index(i), J.index(j)] for j in J]))
+            for i in I
+        }
         out["noise_drop_diagonal"] = drop
         out["noise_drop_row_mean"] = rows_drop
         rho = stats.spearmanr(list(rows_drop.keys()), list(rows_drop.values()))
@@ -178,13 +210,20 @@ def fmt(ms, digits: int = 1) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m boxpush.analysis.report", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m boxpush.analysis.report",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     ap.add_argument("--runs", nargs="+", required=True, help="sweep or run folders of the training runs")
     ap.add_argument("--transfer", type=Path, default=None, help="an evaluate.py output folder (transfer.json)")
     ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--ablation", nargs="+", default=None,
-                    help="sweep or run folders of the Fig. 4 ablation (default: among --runs)")
+    ap.add_argument(
+        "--ablation",
+        nargs="+",
+        default=None,
+        help="sweep or run folders of the Fig. 4 ablation (default: among --runs)",
+    )
     ap.add_argument("--ablation-size", type=int, default=8)
     ap.add_argument("--window", type=int, default=100, help="episodes in the moving average / final window")
     args = ap.parse_args(argv)
@@ -210,37 +249,57 @@ def main(argv: list[str] | None = None) -> int:
         w.writerows(curves)
     (args.out / "claims.json").write_text(json.dumps(claims, indent=1, default=float) + "\n")
 
-    print("| n | C_r | replicas | episodes | env steps | wall | replica-steps/s | final greedy score | training return (last window) | episode length (last window) |")
+    print(
+        "| n | C_r | replicas | episodes | env steps | wall | replica-steps/s | final greedy score | training return (last window) | episode length (last window) |"
+    )
     print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         wall = f"{r['wall_seconds'] / 60:.1f} min" if r["wall_seconds"] else "?"
         rate = f"{r['replica_steps_per_second']:,.0f}" if r["replica_steps_per_second"] else "?"
-        print(f"| {r['n_agents']} | {r['rotation']:g} | {r['replicas']} | {r['episodes']} | {r['env_steps']:,} | {wall} | {rate} | "
-              f"{fmt((r['final_score_mean'], r['final_score_se']))} | {fmt((r['train_return_last_mean'], r['train_return_last_se']))} | "
-              f"{r['length_last_mean']:.1f} |")
+        print(
+            f"| {r['n_agents']} | {r['rotation']:g} | {r['replicas']} | {r['episodes']} | {r['env_steps']:,} | {wall} | {rate} | "
+            f"{fmt((r['final_score_mean'], r['final_score_se']))} | {fmt((r['train_return_last_mean'], r['train_return_last_se']))} | "
+            f"{r['length_last_mean']:.1f} |"
+        )
     print(f"\nablation n={abl['team_size']} (moving average over {abl['window']} episodes, SE over replicas):")
     for p in ("full", "no_rotation"):
         q = abl[p]
-        print(f"  {p}: R={q['replicas']} R_tot final {fmt(q['total']['final'])}, at 25/50/75/100 %: "
-              f"{', '.join(f'{v:.1f}' for v in q['total']['at_quarters'])}; R_tot - R_rot final {fmt(q['total_minus_rotation']['final'])}; "
-              f"R_rot first {q['rotation']['first']:.2f}, min {q['rotation']['min']:.2f} at episode {q['rotation']['argmin_episode']}, "
-              f"final {fmt(q['rotation']['final'], 3)}; last-third drop {fmt(q['last_third_drop'])}; final greedy {fmt(q['final_greedy'])}")
-    print(f"  no_rotation / (full R_tot - R_rot) = {abl['ratio_no_rotation_to_full']:.2f}; Welch t-test "
-          f"return p = {abl['welch_total_minus_rotation_vs_no_rotation']['p']:.3f}, greedy score p = {abl['welch_final_greedy']['p']:.3f}")
+        print(
+            f"  {p}: R={q['replicas']} R_tot final {fmt(q['total']['final'])}, at 25/50/75/100 %: "
+            f"{', '.join(f'{v:.1f}' for v in q['total']['at_quarters'])}; R_tot - R_rot final {fmt(q['total_minus_rotation']['final'])}; "
+            f"R_rot first {q['rotation']['first']:.2f}, min {q['rotation']['min']:.2f} at episode {q['rotation']['argmin_episode']}, "
+            f"final {fmt(q['rotation']['final'], 3)}; last-third drop {fmt(q['last_third_drop'])}; final greedy {fmt(q['final_greedy'])}"
+        )
+    print(
+        f"  no_rotation / (full R_tot - R_rot) = {abl['ratio_no_rotation_to_full']:.2f}; Welch t-test "
+        f"return p = {abl['welch_total_minus_rotation_vs_no_rotation']['p']:.3f}, greedy score p = {abl['welch_final_greedy']['p']:.3f}"
+    )
     if "transfer" in claims:
         t = claims["transfer"]
         for p in t["noise"]:
             q = t[f"noise_{p:g}"]
-            print(f"\ntransfer, noise {p:g}: diagonal " + ", ".join(f"{i}: {v[0]:.0f}" for i, v in q["diagonal"].items()))
-            print(f"  diagonal > 90: {q['diagonal_above_90']} of {len(q['diagonal'])}; i=1-4 {fmt(q['diagonal_1_4'])}, i=5-10 {fmt(q['diagonal_5_10'])}")
-            print(f"  upward {fmt(q['upward'])} vs downward {fmt(q['downward'])}; upward i>=4 {fmt(q['upward_i_ge_4'])}, i<=2 {fmt(q['upward_i_le_2'])}; "
-                  f"downward i=5-10 {fmt(q['downward_i_5_10'])}, i=2-5 {fmt(q['downward_i_2_5'])}; i>=8 to j<=2 {fmt(q['to_small_teams_j_le_2_from_i_ge_8'])}")
+            print(
+                f"\ntransfer, noise {p:g}: diagonal " + ", ".join(f"{i}: {v[0]:.0f}" for i, v in q["diagonal"].items())
+            )
+            print(
+                f"  diagonal > 90: {q['diagonal_above_90']} of {len(q['diagonal'])}; i=1-4 {fmt(q['diagonal_1_4'])}, i=5-10 {fmt(q['diagonal_5_10'])}"
+            )
+            print(
+                f"  upward {fmt(q['upward'])} vs downward {fmt(q['downward'])}; upward i>=4 {fmt(q['upward_i_ge_4'])}, i<=2 {fmt(q['upward_i_le_2'])}; "
+                f"downward i=5-10 {fmt(q['downward_i_5_10'])}, i=2-5 {fmt(q['downward_i_2_5'])}; i>=8 to j<=2 {fmt(q['to_small_teams_j_le_2_from_i_ge_8'])}"
+            )
         if "noise_drop_row_mean" in t:
-            print("  noise drop (row mean over j) by i: " + ", ".join(f"{i}: {v:.1f}" for i, v in t["noise_drop_row_mean"].items())
-                  + f"; Spearman rho = {t['noise_drop_vs_team_size_spearman']['rho']:.2f} (p = {t['noise_drop_vs_team_size_spearman']['p']:.3f})")
+            print(
+                "  noise drop (row mean over j) by i: "
+                + ", ".join(f"{i}: {v:.1f}" for i, v in t["noise_drop_row_mean"].items())
+                + f"; Spearman rho = {t['noise_drop_vs_team_size_spearman']['rho']:.2f} (p = {t['noise_drop_vs_team_size_spearman']['p']:.3f})"
+            )
             d = t["noise_drop_diagonal_vs_team_size_spearman"]
-            print("  noise drop on the diagonal (same size) by i: " + ", ".join(f"{i}: {v:.1f}" for i, v in t["noise_drop_diagonal"].items())
-                  + f"; Spearman rho = {d['rho']:.2f} (p = {d['p']:.3f})")
+            print(
+                "  noise drop on the diagonal (same size) by i: "
+                + ", ".join(f"{i}: {v:.1f}" for i, v in t["noise_drop_diagonal"].items())
+                + f"; Spearman rho = {d['rho']:.2f} (p = {d['p']:.3f})"
+            )
     return 0
 
 

@@ -44,17 +44,23 @@ def row_of(path: Path, size: int) -> tuple[Matrix, dict]:
     if size not in m.train_sizes:
         raise ValueError(f"{path} has no row of training size {size} (it has {m.train_sizes})")
     r = m.train_sizes.index(size)
-    return Matrix(m.noise, [size], m.test_sizes, m.mean[:, r:r + 1], m.replica_mean[:, r:r + 1],
-                  m.replica_episodes[r:r + 1]), protocol
+    return Matrix(
+        m.noise, [size], m.test_sizes, m.mean[:, r : r + 1], m.replica_mean[:, r : r + 1], m.replica_episodes[r : r + 1]
+    ), protocol
 
 
 def stack(a: Matrix, b: Matrix) -> Matrix:
     """Two one-row matrices as the rows [a, b] of one (their replica axes padded to the longer)."""
     K = max(a.replica_mean.shape[-1], b.replica_mean.shape[-1])
     pad = lambda x, v: np.concatenate([x, np.full((*x.shape[:-1], K - x.shape[-1]), v, x.dtype)], -1)
-    return Matrix(a.noise, [a.train_sizes[0], b.train_sizes[0]], a.test_sizes, np.concatenate([a.mean, b.mean], 1),
-                  np.concatenate([pad(a.replica_mean, np.nan), pad(b.replica_mean, np.nan)], 1),
-                  np.concatenate([pad(a.replica_episodes, 0), pad(b.replica_episodes, 0)], 0))
+    return Matrix(
+        a.noise,
+        [a.train_sizes[0], b.train_sizes[0]],
+        a.test_sizes,
+        np.concatenate([a.mean, b.mean], 1),
+        np.concatenate([pad(a.replica_mean, np.nan), pad(b.replica_mean, np.nan)], 1),
+        np.concatenate([pad(a.replica_episodes, 0), pad(b.replica_episodes, 0)], 0),
+    )
 
 
 def weights(m: Matrix, size: int, row: int) -> dict[str, np.ndarray | None]:
@@ -69,9 +75,14 @@ def weights(m: Matrix, size: int, row: int) -> dict[str, np.ndarray | None]:
         for j in js:
             w[k, row, J.index(j)] += 1 / len(js)
         return w
-    change = (None if k1 is None else mean_of(J, k1) - mean_of(J, k0))
-    return {"N_i^i": mean_of([size] if size in J else [], k0), "upward mean (j > i)": mean_of([j for j in J if j > size], k0),
-            "downward mean (j < i)": mean_of([j for j in J if j < size], k0), "row change, 10 % random actions": change}
+
+    change = None if k1 is None else mean_of(J, k1) - mean_of(J, k0)
+    return {
+        "N_i^i": mean_of([size] if size in J else [], k0),
+        "upward mean (j > i)": mean_of([j for j in J if j > size], k0),
+        "downward mean (j < i)": mean_of([j for j in J if j < size], k0),
+        "row change, 10 % random actions": change,
+    }
 
 
 def final_scores(folder: Path, size: int) -> np.ndarray | None:
@@ -93,37 +104,56 @@ def compare(baseline: Path, variants: dict[str, Path], size: int) -> dict:
     for name, folder in variants.items():
         var, protocol = row_of(folder / "transfer" / "transfer.json", size)
         row = lambda q, key: q[key][str(size)]
-        for key, ours, theirs in [*((k, protocol[k], base_protocol[k]) for k in SAME),
-                                  *((f"{k} of size {size}", row(protocol, k), row(base_protocol, k))
-                                    for k in ("top_k", "replicas_available"))]:
+        for key, ours, theirs in [
+            *((k, protocol[k], base_protocol[k]) for k in SAME),
+            *(
+                (f"{k} of size {size}", row(protocol, k), row(base_protocol, k))
+                for k in ("top_k", "replicas_available")
+            ),
+        ]:
             if ours != theirs:
-                raise ValueError(f"{folder}: {key} = {ours}, the baseline's {theirs}: the rows would not be measured alike")
+                raise ValueError(
+                    f"{folder}: {key} = {ours}, the baseline's {theirs}: the rows would not be measured alike"
+                )
         m = stack(base, var)
         wb, wv = weights(m, size, 0), weights(m, size, 1)
         numbers = {}
         for s in STATISTICS:
             if wb[s] is None:
                 continue
-            numbers[s] = {"baseline": linear_ci(m, wb[s]), "variant": linear_ci(m, wv[s]),
-                          "variant_minus_baseline": linear_ci(m, wv[s] - wb[s])}
+            numbers[s] = {
+                "baseline": linear_ci(m, wb[s]),
+                "variant": linear_ci(m, wv[s]),
+                "variant_minus_baseline": linear_ci(m, wv[s] - wb[s]),
+            }
         scores = final_scores(folder, size)
         if scores is not None:
             entry = {"variant": {"value": float(scores.mean()), "ci95": bootstrap_ci(scores), "replicas": len(scores)}}
             if base_scores is not None:
-                entry["baseline"] = {"value": float(base_scores.mean()), "ci95": bootstrap_ci(base_scores),
-                                     "replicas": len(base_scores)}
+                entry["baseline"] = {
+                    "value": float(base_scores.mean()),
+                    "ci95": bootstrap_ci(base_scores),
+                    "replicas": len(base_scores),
+                }
                 entry["variant_minus_baseline"] = difference(scores, base_scores)
             numbers["final greedy score, all replicas"] = entry
         a, b = base_protocol.get("world"), protocol.get("world")  # older matrices do not record it
-        changed = None if a is None or b is None else {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b))
-                                                        if a.get(k) != b.get(k)}
+        changed = (
+            None
+            if a is None or b is None
+            else {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
+        )
         out["variants"][name] = {"folder": str(folder), "world_changes": changed, "numbers": numbers}
     return out
 
 
 def markdown(result: dict) -> str:
     names = list(result["variants"])
-    head = "| statistic (i = %d) | baseline | " % result["size"] + " | ".join(f"{n} | {n} − baseline" for n in names) + " |"
+    head = (
+        f"| statistic (i = {result['size']:d}) | baseline | "
+        + " | ".join(f"{n} | {n} − baseline" for n in names)
+        + " |"
+    )
     lines = [head, "|---|---|" + "---|---|" * len(names)]
     stats_ = list(dict.fromkeys(s for v in result["variants"].values() for s in v["numbers"]))
     for s in stats_:
@@ -140,8 +170,11 @@ def markdown(result: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m boxpush.analysis.sensitivity", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m boxpush.analysis.sensitivity",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     ap.add_argument("baseline", type=Path, help="folder with transfer/transfer.json (and training.csv) of the baseline")
     ap.add_argument("variants", nargs="+", help="NAME=FOLDER, each with transfer/transfer.json (and training.csv)")
     ap.add_argument("--size", type=int, default=8, help="the training team size compared (default 8)")
@@ -164,8 +197,14 @@ def main(argv: list[str] | None = None) -> int:
     print(markdown(result))
     for name, v in result["variants"].items():
         changes = v["world_changes"]
-        print(f"{name}: " + ("world changes not recorded (the baseline's matrix predates it)" if changes is None
-                             else f"world changes (baseline, variant): {changes}"))
+        print(
+            f"{name}: "
+            + (
+                "world changes not recorded (the baseline's matrix predates it)"
+                if changes is None
+                else f"world changes (baseline, variant): {changes}"
+            )
+        )
     return 0
 
 

@@ -26,22 +26,50 @@ from .cli import expand_runs
 from .inference import bootstrap_ci
 from .report import training_rows
 
-FIELDS = ("run", "n_agents", "rotation", "replicas", "episodes", "env_steps", "wall_seconds", "final_score_mean",
-          "final_score_ci95_low", "final_score_ci95_high", "final_score_min", "final_score_max", "best_half_mean",
-          "final_scores", "train_return_last_mean", "length_last_mean", "replica_steps_per_second")
+FIELDS = (
+    "run",
+    "n_agents",
+    "rotation",
+    "replicas",
+    "episodes",
+    "env_steps",
+    "wall_seconds",
+    "final_score_mean",
+    "final_score_ci95_low",
+    "final_score_ci95_high",
+    "final_score_min",
+    "final_score_max",
+    "best_half_mean",
+    "final_scores",
+    "train_return_last_mean",
+    "length_last_mean",
+    "replica_steps_per_second",
+)
 
 
 def table_row(row: dict) -> dict:
     scores = np.asarray(row["final_scores"], float)
     low, high = bootstrap_ci(scores)
     best = np.sort(scores)[::-1][: max(1, len(scores) // 2)]
-    return {"run": row["run"], "n_agents": row["n_agents"], "rotation": row["rotation"], "replicas": len(scores),
-            "episodes": row["episodes"], "env_steps": row["env_steps"], "wall_seconds": row["wall_seconds"],
-            "final_score_mean": float(scores.mean()), "final_score_ci95_low": low, "final_score_ci95_high": high,
-            "final_score_min": float(scores.min()), "final_score_max": float(scores.max()),
-            "best_half_mean": float(best.mean()), "final_scores": json.dumps([round(float(s), 4) for s in scores]),
-            "train_return_last_mean": row["train_return_last_mean"], "length_last_mean": row["length_last_mean"],
-            "replica_steps_per_second": row["replica_steps_per_second"]}
+    return {
+        "run": row["run"],
+        "n_agents": row["n_agents"],
+        "rotation": row["rotation"],
+        "replicas": len(scores),
+        "episodes": row["episodes"],
+        "env_steps": row["env_steps"],
+        "wall_seconds": row["wall_seconds"],
+        "final_score_mean": float(scores.mean()),
+        "final_score_ci95_low": low,
+        "final_score_ci95_high": high,
+        "final_score_min": float(scores.min()),
+        "final_score_max": float(scores.max()),
+        "best_half_mean": float(best.mean()),
+        "final_scores": json.dumps([round(float(s), 4) for s in scores]),
+        "train_return_last_mean": row["train_return_last_mean"],
+        "length_last_mean": row["length_last_mean"],
+        "replica_steps_per_second": row["replica_steps_per_second"],
+    }
 
 
 def read_table(path: Path) -> list[dict]:
@@ -83,9 +111,11 @@ def main(argv: list[str] | None = None) -> int:
     print("| n | C_r | replicas | episodes | env steps | final greedy score (95 % interval), range | best half |")
     print("|---:|---:|---:|---:|---:|---|---:|")
     for r in rows:
-        print(f"| {r['n_agents']} | {float(r['rotation']):g} | {r['replicas']} | {r['episodes']} | {int(float(r['env_steps'])):,} | "
-              f"{float(r['final_score_mean']):.1f} ({float(r['final_score_ci95_low']):.1f}–{float(r['final_score_ci95_high']):.1f}), "
-              f"{float(r['final_score_min']):.0f}–{float(r['final_score_max']):.0f} | {float(r['best_half_mean']):.1f} |")
+        print(
+            f"| {r['n_agents']} | {float(r['rotation']):g} | {r['replicas']} | {r['episodes']} | {int(float(r['env_steps'])):,} | "
+            f"{float(r['final_score_mean']):.1f} ({float(r['final_score_ci95_low']):.1f}–{float(r['final_score_ci95_high']):.1f}), "
+            f"{float(r['final_score_min']):.0f}–{float(r['final_score_max']):.0f} | {float(r['best_half_mean']):.1f} |"
+        )
     print(f"wrote {args.out}")
     return 0
 

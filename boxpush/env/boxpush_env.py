@@ -41,6 +41,7 @@ from .rewards import TERMS, reward_terms
 from .schema import EnvConfig, RewardConfig, reward_preset
 from .sensing import Sensor, state_vector
 
+
 @dataclass
 class _Restart:
     """Start poses drawn, and their states computed, by the step that finished the worlds ``index``."""
@@ -73,8 +74,15 @@ INFO_FLAGS = ("success", "wall")
 class BoxPushEnv(EnvBase):
     """B worlds × n agents. ``reward`` is a :class:`RewardConfig` or a preset name (``"full"``, …)."""
 
-    def __init__(self, cfg: EnvConfig | None = None, reward: RewardConfig | str = "full",
-                 batch_size: int = 1, seed: int | None = None, pose_repeat: int = 1, **overrides):
+    def __init__(
+        self,
+        cfg: EnvConfig | None = None,
+        reward: RewardConfig | str = "full",
+        batch_size: int = 1,
+        seed: int | None = None,
+        pose_repeat: int = 1,
+        **overrides,
+    ):
         if overrides:  # keyword overrides of single fields, validated like a config file
             cfg = EnvConfig(**{**(vars(cfg) if cfg is not None else {}), **overrides})
         cfg = cfg if cfg is not None else EnvConfig()
@@ -122,9 +130,7 @@ class BoxPushEnv(EnvBase):
             agents=Composite(reward=Unbounded((B, n, 1), dtype=torch.float32), shape=(B, n)), shape=(B,)
         )
         flags = lambda shape: {k: Categorical(2, shape, dtype=torch.bool) for k in ("done", "terminated", "truncated")}
-        self.done_spec = Composite(
-            **flags((B, 1)), agents=Composite(flags((B, n, 1)), shape=(B, n)), shape=(B,)
-        )
+        self.done_spec = Composite(**flags((B, 1)), agents=Composite(flags((B, n, 1)), shape=(B, n)), shape=(B,))
 
     # ---------------------------------------------------------------- state
     def _state(self, pos: np.ndarray, ang: np.ndarray, w: np.ndarray, vx: np.ndarray):
@@ -141,14 +147,22 @@ class BoxPushEnv(EnvBase):
         self._now = _Now(obs, dist, a)
         return obs, dist, a, b
 
-    def _pack(self, obs: torch.Tensor, terminated: torch.Tensor, truncated: torch.Tensor,
-              info: dict[str, torch.Tensor], reward: torch.Tensor | None = None) -> TensorDict:
+    def _pack(
+        self,
+        obs: torch.Tensor,
+        terminated: torch.Tensor,
+        truncated: torch.Tensor,
+        info: dict[str, torch.Tensor],
+        reward: torch.Tensor | None = None,
+    ) -> TensorDict:
         B, n = self.batch_size[0], self.n_agents
         done = terminated | truncated
         per_agent = lambda x: x.view(B, 1, 1).expand(B, n, 1)
         agents = {
             "observation": obs.unsqueeze(1).expand(B, n, obs.shape[-1]),
-            "done": per_agent(done), "terminated": per_agent(terminated), "truncated": per_agent(truncated),
+            "done": per_agent(done),
+            "terminated": per_agent(terminated),
+            "truncated": per_agent(truncated),
         }
         if reward is not None:
             agents["reward"] = per_agent(reward.to(torch.float32))
@@ -156,10 +170,13 @@ class BoxPushEnv(EnvBase):
             {
                 "agents": TensorDict(agents, batch_size=(B, n), device=self.device),
                 "info": TensorDict({k: v.view(B, 1) for k, v in info.items()}, batch_size=(B,), device=self.device),
-                "done": done.view(B, 1), "terminated": terminated.view(B, 1), "truncated": truncated.view(B, 1),
+                "done": done.view(B, 1),
+                "terminated": terminated.view(B, 1),
+                "truncated": truncated.view(B, 1),
             },
             # on the env's device: step_and_maybe_reset otherwise copies the tensordict with .to() every step
-            batch_size=(B,), device=self.device,
+            batch_size=(B,),
+            device=self.device,
         )
 
     def _pack_reset(self, obs: torch.Tensor) -> TensorDict:
@@ -182,7 +199,9 @@ class BoxPushEnv(EnvBase):
         if self.cfg.start_jitter_px > 0:
             pos += (torch.rand(count, 2, generator=self.rng, dtype=torch.float64) * 2 - 1) * self.cfg.start_jitter_px
         if self.cfg.start_jitter_deg > 0:
-            ang += (torch.rand(count, generator=self.rng, dtype=torch.float64) * 2 - 1) * math.radians(self.cfg.start_jitter_deg)
+            ang += (torch.rand(count, generator=self.rng, dtype=torch.float64) * 2 - 1) * math.radians(
+                self.cfg.start_jitter_deg
+            )
         return pos.numpy(), ang.numpy()
 
     def _draw_starts(self, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -305,7 +324,7 @@ class BoxPushEnv(EnvBase):
         self.rng.set_state(state["rng"])
         self._observe()  # the cached state (and no pending restart) of the loaded worlds
 
-    def subset(self, index) -> "BoxPushEnv":
+    def subset(self, index) -> BoxPushEnv:
         """A new env of the worlds ``index`` (in that order, renumbered 0..k-1): their box states, step
         counters and the start-jitter generator's state carry over (how the trainer retires finished
         replicas). Positions move to the new worlds' places in the shared space, which may round in the
@@ -316,7 +335,9 @@ class BoxPushEnv(EnvBase):
         env = BoxPushEnv(self.cfg, self.reward_cfg, batch_size=int(index.size))
         physics = {k: v[index] for k, v in self.physics.get_state().items()}
         physics["position"] = physics["position"] - self.physics.offsets[index] + env.physics.offsets
-        env.load_world_state({"physics": physics, "steps": self.steps[torch.from_numpy(index)], "rng": self.rng.get_state()})
+        env.load_world_state(
+            {"physics": physics, "steps": self.steps[torch.from_numpy(index)], "rng": self.rng.get_state()}
+        )
         return env
 
     def observe(self) -> TensorDict:
@@ -329,6 +350,9 @@ class BoxPushEnv(EnvBase):
         if not 0 <= index < self.batch_size[0]:
             raise IndexError(f"world index {index} outside 0..{self.batch_size[0] - 1}")
         return render_frame(
-            self.cfg, self.physics.position[index], float(self.physics.angle[index]),
-            None if actions is None else np.asarray(actions).reshape(-1), size=size,
+            self.cfg,
+            self.physics.position[index],
+            float(self.physics.angle[index]),
+            None if actions is None else np.asarray(actions).reshape(-1),
+            size=size,
         )

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import torch
 from tensordict import TensorDictBase
@@ -10,9 +10,14 @@ from tensordict import TensorDictBase
 from .boxpush_env import BoxPushEnv
 
 
-def run_episodes(env: BoxPushEnv, policy: Callable[[TensorDictBase], torch.Tensor],
-                 episodes_per_world: int = 1, noise: float | torch.Tensor = 0.0,
-                 generator: torch.Generator | None = None, trajectory: bool = False) -> dict[str, torch.Tensor]:
+def run_episodes(
+    env: BoxPushEnv,
+    policy: Callable[[TensorDictBase], torch.Tensor],
+    episodes_per_world: int = 1,
+    noise: float | torch.Tensor = 0.0,
+    generator: torch.Generator | None = None,
+    trajectory: bool = False,
+) -> dict[str, torch.Tensor]:
     """Step every world until each has finished ``episodes_per_world`` episodes.
 
     ``policy(td) -> actions [B, n]`` sees the current env tensordict. With ``noise = p``, each agent's action
@@ -36,7 +41,11 @@ def run_episodes(env: BoxPushEnv, policy: Callable[[TensorDictBase], torch.Tenso
             flip = torch.rand(B, n, generator=generator) < p
             actions = torch.where(flip, torch.randint(0, 6, (B, n), generator=generator), actions)
         if trajectory:
-            poses.append(torch.cat([torch.from_numpy(env.physics.position), torch.from_numpy(env.physics.angle)[:, None]], -1).clone())
+            poses.append(
+                torch.cat(
+                    [torch.from_numpy(env.physics.position), torch.from_numpy(env.physics.angle)[:, None]], -1
+                ).clone()
+            )
             acts.append(actions.clone())
         td.set(("agents", "action"), actions)
         steps_before = env.steps.clone()

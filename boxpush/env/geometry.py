@@ -36,9 +36,7 @@ def push_regions(box_width: float, box_length: float) -> tuple[torch.Tensor, tor
     then clockwise: 2 (+x, +L/4), 3 (+x, −L/4), 4 (−y), 5 (−x, −L/4), 6 (−x, +L/4).
     """
     hw, hl, q = box_width / 2, box_length / 2, box_length / 4
-    points = torch.tensor(
-        [[0.0, hl], [hw, q], [hw, -q], [0.0, -hl], [-hw, -q], [-hw, q]], dtype=torch.float64
-    )
+    points = torch.tensor([[0.0, hl], [hw, q], [hw, -q], [0.0, -hl], [-hw, -q], [-hw, q]], dtype=torch.float64)
     directions = torch.tensor(
         [[0.0, -1.0], [-1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [1.0, 0.0], [1.0, 0.0]], dtype=torch.float64
     )

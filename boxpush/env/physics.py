@@ -37,9 +37,7 @@ class PhysicsWorlds:
         self.dt = cfg.step_seconds / cfg.substeps
         self.space = pymunk.Space()  # zero gravity, damping 1.0 (none): velocity carries over between steps
         spacing = 2.0 * cfg.arena_size  # an empty arena's width between neighbours: no cross-world contact
-        self.offsets = np.stack(
-            [np.arange(batch, dtype=np.float64) * spacing, np.zeros(batch)], axis=1
-        )
+        self.offsets = np.stack([np.arange(batch, dtype=np.float64) * spacing, np.zeros(batch)], axis=1)
         self.bodies: list[pymunk.Body] = []
         self.boxes: list[pymunk.Poly] = []
         w, l = cfg.box_size
@@ -56,7 +54,10 @@ class PhysicsWorlds:
                 seg = pymunk.Segment(static, (a[0] + ox, a[1]), (b[0] + ox, b[1]), WALL_RADIUS)
                 seg.collision_type = WALL
                 shapes.append(seg)
-            verts = [(ox + tx + v.x * math.cos(ta) - v.y * math.sin(ta), ty + v.x * math.sin(ta) + v.y * math.cos(ta)) for v in target_local]
+            verts = [
+                (ox + tx + v.x * math.cos(ta) - v.y * math.sin(ta), ty + v.x * math.sin(ta) + v.y * math.cos(ta))
+                for v in target_local
+            ]
             target = pymunk.Poly(static, verts)
             target.collision_type = TARGET
             shapes.append(target)
@@ -95,7 +96,12 @@ class PhysicsWorlds:
         # Its Body properties build a Vec2d per read (about 1 µs); chipmunk's own getters, which pymunk
         # wraps, cost a fifth of that, and this pass is most of the physics' Python overhead.
         rows = range(self.batch) if index is None else index.tolist()
-        get_p, get_v, get_a, get_w = _cp.cpBodyGetPosition, _cp.cpBodyGetVelocity, _cp.cpBodyGetAngle, _cp.cpBodyGetAngularVelocity
+        get_p, get_v, get_a, get_w = (
+            _cp.cpBodyGetPosition,
+            _cp.cpBodyGetVelocity,
+            _cp.cpBodyGetAngle,
+            _cp.cpBodyGetAngularVelocity,
+        )
         flat = []
         for i in rows:
             ptr = self._ptrs[i]
@@ -107,8 +113,14 @@ class PhysicsWorlds:
         self.velocity[rows] = state[:, 3:5]
         self.angular_velocity[rows] = state[:, 5]
 
-    def set_pose(self, index: np.ndarray, position: np.ndarray, angle: np.ndarray,
-                 velocity: np.ndarray | None = None, angular_velocity: np.ndarray | None = None) -> None:
+    def set_pose(
+        self,
+        index: np.ndarray,
+        position: np.ndarray,
+        angle: np.ndarray,
+        velocity: np.ndarray | None = None,
+        angular_velocity: np.ndarray | None = None,
+    ) -> None:
         """Place the boxes of worlds ``index`` (at rest unless velocities are given)."""
         xy = (position + self.offsets[index]).tolist()
         ang = np.asarray(angle, dtype=np.float64).tolist()

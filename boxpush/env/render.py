@@ -29,8 +29,9 @@ def _rect_mask(xs, ys, center, angle, half_w, half_h):
     return (np.abs(lx) <= half_w) & (np.abs(ly) <= half_h)
 
 
-def render_frame(cfg: EnvConfig, box_pos, box_angle: float, actions=None, size: int = 400,
-                 sensor: bool = True) -> np.ndarray:
+def render_frame(
+    cfg: EnvConfig, box_pos, box_angle: float, actions=None, size: int = 400, sensor: bool = True
+) -> np.ndarray:
     """Frame ``[size, size, 3]`` uint8 of a box at ``box_pos`` (px), ``box_angle`` (rad)."""
     scale = size / cfg.arena_size
     coords = (np.arange(size) + 0.5) / scale

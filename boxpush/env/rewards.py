@@ -27,9 +27,13 @@ TERMS = ("distance", "rotation", "collision", "goal")  # in the order R_tot sums
 
 def reward_terms(
     cfg: RewardConfig,
-    dist_old: np.ndarray, dist_new: np.ndarray,
-    alpha_old: np.ndarray, alpha_new: np.ndarray, beta_new: np.ndarray,
-    wall_contact: np.ndarray, target_contact: np.ndarray,
+    dist_old: np.ndarray,
+    dist_new: np.ndarray,
+    alpha_old: np.ndarray,
+    alpha_new: np.ndarray,
+    beta_new: np.ndarray,
+    wall_contact: np.ndarray,
+    target_contact: np.ndarray,
 ) -> dict[str, np.ndarray]:
     """Each weighted term of ``TERMS``, their sum ``total`` and the 0–100 ``score``."""
     quality = goal_quality(alpha_new, beta_new)
@@ -39,6 +43,8 @@ def reward_terms(
         "collision": wall_contact * cfg.collision,
         "goal": target_contact * (cfg.goal * quality),
     }
-    terms["total"] = sum((terms[k] for k in TERMS[1:]), terms[TERMS[0]])  # left to right: float sums depend on the order
+    terms["total"] = sum(
+        (terms[k] for k in TERMS[1:]), terms[TERMS[0]]
+    )  # left to right: float sums depend on the order
     terms["score"] = target_contact * (100.0 * quality)
     return terms

@@ -19,7 +19,14 @@ def _pair(name: str, value, positive: bool = False) -> None:
         require(all(float(v) > 0 for v in value), f"{name} must be positive, got {list(value)}")
 
 
-OBS_LAYOUT_KEYS = ("obs_size", "n_sectors", "include_beta", "sensor_range", "angular_velocity_scale_deg", "velocity_scale")
+OBS_LAYOUT_KEYS = (
+    "obs_size",
+    "n_sectors",
+    "include_beta",
+    "sensor_range",
+    "angular_velocity_scale_deg",
+    "velocity_scale",
+)
 
 
 @dataclass
@@ -58,7 +65,10 @@ class EnvConfig:
         require(self.step_seconds > 0, f"env.step_seconds must be positive, got {self.step_seconds}")
         require(self.substeps >= 1, f"env.substeps must be >= 1, got {self.substeps}")
         require(self.sensor_range > 0, f"env.sensor_range must be positive, got {self.sensor_range}")
-        require(3 <= self.n_sectors <= 62, f"env.n_sectors must be in 3..62 (the sensor packs sectors into int64 bit masks), got {self.n_sectors}")
+        require(
+            3 <= self.n_sectors <= 62,
+            f"env.n_sectors must be in 3..62 (the sensor packs sectors into int64 bit masks), got {self.n_sectors}",
+        )
         require(self.start_jitter_px >= 0, f"env.start_jitter_px must be >= 0, got {self.start_jitter_px}")
         require(self.start_jitter_deg >= 0, f"env.start_jitter_deg must be >= 0, got {self.start_jitter_deg}")
         require(self.on_wall in ("end", "continue"), f"env.on_wall must be 'end' or 'continue', got {self.on_wall!r}")
@@ -70,12 +80,16 @@ class EnvConfig:
         self.target_position = [float(v) for v in self.target_position]
         self.start_position = [float(v) for v in self.start_position]
         half = max(self.box_size) / 2
-        for name, (x, y) in (("env.start_position", self.start_position), ("env.target_position", self.target_position)):
-            require(
-                0 < x < self.arena_size and 0 < y < self.arena_size, f"{name} {[x, y]} lies outside the arena"
-            )
+        for name, (x, y) in (
+            ("env.start_position", self.start_position),
+            ("env.target_position", self.target_position),
+        ):
+            require(0 < x < self.arena_size and 0 < y < self.arena_size, f"{name} {[x, y]} lies outside the arena")
         require(
-            all(half + self.start_jitter_px < c < self.arena_size - half - self.start_jitter_px for c in self.start_position),
+            all(
+                half + self.start_jitter_px < c < self.arena_size - half - self.start_jitter_px
+                for c in self.start_position
+            ),
             f"env.start_position {self.start_position} (with jitter {self.start_jitter_px} px) lets the box touch a wall at reset",
         )
 
@@ -105,7 +119,9 @@ class RewardConfig:
     def __post_init__(self) -> None:
         require(self.distance >= 0, f"reward.distance must be >= 0, got {self.distance}")
         require(self.rotation >= 0, f"reward.rotation must be >= 0, got {self.rotation}")
-        require(-1 <= self.rotation_offset <= 1, f"reward.rotation_offset must be in [-1, 1], got {self.rotation_offset}")
+        require(
+            -1 <= self.rotation_offset <= 1, f"reward.rotation_offset must be in [-1, 1], got {self.rotation_offset}"
+        )
         require(self.collision <= 0, f"reward.collision is a penalty and must be <= 0, got {self.collision}")
         require(self.goal >= 0, f"reward.goal must be >= 0, got {self.goal}")
 

@@ -26,7 +26,10 @@ class ScriptedTeam:
             cfg.target_position, math.radians(cfg.target_angle_deg), cfg.target_size[0], cfg.box_size[1]
         )
         self.goal = torch.tensor([px, py], dtype=torch.float64)
-        back = torch.tensor([math.cos(math.radians(cfg.target_angle_deg)), math.sin(math.radians(cfg.target_angle_deg))], dtype=torch.float64)
+        back = torch.tensor(
+            [math.cos(math.radians(cfg.target_angle_deg)), math.sin(math.radians(cfg.target_angle_deg))],
+            dtype=torch.float64,
+        )
         self.staging = self.goal - 80.0 * back  # on the mid-line, 80 px short of contact
         self.push_dir = back
         self.dv, self.dw = env._dv_table, env._dw_table

@@ -104,15 +104,23 @@ _ONE_HOT = np.eye(3, dtype=np.float32)
 
 
 def state_vector(
-    cfg: EnvConfig, sectors: np.ndarray, alpha: np.ndarray, beta: np.ndarray,
-    angular_velocity: np.ndarray, velocity_x: np.ndarray,
+    cfg: EnvConfig,
+    sectors: np.ndarray,
+    alpha: np.ndarray,
+    beta: np.ndarray,
+    angular_velocity: np.ndarray,
+    velocity_x: np.ndarray,
 ) -> torch.Tensor:
     """The float32 state ``[B, obs_size]`` every agent sees (built in numpy, handed out as a tensor)."""
     B, K = sectors.shape
     obs = np.empty((B, cfg.obs_size), dtype=np.float32)
     obs[:, : 3 * K] = _ONE_HOT[sectors].reshape(B, 3 * K)
-    scalars = {"alpha": alpha / math.pi, "beta": beta / math.pi,
-               "omega": angular_velocity / math.radians(cfg.angular_velocity_scale_deg), "v": velocity_x / cfg.velocity_scale}
+    scalars = {
+        "alpha": alpha / math.pi,
+        "beta": beta / math.pi,
+        "omega": angular_velocity / math.radians(cfg.angular_velocity_scale_deg),
+        "v": velocity_x / cfg.velocity_scale,
+    }
     for j, name in enumerate(cfg.obs_scalars, start=3 * K):  # the layout's order (EnvConfig.obs_scalars)
         obs[:, j] = scalars[name]
     return torch.from_numpy(obs)

@@ -39,22 +39,59 @@ def write_outputs(result: dict, out: Path) -> list[Path]:
     partial.mkdir(parents=True)
     with open(partial / "transfer.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["noise", "train_size", "test_size", "mean_score", "se_score", "ci95_low", "ci95_high", "success_rate", "episodes"])
+        w.writerow(
+            [
+                "noise",
+                "train_size",
+                "test_size",
+                "mean_score",
+                "se_score",
+                "ci95_low",
+                "ci95_high",
+                "success_rate",
+                "episodes",
+            ]
+        )
         for a, noise in enumerate(p["noise"]):
             for r, i in enumerate(p["train_sizes"]):
                 for c, j in enumerate(p["test_sizes"]):
-                    w.writerow([noise, i, j, *("" if np.isnan(x[a, r, c]) else f"{x[a, r, c]:.4f}"  # NaN: one replica or episode
-                                               for x in (mean, se, low, high, success)), p["episodes"]])
+                    w.writerow(
+                        [
+                            noise,
+                            i,
+                            j,
+                            *(
+                                "" if np.isnan(x[a, r, c]) else f"{x[a, r, c]:.4f}"  # NaN: one replica or episode
+                                for x in (mean, se, low, high, success)
+                            ),
+                            p["episodes"],
+                        ]
+                    )
     nulls = lambda t: np.where(np.isnan(t.numpy()), None, t.numpy()).tolist()  # JSON has no NaN
-    payload = {**{k: v for k, v in result.items() if k not in (*cells, "replica_mean", "replica_episodes")},
-               **{k: nulls(result[k]) for k in (*cells, "replica_mean")},
-               "replica_episodes": result["replica_episodes"].tolist(),
-               "axes": "mean, se, ci95_*, success: [noise][train_size][test_size]; replica_mean: [noise][train_size][test_size][kept replica]; replica_episodes: [train_size][test_size][kept replica]"}
+    payload = {
+        **{k: v for k, v in result.items() if k not in (*cells, "replica_mean", "replica_episodes")},
+        **{k: nulls(result[k]) for k in (*cells, "replica_mean")},
+        "replica_episodes": result["replica_episodes"].tolist(),
+        "axes": "mean, se, ci95_*, success: [noise][train_size][test_size]; replica_mean: [noise][train_size][test_size][kept replica]; replica_episodes: [train_size][test_size][kept replica]",
+    }
     (partial / "transfer.json").write_text(json.dumps(payload, indent=2))
-    span = lambda d: (f"{min(d.values())}" if min(d.values()) == max(d.values()) else f"{min(d.values())}–{max(d.values())}")
-    counts = f"{p['episodes']} episodes per cell, top {span(p['top_k'])} of {span(p['replicas_available'])} replicas per i"
+    span = lambda d: (
+        f"{min(d.values())}" if min(d.values()) == max(d.values()) else f"{min(d.values())}–{max(d.values())}"
+    )
+    counts = (
+        f"{p['episodes']} episodes per cell, top {span(p['top_k'])} of {span(p['replicas_available'])} replicas per i"
+    )
     for a, noise in enumerate(p["noise"]):
-        heatmap(mean[a], low[a], high[a], p["train_sizes"], p["test_sizes"], noise, counts, partial / f"heatmap_noise{noise:g}.png")
+        heatmap(
+            mean[a],
+            low[a],
+            high[a],
+            p["train_sizes"],
+            p["test_sizes"],
+            noise,
+            counts,
+            partial / f"heatmap_noise{noise:g}.png",
+        )
     fig5(mean, low, high, p["train_sizes"], p["test_sizes"], p["noise"], counts, partial / "fig5.png")
     written = []
     for f in sorted(partial.iterdir()):
@@ -92,8 +129,10 @@ def evaluate_from_hydra(cfg: DictConfig) -> dict:
     except KeyboardInterrupt:
         fail("interrupted (SIGINT); no result files were written", 130)
     written = write_outputs(result, out)
-    print(f"boxpush: transfer matrix ({len(result['protocol']['train_sizes'])} x {len(result['protocol']['test_sizes'])}, "
-          f"noise {result['protocol']['noise']}) in {time.perf_counter() - t0:.0f} s; wrote:")
+    print(
+        f"boxpush: transfer matrix ({len(result['protocol']['train_sizes'])} x {len(result['protocol']['test_sizes'])}, "
+        f"noise {result['protocol']['noise']}) in {time.perf_counter() - t0:.0f} s; wrote:"
+    )
     for w in written:
         print(f"  {w}")
     return {"output_dir": str(out)}

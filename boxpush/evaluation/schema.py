@@ -23,12 +23,23 @@ class TransferConfig:
 
     def __post_init__(self) -> None:
         require(len(self.sources) > 0, "sources is empty: give run folders, sweep folders or summary.json files")
-        require(len(self.test_sizes) > 0 and all(int(j) >= 1 for j in self.test_sizes), f"test_sizes must be team sizes >= 1, got {list(self.test_sizes)}")
+        require(
+            len(self.test_sizes) > 0 and all(int(j) >= 1 for j in self.test_sizes),
+            f"test_sizes must be team sizes >= 1, got {list(self.test_sizes)}",
+        )
         if self.train_sizes is not None:
-            require(len(self.train_sizes) > 0 and all(int(i) >= 1 for i in self.train_sizes), f"train_sizes must be team sizes >= 1, got {list(self.train_sizes)}")
+            require(
+                len(self.train_sizes) > 0 and all(int(i) >= 1 for i in self.train_sizes),
+                f"train_sizes must be team sizes >= 1, got {list(self.train_sizes)}",
+            )
         require(self.top_k is None or self.top_k >= 1, f"top_k must be >= 1 (or null for half), got {self.top_k}")
         require(self.episodes >= 2, f"episodes must be >= 2 (a standard error needs two), got {self.episodes}")
-        require(len(self.noise) > 0 and all(0 <= float(p) <= 1 for p in self.noise), f"noise levels must lie in [0, 1], got {list(self.noise)}")
+        require(
+            len(self.noise) > 0 and all(0 <= float(p) <= 1 for p in self.noise),
+            f"noise levels must lie in [0, 1], got {list(self.noise)}",
+        )
         require(0 <= self.seed < 2**64, f"seed must be in [0, 2**64 - 1] (what torch takes), got {self.seed}")
-        require(all(str(f).endswith(".json") for f in self.add_rows_from),
-                f"add_rows_from takes transfer.json files of earlier evaluations, got {list(self.add_rows_from)}")
+        require(
+            all(str(f).endswith(".json") for f in self.add_rows_from),
+            f"add_rows_from takes transfer.json files of earlier evaluations, got {list(self.add_rows_from)}",
+        )

@@ -39,12 +39,11 @@ import torch
 from ..env import BoxPushEnv, EnvConfig, RewardConfig
 from ..env.episodes import run_episodes
 from ..env.schema import OBS_LAYOUT_KEYS
-from .schema import TransferConfig
 from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet, greedy_actions
 from ..stats import cluster_bootstrap_ci, mean_and_se
 from ..training.checkpoint import FINAL, CheckpointError, load_final
 from ..training.resources import WORLD_BYTES, ResourceError, qnet_params, require_memory
-
+from .schema import TransferConfig
 
 
 class EvaluationError(RuntimeError):
@@ -63,9 +62,15 @@ def find_network_files(source: Path) -> list[Path]:
         if not isinstance(jobs, list):
             raise EvaluationError(f"{source} is not a sweep summary (no 'jobs' list)")
         for k, j in enumerate(jobs):
-            if not isinstance(j, dict) or not isinstance(j.get("status", ""), str) or not isinstance(j.get("networks") or "", str):
-                raise EvaluationError(f"{source} is not a sweep summary: job {k} is not an object with a string "
-                                      f"'status' and 'networks' (got {str(j)[:100]})")
+            if (
+                not isinstance(j, dict)
+                or not isinstance(j.get("status", ""), str)
+                or not isinstance(j.get("networks") or "", str)
+            ):
+                raise EvaluationError(
+                    f"{source} is not a sweep summary: job {k} is not an object with a string "
+                    f"'status' and 'networks' (got {str(j)[:100]})"
+                )
         return [Path(j["networks"]) for j in jobs if j.get("status") == "finished" and j.get("networks")]
     if source.is_file() and source.name == FINAL:
         return [source]
@@ -81,6 +86,7 @@ def find_network_files(source: Path) -> list[Path]:
 @dataclass
 class Pool:
     """Every replica of every run of one training team size i."""
+
     n_agents: int
     params: dict  # name -> [R, i, ...]
     scores: torch.Tensor  # [R] final greedy scores from training
@@ -104,21 +110,30 @@ def load_pools(sources: list, rotation_weight: float | None = None) -> tuple[dic
         try:
             data = load_final(f)
             EnvConfig(**data["env"]), RewardConfig(**data["reward"])  # a file from another version or edited by hand
-            [data["obs_layout"][k] for k in OBS_LAYOUT_KEYS], [data["architecture"][k] for k in ("obs_size", "hidden", "n_actions")]
+            (
+                [data["obs_layout"][k] for k in OBS_LAYOUT_KEYS],
+                [data["architecture"][k] for k in ("obs_size", "hidden", "n_actions")],
+            )
         except (FileNotFoundError, CheckpointError) as exc:
             raise EvaluationError(str(exc)) from exc
         except (KeyError, TypeError, ValueError) as exc:
-            raise EvaluationError(f"{f} is a damaged boxpush final-networks file ({type(exc).__name__}: "
-                                  f"{str(exc).splitlines()[0][:200] if str(exc) else ''})") from exc
+            raise EvaluationError(
+                f"{f} is a damaged boxpush final-networks file ({type(exc).__name__}: "
+                f"{str(exc).splitlines()[0][:200] if str(exc) else ''})"
+            ) from exc
         loaded.append((f, data))
     weights = sorted({float(d["reward"].get("rotation", float("nan"))) for _, d in loaded})
     if rotation_weight is not None:
-        loaded = [(f, d) for f, d in loaded if float(d["reward"].get("rotation", float("nan"))) == float(rotation_weight)]
+        loaded = [
+            (f, d) for f, d in loaded if float(d["reward"].get("rotation", float("nan"))) == float(rotation_weight)
+        ]
         if not loaded:
             raise EvaluationError(f"no runs trained with rotation weight C_r = {rotation_weight}; found {weights}")
     elif len(weights) > 1:
-        raise EvaluationError(f"the sources mix runs trained with different rotation weights C_r {weights}; "
-                              "choose one with rotation_weight=<C_r>")
+        raise EvaluationError(
+            f"the sources mix runs trained with different rotation weights C_r {weights}; "
+            "choose one with rotation_weight=<C_r>"
+        )
     files = [f for f, _ in loaded]
     by_size: dict[int, list] = {}
     layout_ref = env_ref = None
@@ -128,23 +143,34 @@ def load_pools(sources: list, rotation_weight: float | None = None) -> tuple[dic
             layout_ref = (f, layout, data["architecture"])
         elif layout != layout_ref[1] or data["architecture"] != layout_ref[2]:
             diff = {k: (layout_ref[1][k], layout[k]) for k in OBS_LAYOUT_KEYS if layout_ref[1][k] != layout[k]}
-            raise EvaluationError(f"{f} has another observation layout or network than {layout_ref[0]}: "
-                                  f"{diff or 'architecture ' + str((layout_ref[2], data['architecture']))}")
+            raise EvaluationError(
+                f"{f} has another observation layout or network than {layout_ref[0]}: "
+                f"{diff or 'architecture ' + str((layout_ref[2], data['architecture']))}"
+            )
         world = world_of(data["env"])
         if env_ref is None:
             env_ref = (f, world)
         elif world != env_ref[1]:
             diff = {k: (env_ref[1].get(k), world.get(k)) for k in world if env_ref[1].get(k) != world.get(k)}
-            raise EvaluationError(f"{f} was trained in another world than {env_ref[0]}: {diff}; "
-                                  "transfer compares team sizes in one world")
+            raise EvaluationError(
+                f"{f} was trained in another world than {env_ref[0]}: {diff}; transfer compares team sizes in one world"
+            )
         by_size.setdefault(int(data["n_agents"]), []).append((f, data))
     pools = {}
     for i, items in sorted(by_size.items()):
         params = {k: torch.cat([d["params"][k] for _, d in items]) for k in PARAM_NAMES}
         scores = torch.cat([d["final_score"].double() for _, d in items])
         origins = [(str(f), r) for f, d in items for r in range(d["n_seeds"])]
-        pools[i] = Pool(i, params, scores, origins, items[0][1]["architecture"], layout_ref[1], items[0][1]["env"],
-                        items[0][1]["reward"])
+        pools[i] = Pool(
+            i,
+            params,
+            scores,
+            origins,
+            items[0][1]["architecture"],
+            layout_ref[1],
+            items[0][1]["env"],
+            items[0][1]["reward"],
+        )
     return pools, [str(f) for f in files]
 
 
@@ -152,8 +178,10 @@ def transfer_memory(architecture: dict, j: int, worlds: int) -> dict[str, int]:
     """Bytes one cell of test size j allocates: ``worlds`` worlds of j agents and a network per agent per world."""
     obs = int(architecture["obs_size"])
     params = qnet_params(obs, architecture["hidden"])
-    return {"networks": worlds * j * params * 4 * 2,  # gathered from the pool, then copied into the net
-            "worlds": worlds * (WORLD_BYTES + j * obs * 4 * 6)}
+    return {
+        "networks": worlds * j * params * 4 * 2,  # gathered from the pool, then copied into the net
+        "worlds": worlds * (WORLD_BYTES + j * obs * 4 * 6),
+    }
 
 
 def top_k(pool: Pool, k: int | None) -> torch.Tensor:
@@ -167,7 +195,9 @@ def top_k(pool: Pool, k: int | None) -> torch.Tensor:
     return torch.tensor(order[:k])
 
 
-def sample_teams(kept: torch.Tensor, i: int, j: int, episodes: int, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+def sample_teams(
+    kept: torch.Tensor, i: int, j: int, episodes: int, gen: torch.Generator
+) -> tuple[torch.Tensor, torch.Tensor]:
     """For each episode a replica from ``kept`` and j agent indices into its i networks.
 
     j <= i: j distinct networks; j > i: all i networks (in random order) then j − i drawn with replacement.
@@ -228,20 +258,30 @@ def evaluate_rows(cfg: TransferConfig, log=print, before_cells=None) -> dict:
     arch = ref.architecture
     M, I, P = cfg.episodes, len(train_sizes), len(noise)
     try:  # before any env or network is built: a cell of the largest test size is what must fit
-        require_memory(transfer_memory(arch, max(test_sizes), M), f"test team size {max(test_sizes)}",
-                       "test smaller team sizes or fewer episodes")
+        require_memory(
+            transfer_memory(arch, max(test_sizes), M),
+            f"test team size {max(test_sizes)}",
+            "test smaller team sizes or fewer episodes",
+        )
     except ResourceError as exc:
         raise EvaluationError(str(exc)) from None
     mean = torch.zeros(P, I, len(test_sizes), dtype=torch.float64)
     se = torch.zeros_like(mean)
     success = torch.zeros_like(mean)
     ci = torch.zeros(2, P, I, len(test_sizes), dtype=torch.float64)  # [low/high, noise, i, j]
-    protocol = {"train_sizes": train_sizes, "test_sizes": test_sizes, "noise": noise, "episodes": M,
-                "top_k": {str(i): len(kept[i]) for i in train_sizes},
-                "replicas_available": {str(i): len(pools[i].scores) for i in train_sizes},
-                "seed": cfg.seed, "rotation_weight": float(next(iter(pools.values())).reward.get("rotation", float("nan"))),
-                "world": world_of(ref.env), "obs_layout": ref.layout,
-                "score": "goal reward (Eq. 9), 0 when the target is not reached"}
+    protocol = {
+        "train_sizes": train_sizes,
+        "test_sizes": test_sizes,
+        "noise": noise,
+        "episodes": M,
+        "top_k": {str(i): len(kept[i]) for i in train_sizes},
+        "replicas_available": {str(i): len(pools[i].scores) for i in train_sizes},
+        "seed": cfg.seed,
+        "rotation_weight": float(next(iter(pools.values())).reward.get("rotation", float("nan"))),
+        "world": world_of(ref.env),
+        "obs_layout": ref.layout,
+        "score": "goal reward (Eq. 9), 0 when the target is not reached",
+    }
     if before_cells is not None:
         before_cells(protocol)
     # per kept replica (in ``kept_replicas`` order) its mean score and episode count in each cell, for
@@ -258,19 +298,27 @@ def evaluate_rows(cfg: TransferConfig, log=print, before_cells=None) -> dict:
 
             for pp, p in enumerate(noise):
                 # a fresh env per noise level too: a cell's result then cannot depend on what ran before it
-                env = BoxPushEnv(EnvConfig(**{**ref.env, "n_agents": j}), RewardConfig(), batch_size=M,
-                                 seed=cell_seed(cfg.seed, STARTS, i, j))
+                env = BoxPushEnv(
+                    EnvConfig(**{**ref.env, "n_agents": j}),
+                    RewardConfig(),
+                    batch_size=M,
+                    seed=cell_seed(cfg.seed, STARTS, i, j),
+                )
                 flips = torch.Generator().manual_seed(cell_seed(cfg.seed, NOISE, i, j, p))
                 res = run_episodes(env, policy, episodes_per_world=1, noise=p, generator=flips)
                 order = torch.argsort(res["world"])  # back into world order
                 score = res["score"].double()[order]
                 mean[pp, ii, jj], se[pp, ii, jj] = mean_and_se(score)
-                low, high = cluster_bootstrap_ci(score.numpy(), replica.numpy(), seed=cell_seed(cfg.seed, BOOTSTRAP, i, j, p))
+                low, high = cluster_bootstrap_ci(
+                    score.numpy(), replica.numpy(), seed=cell_seed(cfg.seed, BOOTSTRAP, i, j, p)
+                )
                 ci[:, pp, ii, jj] = torch.tensor([max(low, 0.0), min(high, 100.0)])  # a score lies in 0-100
                 slot = (replica[:, None] == kept[i][None, :]).double().argmax(1)  # episode -> place in kept list
                 count = torch.bincount(slot, minlength=len(kept[i]))
                 total = torch.zeros(len(kept[i]), dtype=torch.float64).index_add_(0, slot, score)
-                replica_mean[pp, ii, jj, : len(kept[i])] = torch.where(count > 0, total / count.clamp(min=1), float("nan"))
+                replica_mean[pp, ii, jj, : len(kept[i])] = torch.where(
+                    count > 0, total / count.clamp(min=1), float("nan")
+                )
                 replica_episodes[ii, jj, : len(kept[i])] = count
                 success[pp, ii, jj] = res["success"].double()[order].mean()
         log(f"test team size j={j}: {P * I * M} episodes done")
@@ -278,8 +326,13 @@ def evaluate_rows(cfg: TransferConfig, log=print, before_cells=None) -> dict:
         "protocol": protocol,
         "sources": files,
         "kept_replicas": {str(i): [pools[i].origins[r] for r in kept[i].tolist()] for i in train_sizes},
-        "mean": mean, "se": se, "ci95_low": ci[0], "ci95_high": ci[1], "success": success,
-        "replica_mean": replica_mean, "replica_episodes": replica_episodes,
+        "mean": mean,
+        "se": se,
+        "ci95_low": ci[0],
+        "ci95_high": ci[1],
+        "success": success,
+        "replica_mean": replica_mean,
+        "replica_episodes": replica_episodes,
     }
 
 
@@ -295,13 +348,18 @@ def read_rows(path: Path) -> dict:
         data = json.loads(path.read_text())
         p = data["protocol"]
         [p[k] for k in (*SAME_PROTOCOL, "train_sizes", "top_k", "replicas_available")]
-        out = {**data, **{k: torch.tensor(np.array(data[k], dtype=np.float64)) for k in ROW_TENSORS},
-               "replica_episodes": torch.tensor(data["replica_episodes"], dtype=torch.int64)}
+        out = {
+            **data,
+            **{k: torch.tensor(np.array(data[k], dtype=np.float64)) for k in ROW_TENSORS},
+            "replica_episodes": torch.tensor(data["replica_episodes"], dtype=torch.int64),
+        }
     except FileNotFoundError:
         raise EvaluationError(f"add_rows_from: {path} does not exist") from None
     except (ValueError, KeyError, TypeError, RecursionError) as exc:  # RecursionError: nested too deep for json
-        raise EvaluationError(f"add_rows_from: {path} is not a transfer.json of this version with per-replica "
-                              f"cell means ({type(exc).__name__}: {str(exc)[:120]})") from None
+        raise EvaluationError(
+            f"add_rows_from: {path} is not a transfer.json of this version with per-replica "
+            f"cell means ({type(exc).__name__}: {str(exc)[:120]})"
+        ) from None
     return {**out, "path": str(path)}
 
 
@@ -321,14 +379,20 @@ def plan_rows(p: dict, top_k_rule: int | None, earlier: list[dict], log=print) -
         q, where = e["protocol"], e["path"]
         for key in SAME_PROTOCOL:
             if q[key] != p[key]:
-                raise EvaluationError(f"add_rows_from: {where} has {key} = {q[key]}, this evaluation {p[key]}: "
-                                      "its rows would not be the ones this protocol computes")
+                raise EvaluationError(
+                    f"add_rows_from: {where} has {key} = {q[key]}, this evaluation {p[key]}: "
+                    "its rows would not be the ones this protocol computes"
+                )
         recorded = all(key in q for key in ("world", "obs_layout"))
         for key in ("world", "obs_layout"):
             if key not in q:
                 log(f"add_rows_from: {where} does not record its {key} (an older file); its rows are taken as given")
             elif q[key] != (ours := json.loads(json.dumps(p[key]))):  # as JSON stores it: tuples are lists there
-                diff = {k: (q[key].get(k), ours.get(k)) for k in sorted(set(q[key]) | set(ours)) if q[key].get(k) != ours.get(k)}
+                diff = {
+                    k: (q[key].get(k), ours.get(k))
+                    for k in sorted(set(q[key]) | set(ours))
+                    if q[key].get(k) != ours.get(k)
+                }
                 raise EvaluationError(f"add_rows_from: {where} was evaluated on another {key}: {diff}")
         for k, i in enumerate(q["train_sizes"]):
             if origin.get(i) == "evaluated":
@@ -339,8 +403,10 @@ def plan_rows(p: dict, top_k_rule: int | None, earlier: list[dict], log=print) -
             available, kept = q["replicas_available"][str(i)], q["top_k"][str(i)]
             expected = max(1, available // 2) if top_k_rule is None else top_k_rule
             if kept != expected:
-                raise EvaluationError(f"add_rows_from: {where} keeps {kept} of {available} replicas of size {i}; "
-                                      f"this evaluation's top_k={top_k_rule} keeps {expected}")
+                raise EvaluationError(
+                    f"add_rows_from: {where} keeps {kept} of {available} replicas of size {i}; "
+                    f"this evaluation's top_k={top_k_rule} keeps {expected}"
+                )
             earlier_origin = q.get("rows_from", {}).get(str(i), "evaluated")  # a file that merged rows itself
             origin[i] = where if earlier_origin == "evaluated" else earlier_origin
             rows[i] = (n, k)
@@ -376,9 +442,19 @@ def add_rows(result: dict, earlier: list[dict], plan: dict, log=print) -> dict:
     added = [f for i in plan["rows"] for f, _ in kept[i]]  # the files of an added row's kept replicas
     for i in sorted(plan["rows"]):
         log(f"training size {i}: row from {plan['origin'][i]}")
-    protocol = {**p, "train_sizes": sizes, "top_k": by("top_k"), "replicas_available": by("replicas_available"),
-                "rows_from": {str(i): plan["origin"][i] for i in sizes}}
+    protocol = {
+        **p,
+        "train_sizes": sizes,
+        "top_k": by("top_k"),
+        "replicas_available": by("replicas_available"),
+        "rows_from": {str(i): plan["origin"][i] for i in sizes},
+    }
     if plan["world_unchecked"]:
         protocol["world_unchecked"] = plan["world_unchecked"]
-    return {**result, **merged, "protocol": protocol, "sources": sorted(set(result["sources"]) | set(added)),
-            "kept_replicas": kept}
+    return {
+        **result,
+        **merged,
+        "protocol": protocol,
+        "sources": sorted(set(result["sources"]) | set(added)),
+        "kept_replicas": kept,
+    }

@@ -65,8 +65,13 @@ def time_updates(group_size: int, obs_size: int, hidden, n_actions: int, batch_s
     G = min(int(group_size), TIMED_NETWORKS)
     with torch.random.fork_rng(devices=[]):
         gen = torch.Generator().manual_seed(0)
-        cfg = IQLConfig(update="fused", hidden=list(hidden), batch_size=batch_size,
-                        learning_starts=max(batch_size, 32), buffer_size=max(batch_size, 1000))
+        cfg = IQLConfig(
+            update="fused",
+            hidden=list(hidden),
+            batch_size=batch_size,
+            learning_starts=max(batch_size, 32),
+            buffer_size=max(batch_size, 1000),
+        )
         learners = IQLearners(cfg, (1, G), obs_size, generator=gen)
         update = native.NativeDQNUpdate(learners.qnet, learners.optimizer)
         x = torch.randn(G, batch_size, obs_size, generator=gen)
@@ -107,14 +112,19 @@ def choose(group_size: int, obs_size: int, hidden, n_actions: int, batch_size: i
     source = "cached"
     if not (isinstance(entry, dict) and entry.get("choice") in ("native", "fused")):
         native_s, fused_s = time_updates(group_size, obs_size, hidden, n_actions, batch_size)
-        entry = {"choice": "native" if native_s <= fused_s else "fused",
-                 "native_ms": round(native_s * 1e3, 3), "fused_ms": round(fused_s * 1e3, 3)}
+        entry = {
+            "choice": "native" if native_s <= fused_s else "fused",
+            "native_ms": round(native_s * 1e3, 3),
+            "fused_ms": round(fused_s * 1e3, 3),
+        }
         _write_cache(key, entry)
         source = "timed now"
     lib = native._load()[0]
-    why = (f"{source} on {native.cpu_description()}: native ({lib.isa} build) {entry['native_ms']} ms against fused "
-           f"{entry['fused_ms']} ms per update of {min(int(group_size), TIMED_NETWORKS)} networks ({key}; "
-           f"cache {_cache_file()})")
+    why = (
+        f"{source} on {native.cpu_description()}: native ({lib.isa} build) {entry['native_ms']} ms against fused "
+        f"{entry['fused_ms']} ms per update of {min(int(group_size), TIMED_NETWORKS)} networks ({key}; "
+        f"cache {_cache_file()})"
+    )
     return entry["choice"], why
 
 

@@ -68,10 +68,21 @@ class FusedDQNUpdate:
         head = 1 + self.qnet.n_actions
         e = lambda *shape: torch.empty(*shape, dtype=dtype)
         if part == "backward":
-            ws = {"d_va": e(G, B, head), "d_h2": e(G, B, h2), "d_h1": e(G, B, h1),
-                  "d_head": e(G, h2, head), "d_b_head": e(G, 1, head)}
+            ws = {
+                "d_va": e(G, B, head),
+                "d_h2": e(G, B, h2),
+                "d_h1": e(G, B, h1),
+                "d_head": e(G, h2, head),
+                "d_b_head": e(G, 1, head),
+            }
         else:
-            ws = {"h1": e(G, B, h1), "h2": e(G, B, h2), "va": e(G, B, head), "w_head": e(G, h2, head), "b_head": e(G, 1, head)}
+            ws = {
+                "h1": e(G, B, h1),
+                "h2": e(G, B, h2),
+                "va": e(G, B, head),
+                "w_head": e(G, h2, head),
+                "b_head": e(G, 1, head),
+            }
         if keep:
             self._buffers[key] = ws
         return ws
@@ -81,7 +92,9 @@ class FusedDQNUpdate:
         params = {k: getattr(self.qnet, k).detach() for k in PARAM_NAMES}
         return params, flat(params, len(self.qnet.group_shape))
 
-    def targets(self, next_x: torch.Tensor, reward: torch.Tensor, terminated: torch.Tensor, keep: bool = True) -> torch.Tensor:
+    def targets(
+        self, next_x: torch.Tensor, reward: torch.Tensor, terminated: torch.Tensor, keep: bool = True
+    ) -> torch.Tensor:
         """``y = r + γ (1 − terminated) Q_target(s', a*)``, a* the target's argmax (DQN) or the online
         network's (double DQN); ``[G, B]``."""
         G, B = reward.shape
@@ -95,8 +108,9 @@ class FusedDQNUpdate:
         return torch.addcmul(reward, (~terminated).to(reward.dtype), v_next, value=self.gamma)
 
     @torch.no_grad()
-    def stored_targets(self, next_obs: torch.Tensor, reward: torch.Tensor, terminated: torch.Tensor,
-                       chunk: int = 128) -> torch.Tensor:
+    def stored_targets(
+        self, next_obs: torch.Tensor, reward: torch.Tensor, terminated: torch.Tensor, chunk: int = 128
+    ) -> torch.Tensor:
         """DQN targets ``[m, S, n]`` of ``m`` stored steps of every replica (``next_obs`` ``[m, S, obs]``, shared
         by the replica's agents; ``reward``, ``terminated`` ``[m, S]``), under every agent's target network.
 
@@ -112,16 +126,22 @@ class FusedDQNUpdate:
         for lo in range(0, m, chunk):  # chunks bound the [G, chunk, 128] activations for large groups
             hi = min(lo + chunk, m)
             x = next_obs[lo:hi].transpose(0, 1).unsqueeze(1).expand(S, n, hi - lo, next_obs.shape[-1])
-            per_agent = lambda v: v[lo:hi].T.repeat_interleave(n, 0)  # [m, S] -> [S·n, m]
+            per_agent = lambda v: v[lo:hi].T.repeat_interleave(n, 0)  # noqa: B023 (called in this iteration)  [m, S] -> [S·n, m]
             # one step at a time (every env step) keeps its buffers; the chunks after a target copy do not
             y = self.targets(x.reshape(G, hi - lo, -1), per_agent(reward), per_agent(terminated), keep=hi - lo == 1)
             out[lo:hi] = y.view(S, n, hi - lo).permute(2, 0, 1)
         return out
 
     @torch.no_grad()
-    def __call__(self, x: torch.Tensor, action: torch.Tensor, y: torch.Tensor | None = None,
-                 next_x: torch.Tensor | None = None, reward: torch.Tensor | None = None,
-                 terminated: torch.Tensor | None = None) -> torch.Tensor:
+    def __call__(
+        self,
+        x: torch.Tensor,
+        action: torch.Tensor,
+        y: torch.Tensor | None = None,
+        next_x: torch.Tensor | None = None,
+        reward: torch.Tensor | None = None,
+        terminated: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """Per-network mean squared TD error ``[G]``; the gradient of their sum goes into ``qnet``'s ``.grad``.
 
         The TD targets are ``y`` if given (from :meth:`stored_targets`), else computed from ``next_x``,

@@ -42,6 +42,7 @@ from .qnet import PARAM_NAMES, StackedDuelingQNet
 from .replay import PerAgentSampler, SharedObservationStorage, transition
 from .schema import AlgoConfig, IQLConfig
 
+
 class NumericalError(RuntimeError):
     """A loss or Q-value became NaN or infinite."""
 
@@ -49,8 +50,9 @@ class NumericalError(RuntimeError):
 class IQLearners:
     """All agents of all replicas, ``group_shape = (S, n)``. Acting works on env tensordicts ``[S, n]``."""
 
-    def __init__(self, cfg: AlgoConfig, group_shape: tuple[int, int], obs_size: int,
-                 generator: torch.Generator | None = None):
+    def __init__(
+        self, cfg: AlgoConfig, group_shape: tuple[int, int], obs_size: int, generator: torch.Generator | None = None
+    ):
         self.cfg = cfg
         self.group_shape = tuple(group_shape)
         self.qnet = StackedDuelingQNet(self.group_shape, obs_size, tuple(cfg.hidden), N_ACTIONS, generator)
@@ -61,11 +63,16 @@ class IQLearners:
         self.target_sync = HardUpdate(self.loss, value_network_update_interval=cfg.target_update_steps - 1)
         self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=cfg.lr, fused=True)
         self.memory = TensorDictReplayBuffer(
-            storage=SharedObservationStorage(cfg.buffer_size), sampler=self._sampler(), batch_size=cfg.batch_size,
+            storage=SharedObservationStorage(cfg.buffer_size),
+            sampler=self._sampler(),
+            batch_size=cfg.batch_size,
         )
         # which update computes the loss and its gradients: "native", "fused" or "autograd"
-        self.update_kind = (auto_update.resolve(cfg, math.prod(group_shape), obs_size)[0] if isinstance(cfg, IQLConfig)
-                            else getattr(cfg, "update", "autograd"))
+        self.update_kind = (
+            auto_update.resolve(cfg, math.prod(group_shape), obs_size)[0]
+            if isinstance(cfg, IQLConfig)
+            else getattr(cfg, "update", "autograd")
+        )
         fused = self.update_kind in ("fused", "native")
         # FusedDQNUpdate also computes the TD targets the native update reads
         self.fused = FusedDQNUpdate(self.qnet, self._target_params, cfg.gamma, cfg.double_dqn) if fused else None
@@ -90,8 +97,11 @@ class IQLearners:
             ),
         )
         self.explore = EGreedyModule(
-            spec=Categorical(N_ACTIONS), action_key=agents("action"),
-            eps_init=cfg.eps_init, eps_end=cfg.eps_end, annealing_num_steps=cfg.eps_steps,
+            spec=Categorical(N_ACTIONS),
+            action_key=agents("action"),
+            eps_init=cfg.eps_init,
+            eps_end=cfg.eps_end,
+            annealing_num_steps=cfg.eps_steps,
         )
         self.policy = TensorDictSequential(self.greedy, self.explore)
 
@@ -102,8 +112,14 @@ class IQLearners:
             QValueModule(action_space="categorical"),
         )
         # reduction="none" + our own reduce (see update): each agent's gradient is that of its own mean loss.
-        loss = DQNLoss(value_net, loss_function="l2", delay_value=True, double_dqn=cfg.double_dqn,
-                       action_space="categorical", reduction="none")
+        loss = DQNLoss(
+            value_net,
+            loss_function="l2",
+            delay_value=True,
+            double_dqn=cfg.double_dqn,
+            action_space="categorical",
+            reduction="none",
+        )
         loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.gamma)
         return loss
 
@@ -138,13 +154,21 @@ class IQLearners:
         cached, self._act_q = self._act_q, None
         with torch.no_grad():
             obs = agents.get("observation")
-            if cached is not None and obs.shape[:-1] == self.group_shape and torch.equal(obs, cached[0].unsqueeze(1).expand_as(obs)):
+            if (
+                cached is not None
+                and obs.shape[:-1] == self.group_shape
+                and torch.equal(obs, cached[0].unsqueeze(1).expand_as(obs))
+            ):
                 # the last native update computed these Q-values (same networks, same observations, same
                 # kernel): no episode restarted since
                 action = cached[1].argmax(-1)
-            elif self.native is not None and obs.shape[:-1] == self.group_shape:  # the compiled forward, network by network
+            elif (
+                self.native is not None and obs.shape[:-1] == self.group_shape
+            ):  # the compiled forward, network by network
                 G = self.qnet.n_groups
-                q = native.dueling_q(self.qnet.params(), self.qnet.architecture(), obs.contiguous(), torch.arange(G).view(G, 1))
+                q = native.dueling_q(
+                    self.qnet.params(), self.qnet.architecture(), obs.contiguous(), torch.arange(G).view(G, 1)
+                )
                 action = q.view(*obs.shape[:-1], -1).argmax(-1)
             else:
                 action = self.qnet(obs).argmax(-1)
@@ -191,16 +215,27 @@ class IQLearners:
         if isinstance(slots, slice):
             slots = torch.arange(len(self.memory))
         nxt = store.get("next")
-        next_obs, reward, terminated = nxt.get("observation")[slots], nxt.get("reward")[slots], nxt.get("terminated")[slots]
+        next_obs, reward, terminated = (
+            nxt.get("observation")[slots],
+            nxt.get("reward")[slots],
+            nxt.get("terminated")[slots],
+        )
         if self.native is None:
             y = self.fused.stored_targets(next_obs, reward, terminated)
         else:  # FusedDQNUpdate.stored_targets' numbers from the compiled forward of the target networks
             S, n = self.group_shape
             m = next_obs.shape[0]
-            rows = (torch.arange(m).view(1, 1, m) * S + torch.arange(S).view(S, 1, 1)).expand(S, n, m).reshape(S * n, m).contiguous()
+            rows = (
+                (torch.arange(m).view(1, 1, m) * S + torch.arange(S).view(S, 1, 1))
+                .expand(S, n, m)
+                .reshape(S * n, m)
+                .contiguous()
+            )
             q = native.dueling_q(self._target_params(), self.qnet.architecture(), next_obs.contiguous(), rows)
             v_next = q.amax(-1).view(S, n, m).permute(2, 0, 1)  # [m, S, n]
-            y = torch.addcmul(reward.unsqueeze(-1), (~terminated).to(reward.dtype).unsqueeze(-1), v_next, value=self.cfg.gamma)
+            y = torch.addcmul(
+                reward.unsqueeze(-1), (~terminated).to(reward.dtype).unsqueeze(-1), v_next, value=self.cfg.gamma
+            )
         store.get("target")[slots] = y
 
     def ready(self) -> bool:
@@ -220,7 +255,9 @@ class IQLearners:
         if self.native is not None:
             return self._native_update(sample)
         if sample is None:
-            sample = self.sample(("observation", "action", "target") if self.stores_targets else SharedObservationStorage.KEYS)
+            sample = self.sample(
+                ("observation", "action", "target") if self.stores_targets else SharedObservationStorage.KEYS
+            )
         if self.update_kind == "fused":
             G, B = self.qnet.n_groups, sample.batch_size[-1]
             x, action = sample.get("observation").view(G, B, -1), sample.get("action").view(G, B)
@@ -242,8 +279,11 @@ class IQLearners:
         """A sample's next observations, rewards and flags as ``FusedDQNUpdate`` takes them, ``[G, B, ...]``."""
         G, B = self.qnet.n_groups, sample.batch_size[-1]
         nxt = sample.get("next")
-        return {"next_x": nxt.get("observation").view(G, B, -1), "reward": nxt.get("reward").view(G, B),
-                "terminated": nxt.get("terminated").view(G, B)}
+        return {
+            "next_x": nxt.get("observation").view(G, B, -1),
+            "reward": nxt.get("reward").view(G, B),
+            "terminated": nxt.get("terminated").view(G, B),
+        }
 
     def _native_update(self, sample: TensorDictBase | None) -> torch.Tensor:
         """The native update reads a fresh draw (the same draws as :meth:`sample`) from the memory in place:
@@ -254,8 +294,12 @@ class IQLearners:
             self.complete_targets()
             B = sample.batch_size[-1]
             y = sample.get("target").reshape(G, B) if self.stores_targets else self.fused.targets(**self._next(sample))
-            return self.native(sample.get("observation").contiguous(), torch.arange(G * B).view(G, B),
-                               sample.get("action").reshape(G, B).contiguous(), y.contiguous()).view(self.group_shape)
+            return self.native(
+                sample.get("observation").contiguous(),
+                torch.arange(G * B).view(G, B),
+                sample.get("action").reshape(G, B).contiguous(),
+                y.contiguous(),
+            ).view(self.group_shape)
         storage = self.memory.storage
         index, _ = self.memory.sampler.sample(storage, self.cfg.batch_size)  # [S, n, B]
         store = storage._storage  # [steps, S]
@@ -279,11 +323,18 @@ class IQLearners:
                 nxt = store.get("next")
                 new_row = t * S + torch.arange(S).repeat_interleave(n)  # network (r, k) reads replica r's row
                 not_done = (~nxt.get("terminated")[t]).to(torch.float32).repeat_interleave(n)
-                newest = {"params": self._target_params(), "obs": nxt.get("observation"), "row": new_row,
-                          "cell": t * S * n + torch.arange(S * n), "reward": nxt.get("reward")[t].repeat_interleave(n),
-                          "discount": self.cfg.gamma * not_done}
+                newest = {
+                    "params": self._target_params(),
+                    "obs": nxt.get("observation"),
+                    "row": new_row,
+                    "cell": t * S * n + torch.arange(S * n),
+                    "reward": nxt.get("reward")[t].repeat_interleave(n),
+                    "discount": self.cfg.gamma * not_done,
+                }
         act_q = None if newest is None else torch.empty(G, N_ACTIONS, dtype=torch.float32)
-        loss = self.native(store.get("observation"), rows, action, store.get("target"), cells=cells, newest=newest, act_q=act_q)
+        loss = self.native(
+            store.get("observation"), rows, action, store.get("target"), cells=cells, newest=newest, act_q=act_q
+        )
         self._pending_target = None  # (only now: a call that fails leaves them to complete_targets)
         if act_q is not None:  # for the next act, unless an episode restarts first (act compares the observations)
             self._act_q = nxt.get("observation")[t].clone(), act_q.view(*self.group_shape, N_ACTIONS)
@@ -309,7 +360,7 @@ class IQLearners:
             "memory": self.memory.state_dict(),
         }
 
-    def subset(self, replicas: torch.Tensor) -> "IQLearners":
+    def subset(self, replicas: torch.Tensor) -> IQLearners:
         """New learners of the replicas ``replicas`` (a 1-D index, in that order): their online and target
         networks, Adam moments, replay memories, and the shared ε and target counters; how the trainer
         retires finished replicas. The result continues exactly as these replicas would have, except for
@@ -333,7 +384,9 @@ class IQLearners:
         state["loss"], state["optimizer"] = cut(state["loss"]), cut(state["optimizer"])  # parameters [S, n, ...]
         storage = state["memory"]["_storage"]  # a tensordict [steps, S]: its state dict records the batch size
         if storage["initialized"]:
-            storage["_storage"] = TensorDict().load_state_dict(storage["_storage"], strict=False)[:, replicas].state_dict()
+            storage["_storage"] = (
+                TensorDict().load_state_dict(storage["_storage"], strict=False)[:, replicas].state_dict()
+            )
         # a private generator: initialising the throwaway parameters must not advance the global RNG
         sub = type(self)(self.cfg, (len(replicas), *group[1:]), self.qnet.obs_size, generator=torch.Generator())
         sub.load_state_dict(state)
@@ -351,7 +404,10 @@ class IQLearners:
         storage = state["memory"]["_storage"]
         per_agent = storage["initialized"] and storage["_storage"]["observation"].ndim == 4
         if per_agent:  # a checkpoint from before the memory stored one copy per replica
-            state = {**state, "memory": {**state["memory"], "_storage": {**storage, "_storage": _per_replica(storage["_storage"])}}}
+            state = {
+                **state,
+                "memory": {**state["memory"], "_storage": {**storage, "_storage": _per_replica(storage["_storage"])}},
+            }
         self.memory.load_state_dict(state["memory"])
         if per_agent and self.stores_targets:
             self.store_targets(slice(None))
@@ -367,9 +423,15 @@ def _per_replica(per_agent_storage: dict) -> dict:
     for key in ("reward", "done", "terminated"):
         nxt[key] = nxt[key].squeeze(-1)
     action = old.get("action")
-    new = TensorDict({"observation": first("observation"), "action": action,
-                      "target": torch.full(action.shape, float("nan")), "next": nxt}, batch_size=action.shape[:2])
+    new = TensorDict(
+        {
+            "observation": first("observation"),
+            "action": action,
+            "target": torch.full(action.shape, float("nan")),
+            "next": nxt,
+        },
+        batch_size=action.shape[:2],
+    )
     if "index" in old.keys():
         new.set("index", first("index"))
     return new.state_dict()
-

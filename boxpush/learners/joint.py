@@ -32,7 +32,7 @@ from torchrl.objectives import QMixerLoss, ValueEstimators
 from .iql import IQLearners
 from .qnet import PARAM_NAMES, dueling_forward, flat, q_from_heads
 from .replay import JointSampler
-from .schema import AlgoConfig
+
 
 class ReplicaMixers(nn.Module):
     """S independent QMIX mixers, one per replica, as one module with stacked parameters.
@@ -50,11 +50,15 @@ class ReplicaMixers(nn.Module):
     def __init__(self, n_replicas: int, n_agents: int, state_size: int, embed_dim: int):
         super().__init__()
         self.n_agents, self.embed_dim = int(n_agents), int(embed_dim)
-        mixers = [QMixer(state_shape=(state_size,), mixing_embed_dim=embed_dim, n_agents=n_agents, device="cpu")
-                  for _ in range(n_replicas)]
+        mixers = [
+            QMixer(state_shape=(state_size,), mixing_embed_dim=embed_dim, n_agents=n_agents, device="cpu")
+            for _ in range(n_replicas)
+        ]
         params, _ = torch.func.stack_module_state(mixers)  # {"hyper_w_1.weight": [S, out, in], ...}
         # the state layers side by side, stored [S, in, out] for the product: [S, state, E·n + 3E]
-        self.w_state = nn.Parameter(torch.cat([params[f"{k}.weight"].transpose(1, 2) for k in self.LAYERS], -1).contiguous())
+        self.w_state = nn.Parameter(
+            torch.cat([params[f"{k}.weight"].transpose(1, 2) for k in self.LAYERS], -1).contiguous()
+        )
         self.b_state = nn.Parameter(torch.cat([params[f"{k}.bias"] for k in self.LAYERS], -1).unsqueeze(1).contiguous())
         self.w_v = nn.Parameter(params["V.2.weight"].transpose(1, 2).contiguous())  # [S, E, 1]
         self.b_v = nn.Parameter(params["V.2.bias"].unsqueeze(1).contiguous())  # [S, 1, 1]
@@ -63,7 +67,10 @@ class ReplicaMixers(nn.Module):
         """Replica ``replica``'s parameters under ``QMixer``'s names (to load into a ``QMixer``)."""
         E, n = self.embed_dim, self.n_agents
         widths = {"hyper_w_1": E * n, "hyper_b_1": E, "hyper_w_final": E, "V.0": E}
-        w, b = self.w_state[replica].split(list(widths.values()), -1), self.b_state[replica, 0].split(list(widths.values()), -1)
+        w, b = (
+            self.w_state[replica].split(list(widths.values()), -1),
+            self.b_state[replica, 0].split(list(widths.values()), -1),
+        )
         out = {}
         for (k, _), wk, bk in zip(widths.items(), w, b):
             out[f"{k}.weight"], out[f"{k}.bias"] = wk.T, bk
@@ -93,10 +100,15 @@ class JointQLearners(IQLearners):
         S, n = self.group_shape
         agents = ("agents", "chosen_action_value")
         if cfg.name == "vdn":
-            mixer = TensorDictModule(VDNMixer(n_agents=n, device="cpu"), in_keys=[agents], out_keys=["chosen_action_value"])
+            mixer = TensorDictModule(
+                VDNMixer(n_agents=n, device="cpu"), in_keys=[agents], out_keys=["chosen_action_value"]
+            )
         else:
-            mixer = TensorDictModule(ReplicaMixers(S, n, self.qnet.obs_size, cfg.mixing_embed_dim),
-                                     in_keys=[agents, "state"], out_keys=["chosen_action_value"])
+            mixer = TensorDictModule(
+                ReplicaMixers(S, n, self.qnet.obs_size, cfg.mixing_embed_dim),
+                in_keys=[agents, "state"],
+                out_keys=["chosen_action_value"],
+            )
         # self.greedy is the agents' networks with their greedy action: the loss's local value network
         loss = QMixerLoss(self.greedy, mixer, loss_function="l2", delay_value=True, action_space="categorical")
         loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.gamma)
@@ -114,8 +126,17 @@ class JointQLearners(IQLearners):
         ``[batch, S, n, …]``, ``state`` and team reward and flags ``[batch, S, …]``."""
         storage = self.memory.storage
         index, _ = self.memory.sampler.sample(storage, self.cfg.batch_size)
-        steps = storage.gather_steps(index, ("observation", "action", ("next", "observation"), ("next", "reward"),
-                                             ("next", "done"), ("next", "terminated")))
+        steps = storage.gather_steps(
+            index,
+            (
+                "observation",
+                "action",
+                ("next", "observation"),
+                ("next", "reward"),
+                ("next", "done"),
+                ("next", "terminated"),
+            ),
+        )
         return self.loss_input(steps)
 
     def loss_input(self, steps: TensorDictBase) -> TensorDict:
@@ -127,12 +148,22 @@ class JointQLearners(IQLearners):
         next_obs = nxt.get("observation").transpose(0, 1)
         flag = lambda key: nxt.get(key).transpose(0, 1).unsqueeze(-1)  # [batch, S, 1]
         per_agent = lambda x: x.unsqueeze(-2).expand(B, S, n, x.shape[-1])  # one shared observation per agent
-        return TensorDict({
-            "agents": TensorDict({"observation": per_agent(obs), "action": steps.get("action").transpose(0, 1)}, [B, S, n]),
-            "state": obs,
-            "next": {"agents": TensorDict({"observation": per_agent(next_obs)}, [B, S, n]), "state": next_obs,
-                     "reward": flag("reward"), "done": flag("done"), "terminated": flag("terminated")},
-        }, batch_size=[B, S])
+        return TensorDict(
+            {
+                "agents": TensorDict(
+                    {"observation": per_agent(obs), "action": steps.get("action").transpose(0, 1)}, [B, S, n]
+                ),
+                "state": obs,
+                "next": {
+                    "agents": TensorDict({"observation": per_agent(next_obs)}, [B, S, n]),
+                    "state": next_obs,
+                    "reward": flag("reward"),
+                    "done": flag("done"),
+                    "terminated": flag("terminated"),
+                },
+            },
+            batch_size=[B, S],
+        )
 
     def update(self, sample: TensorDictBase | None = None) -> torch.Tensor:
         """One gradient step of every replica's team; returns each replica's loss ``[S]`` repeated for its

@@ -57,11 +57,29 @@ _P8 = ctypes.c_void_p * 8
 class UpdateArgs(ctypes.Structure):
     """``boxpush_dqn_args`` of dqn_kernel.c, field for field (its docstring there says what each is);
     :func:`_load` checks the two layouts agree."""
-    _fields_ = [*((k, ctypes.c_int) for k in ("B", "O", "H1", "H2", "A")),
-                *((k, _P8) for k in ("params", "exp_avg", "exp_avg_sq", "grad_out", "tparams")),
-                *((k, ctypes.c_void_p) for k in ("obs", "rows", "action", "target", "cells", "new_obs", "new_row",
-                                                 "new_cell", "new_reward", "new_discount", "act_q", "loss")),
-                *((k, ctypes.c_float) for k in ("beta1", "beta2", "eps", "step_size", "bias_correction2_sqrt"))]
+
+    _fields_ = [
+        *((k, ctypes.c_int) for k in ("B", "O", "H1", "H2", "A")),
+        *((k, _P8) for k in ("params", "exp_avg", "exp_avg_sq", "grad_out", "tparams")),
+        *(
+            (k, ctypes.c_void_p)
+            for k in (
+                "obs",
+                "rows",
+                "action",
+                "target",
+                "cells",
+                "new_obs",
+                "new_row",
+                "new_cell",
+                "new_reward",
+                "new_discount",
+                "act_q",
+                "loss",
+            )
+        ),
+        *((k, ctypes.c_float) for k in ("beta1", "beta2", "eps", "step_size", "bias_correction2_sqrt")),
+    ]
 
 
 def _cpu_signature() -> str:
@@ -90,8 +108,15 @@ def cpu_description() -> str:
     model = info.get("model name") or platform.processor() or platform.machine()
     family = f"family {info['cpu family']}, model {info['model']}; " if "cpu family" in info and "model" in info else ""
     flags = _cpu_flags()
-    isa = ("AVX-512" if "avx512f" in flags else "AVX2 + FMA" if {"avx2", "fma"} <= flags else
-           "NEON" if platform.machine().lower() in ("aarch64", "arm64") else "no AVX2")
+    isa = (
+        "AVX-512"
+        if "avx512f" in flags
+        else "AVX2 + FMA"
+        if {"avx2", "fma"} <= flags
+        else "NEON"
+        if platform.machine().lower() in ("aarch64", "arm64")
+        else "no AVX2"
+    )
     return f"{model} ({family}{isa})"
 
 
@@ -99,8 +124,10 @@ def machine_summary() -> str:
     """One line for a benchmark's header: the CPU, torch's CPU dispatch and the kernel build in use."""
     dll, reason = _load()
     kernel = f"{dll.isa} build ({dll.vector_width}-float vectors)" if dll is not None else f"not available ({reason})"
-    return (f"machine: {cpu_description()}, {os.cpu_count()} cores; torch {torch.__version__} (CPU dispatch "
-            f"{torch.backends.cpu.get_cpu_capability()}); native kernel: {kernel}")
+    return (
+        f"machine: {cpu_description()}, {os.cpu_count()} cores; torch {torch.__version__} (CPU dispatch "
+        f"{torch.backends.cpu.get_cpu_capability()}); native kernel: {kernel}"
+    )
 
 
 def _cpu_flags() -> set[str]:
@@ -167,7 +194,7 @@ def _load(profile: bool = False, isa: str | None = None) -> tuple[ctypes.CDLL | 
         return None, str(e)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _build(profile: bool, isa: str) -> tuple[ctypes.CDLL | None, str]:
     """:func:`_load` for one build, once per process."""
     if isa not in isas():
@@ -181,7 +208,9 @@ def _build(profile: bool, isa: str) -> tuple[ctypes.CDLL | None, str]:
         return None, f"the C compiler {cc} does not run: {e}"
     flags = COMMON_FLAGS + ISAS[isa][0] + (("-DBOXPUSH_PROFILE",) if profile else ())
     key = hashlib.sha256("\0".join([SOURCE.read_text(), *flags, version, _cpu_signature()]).encode()).hexdigest()[:16]
-    caches = [c for c in (Path(os.environ.get("BOXPUSH_CACHE") or Path.home() / ".cache" / "boxpush"), _private_tmp()) if c]
+    caches = [
+        c for c in (Path(os.environ.get("BOXPUSH_CACHE") or Path.home() / ".cache" / "boxpush"), _private_tmp()) if c
+    ]
     name = f"dqn_kernel-{isa}-{key}.so"
     found = [c / name for c in caches if (c / name).exists() and _intact(c / name)]
     lib = found[0] if found else None
@@ -194,7 +223,9 @@ def _build(profile: bool, isa: str) -> tuple[ctypes.CDLL | None, str]:
         os.close(fd)
         lib = cache / name
         try:
-            done = subprocess.run([cc, *flags, "-o", tmp, str(SOURCE), "-lm"], capture_output=True, text=True, timeout=300)
+            done = subprocess.run(
+                [cc, *flags, "-o", tmp, str(SOURCE), "-lm"], capture_output=True, text=True, timeout=300
+            )
             if done.returncode:
                 message = done.stderr.strip() or f"exit {done.returncode}"
                 warnings.warn(f"{cc} could not build {SOURCE.name} ({' '.join(flags)}):\n{message}", stacklevel=2)
@@ -273,7 +304,9 @@ def _within(index: torch.Tensor, size: int, what: str) -> None:
 
 
 @torch.no_grad()
-def dueling_q(params, architecture: dict, obs: torch.Tensor, rows: torch.Tensor, isa: str | None = None) -> torch.Tensor:
+def dueling_q(
+    params, architecture: dict, obs: torch.Tensor, rows: torch.Tensor, isa: str | None = None
+) -> torch.Tensor:
     """Q-values ``[G, M, actions]`` of the G stacked networks ``params`` (name → ``[*group, ...]``, as
     ``StackedDuelingQNet.params()``) for observations ``obs[rows[g, m]]`` (``obs`` ``[*, obs_size]``): the
     forward of :func:`~boxpush.learners.qnet.dueling_forward` and ``q_from_heads``, one network at a time
@@ -290,8 +323,19 @@ def dueling_q(params, architecture: dict, obs: torch.Tensor, rows: torch.Tensor,
     n_actions = architecture["n_actions"]
     q = torch.empty(G, M, n_actions, dtype=torch.float32)
     h1, h2 = architecture["hidden"]
-    _over_networks(fn, G, M, architecture["obs_size"], h1, h2, n_actions, _P8(*[t.data_ptr() for t in tensors]),
-                   obs.data_ptr(), rows.data_ptr(), q.data_ptr())
+    _over_networks(
+        fn,
+        G,
+        M,
+        architecture["obs_size"],
+        h1,
+        h2,
+        n_actions,
+        _P8(*[t.data_ptr() for t in tensors]),
+        obs.data_ptr(),
+        rows.data_ptr(),
+        q.data_ptr(),
+    )
     return q
 
 
@@ -321,15 +365,24 @@ class NativeDQNUpdate:
         state = self.optimizer.state
         for p in params:
             if not state[p]:
-                state[p] = {"step": torch.zeros((), dtype=torch.float32),
-                            "exp_avg": torch.zeros_like(p, memory_format=torch.preserve_format),
-                            "exp_avg_sq": torch.zeros_like(p, memory_format=torch.preserve_format)}
+                state[p] = {
+                    "step": torch.zeros((), dtype=torch.float32),
+                    "exp_avg": torch.zeros_like(p, memory_format=torch.preserve_format),
+                    "exp_avg_sq": torch.zeros_like(p, memory_format=torch.preserve_format),
+                }
         return [state[p] for p in params]
 
     @torch.no_grad()
-    def __call__(self, obs: torch.Tensor, rows: torch.Tensor, action: torch.Tensor, target: torch.Tensor,
-                 cells: torch.Tensor | None = None, newest: dict | None = None,
-                 act_q: torch.Tensor | None = None) -> torch.Tensor:
+    def __call__(
+        self,
+        obs: torch.Tensor,
+        rows: torch.Tensor,
+        action: torch.Tensor,
+        target: torch.Tensor,
+        cells: torch.Tensor | None = None,
+        newest: dict | None = None,
+        act_q: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """Network g's sample b is the observation ``obs[rows[g, b]]`` (``obs`` ``[*, O]``, e.g. the replay
         memory's rows), with ``action[g, b]`` and TD target ``target[g, b]``, or ``target.view(-1)[cells[g, b]]``
         when ``cells`` is given (``target`` then being the memory's stored targets). Returns each network's
@@ -349,7 +402,9 @@ class NativeDQNUpdate:
         _check(obs, target, *params, *(s[m] for s in states for m in ("exp_avg", "exp_avg_sq")))
         _check(rows, action, dtype=torch.int64)
         if rows.shape != action.shape or (cells is None and target.shape != rows.shape):
-            raise ValueError(f"rows {tuple(rows.shape)}, actions {tuple(action.shape)} and targets {tuple(target.shape)} must match")
+            raise ValueError(
+                f"rows {tuple(rows.shape)}, actions {tuple(action.shape)} and targets {tuple(target.shape)} must match"
+            )
         _within(rows, len(obs), "a sample's row")
         _within(action, q.n_actions, "an action")
         if cells is not None:
@@ -359,8 +414,15 @@ class NativeDQNUpdate:
         if newest is not None:
             t = [newest["params"][k].detach() for k in PARAM_NAMES]
             new_obs = newest["obs"].reshape(-1, q.obs_size)
-            parts = [newest[k].to(dtype).contiguous() for k, dtype in
-                     (("row", torch.int64), ("cell", torch.int64), ("reward", torch.float32), ("discount", torch.float32))]
+            parts = [
+                newest[k].to(dtype).contiguous()
+                for k, dtype in (
+                    ("row", torch.int64),
+                    ("cell", torch.int64),
+                    ("reward", torch.float32),
+                    ("discount", torch.float32),
+                )
+            ]
             _check(new_obs, *t)
             _within(parts[0], len(new_obs), "the newest step's row")
             _within(parts[1], target.numel(), "the newest step's target cell")
@@ -382,12 +444,29 @@ class NativeDQNUpdate:
                     p.grad = torch.empty_like(p)
             grads = [p.grad.data_ptr() for p in params]
         args = UpdateArgs(
-            B, q.obs_size, q.hidden[0], q.hidden[1], q.n_actions,
-            _P8(*[p.data_ptr() for p in params]), _P8(*[s["exp_avg"].data_ptr() for s in states]),
-            _P8(*[s["exp_avg_sq"].data_ptr() for s in states]), _P8(*grads), tparams,
-            obs.data_ptr(), rows.data_ptr(), action.data_ptr(), target.data_ptr(),
-            None if cells is None else cells.data_ptr(), *new,
-            None if act_q is None else act_q.data_ptr(), loss.data_ptr(),
-            beta1, beta2, group["eps"], group["lr"] / (1 - beta1**step), (1 - beta2**step) ** 0.5)
+            B,
+            q.obs_size,
+            q.hidden[0],
+            q.hidden[1],
+            q.n_actions,
+            _P8(*[p.data_ptr() for p in params]),
+            _P8(*[s["exp_avg"].data_ptr() for s in states]),
+            _P8(*[s["exp_avg_sq"].data_ptr() for s in states]),
+            _P8(*grads),
+            tparams,
+            obs.data_ptr(),
+            rows.data_ptr(),
+            action.data_ptr(),
+            target.data_ptr(),
+            None if cells is None else cells.data_ptr(),
+            *new,
+            None if act_q is None else act_q.data_ptr(),
+            loss.data_ptr(),
+            beta1,
+            beta2,
+            group["eps"],
+            group["lr"] / (1 - beta1**step),
+            (1 - beta2**step) ** 0.5,
+        )
         _over_networks(self.fn, G, ctypes.byref(args))
         return loss

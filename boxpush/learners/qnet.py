@@ -42,7 +42,9 @@ def flat(params: dict[str, torch.Tensor], group_dims: int) -> dict[str, torch.Te
     return {k: v.reshape(-1, *v.shape[group_dims:]) for k, v in params.items()}
 
 
-def dueling_forward(p: dict[str, torch.Tensor], x: torch.Tensor, out: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
+def dueling_forward(
+    p: dict[str, torch.Tensor], x: torch.Tensor, out: dict[str, torch.Tensor] | None = None
+) -> torch.Tensor:
     """``[V | A]`` ``[G, N, 1 + actions]`` of observations ``x`` ``[G, N, obs]`` under flat parameters ``p``.
 
     ``out`` optionally holds preallocated ``h1``, ``h2``, ``va``, ``w_head``, ``b_head`` to write into (the
@@ -77,12 +79,23 @@ def q_from_heads(va: torch.Tensor) -> torch.Tensor:
 
 
 class StackedDuelingQNet(nn.Module):
-    def __init__(self, group_shape: tuple[int, ...], obs_size: int, hidden: tuple[int, int] = (64, 128),
-                 n_actions: int = 6, generator: torch.Generator | None = None):
+    def __init__(
+        self,
+        group_shape: tuple[int, ...],
+        obs_size: int,
+        hidden: tuple[int, int] = (64, 128),
+        n_actions: int = 6,
+        generator: torch.Generator | None = None,
+    ):
         super().__init__()
         self.group_shape = tuple(int(g) for g in group_shape)
         self.obs_size, self.hidden, self.n_actions = int(obs_size), tuple(int(h) for h in hidden), int(n_actions)
-        sizes = {"1": (obs_size, hidden[0]), "2": (hidden[0], hidden[1]), "v": (hidden[1], 1), "a": (hidden[1], n_actions)}
+        sizes = {
+            "1": (obs_size, hidden[0]),
+            "2": (hidden[0], hidden[1]),
+            "v": (hidden[1], 1),
+            "a": (hidden[1], n_actions),
+        }
         for tag, (fan_in, fan_out) in sizes.items():
             # nn.Linear's default init, U(±1/sqrt(fan_in)) for weights and biases, drawn independently per agent
             bound = 1.0 / math.sqrt(fan_in)
@@ -110,8 +123,9 @@ class StackedDuelingQNet(nn.Module):
         return {k: getattr(self, k) for k in PARAM_NAMES}
 
     @classmethod
-    def from_params(cls, params: dict[str, torch.Tensor], architecture: dict,
-                    index: tuple[torch.Tensor, ...] | None = None) -> "StackedDuelingQNet":
+    def from_params(
+        cls, params: dict[str, torch.Tensor], architecture: dict, index: tuple[torch.Tensor, ...] | None = None
+    ) -> StackedDuelingQNet:
         """A network holding copies of saved parameters ``params`` (name → ``[*group, ...]``, as
         :meth:`params`, a checkpoint or a final-networks file holds them) of ``architecture`` (as
         :meth:`architecture` returns it). With ``index`` (advanced indexing into the group dims, e.g.
@@ -126,8 +140,10 @@ class StackedDuelingQNet(nn.Module):
             net = cls(group, architecture["obs_size"], tuple(architecture["hidden"]), architecture["n_actions"])
         for k in PARAM_NAMES:
             if params[k].shape != getattr(net, k).shape:
-                raise ValueError(f"parameter {k} has shape {tuple(params[k].shape)}, the architecture "
-                                 f"{architecture} needs {tuple(getattr(net, k).shape)}")
+                raise ValueError(
+                    f"parameter {k} has shape {tuple(params[k].shape)}, the architecture "
+                    f"{architecture} needs {tuple(getattr(net, k).shape)}"
+                )
             setattr(net, k, nn.Parameter(params[k].detach().clone()))
         return net
 
@@ -148,7 +164,11 @@ def greedy_actions(qnet: StackedDuelingQNet, obs: torch.Tensor) -> torch.Tensor:
     if B % R:
         raise ValueError(f"{B} worlds cannot be split evenly over {R} replicas")
     with torch.no_grad():
-        if len(qnet.group_shape) == 2 and qnet.group_shape[1] == n and not native.unavailable_reason(qnet.hidden, qnet.n_actions):
+        if (
+            len(qnet.group_shape) == 2
+            and qnet.group_shape[1] == n
+            and not native.unavailable_reason(qnet.hidden, qnet.n_actions)
+        ):
             # the compiled forward where it builds: 1.4-1.8x the batched products for evaluation's batches
             G, E = qnet.n_groups, B // R
             rows = torch.arange(E).view(1, E) * G + torch.arange(G).view(G, 1)  # world e of network g

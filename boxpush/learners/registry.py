@@ -14,11 +14,14 @@ from .joint import JointQLearners
 from .schema import SCHEMAS, AlgoConfig
 
 LEARNERS: dict[str, type[IQLearners]] = {"iql": IQLearners, "vdn": JointQLearners, "qmix": JointQLearners}
-ALGORITHMS: dict[str, tuple[type[AlgoConfig], type[IQLearners]]] = {name: (SCHEMAS[name], LEARNERS[name]) for name in SCHEMAS}
+ALGORITHMS: dict[str, tuple[type[AlgoConfig], type[IQLearners]]] = {
+    name: (SCHEMAS[name], LEARNERS[name]) for name in SCHEMAS
+}
 
 
-def make_learners(cfg: AlgoConfig, group_shape: tuple[int, int], obs_size: int,
-                  generator: torch.Generator | None = None) -> IQLearners:
+def make_learners(
+    cfg: AlgoConfig, group_shape: tuple[int, int], obs_size: int, generator: torch.Generator | None = None
+) -> IQLearners:
     """The learners of ``cfg``'s algorithm for a group ``(S, n)``."""
     schema, learners = ALGORITHMS[cfg.name]
     if not isinstance(cfg, schema):

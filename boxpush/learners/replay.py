@@ -87,8 +87,15 @@ class SharedObservationStorage(LazyTensorStorage):
     ``("next", "observation")`` ``[S, n, batch, obs]``, ``action`` and ``target`` ``[S, n, batch]``, reward and flags
     ``[S, n, batch]``. Any other index goes to the base class (items ``[..., S]``)."""
 
-    KEYS = ("observation", "action", "target", ("next", "observation"), ("next", "reward"), ("next", "done"),
-            ("next", "terminated"))
+    KEYS = (
+        "observation",
+        "action",
+        "target",
+        ("next", "observation"),
+        ("next", "reward"),
+        ("next", "done"),
+        ("next", "terminated"),
+    )
     PER_AGENT = ("action", "target")  # stored [steps, S, n]; the other keys once per replica, [steps, S, ...]
 
     def set(self, cursor, data, *, set_cursor: bool = True):
@@ -127,7 +134,9 @@ class SharedObservationStorage(LazyTensorStorage):
             if key in self.PER_AGENT:
                 out.set(key, x.reshape(-1).index_select(0, cells).reshape(S, n, batch))
             else:
-                out.set(key, x.reshape(steps * S, *x.shape[2:]).index_select(0, rows).reshape(S, n, batch, *x.shape[2:]))
+                out.set(
+                    key, x.reshape(steps * S, *x.shape[2:]).index_select(0, rows).reshape(S, n, batch, *x.shape[2:])
+                )
         return out
 
     def gather_steps(self, index: torch.Tensor, keys=KEYS) -> TensorDict:

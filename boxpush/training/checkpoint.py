@@ -111,8 +111,10 @@ def _write_temporary(obj, path: Path) -> Path:
     except BaseException as exc:
         tmp.unlink(missing_ok=True)  # a failed write (full disk, Ctrl-C) leaves nothing behind
         if no_space(exc):
-            raise CheckpointError(f"no space left on device while writing {path}; the files already there are "
-                                  "kept; free some space and run the same command again to resume") from exc
+            raise CheckpointError(
+                f"no space left on device while writing {path}; the files already there are "
+                "kept; free some space and run the same command again to resume"
+            ) from exc
         raise
     return tmp
 
@@ -265,8 +267,10 @@ class RunLock:
             os.close(self._fd)
             self._fd = None
             if exc.errno in (errno.EWOULDBLOCK, errno.EACCES, errno.EAGAIN):
-                raise RunLocked(f"{Path(run_dir)} is in use by another train.py (pid {holder}); "
-                                "wait for it to end or choose another run folder") from None
+                raise RunLocked(
+                    f"{Path(run_dir)} is in use by another train.py (pid {holder}); "
+                    "wait for it to end or choose another run folder"
+                ) from None
             raise
         os.ftruncate(self._fd, 0)
         os.pwrite(self._fd, f"{os.getpid()}\n".encode(), 0)
@@ -280,8 +284,16 @@ class RunLock:
         self.release()
 
 
-_FINAL_KEYS = {"params": dict, "architecture": dict, "n_agents": int, "n_seeds": int, "obs_layout": dict,
-               "env": dict, "reward": dict, "final_score": torch.Tensor}
+_FINAL_KEYS = {
+    "params": dict,
+    "architecture": dict,
+    "n_agents": int,
+    "n_seeds": int,
+    "obs_layout": dict,
+    "env": dict,
+    "reward": dict,
+    "final_score": torch.Tensor,
+}
 
 
 def load_final(path: Path) -> dict:

@@ -23,8 +23,10 @@ def versions() -> str:
     import torch
     import torchrl
 
-    return (f"python {platform.python_version()}, torch {torch.__version__}, torchrl {torchrl.__version__}, "
-            f"tensordict {tensordict.__version__}, pymunk {pymunk.version}")
+    return (
+        f"python {platform.python_version()}, torch {torch.__version__}, torchrl {torchrl.__version__}, "
+        f"tensordict {tensordict.__version__}, pymunk {pymunk.version}"
+    )
 
 
 FAILED_FILE = "error.txt"  # a multirun job's one-line reason for failing, read by the sweep summary
@@ -137,10 +139,14 @@ def _train_from_hydra(cfg: DictConfig) -> dict:
         fail(f"bad configuration: {exc}")
     overrides = [o for o in hc.overrides.task if not o.startswith("hydra.run.dir=")]
     print(f"boxpush: {versions()}")
-    resume = " ".join([command("python"), "train.py", *map(shlex.quote, overrides), shlex.quote(f"hydra.run.dir={run_dir}")])
+    resume = " ".join(
+        [command("python"), "train.py", *map(shlex.quote, overrides), shlex.quote(f"hydra.run.dir={run_dir}")]
+    )
     print(f"boxpush: experiment {run_cfg.name!r}; to resume this run if interrupted:\n  {resume}")
-    meta = {"choices": {k: v for k, v in OmegaConf.to_container(hc.runtime.choices).items() if not k.startswith("hydra")},
-            "overrides": list(hc.overrides.task)}
+    meta = {
+        "choices": {k: v for k, v in OmegaConf.to_container(hc.runtime.choices).items() if not k.startswith("hydra")},
+        "overrides": list(hc.overrides.task),
+    }
     try:
         trainer = Trainer(run_cfg, run_dir, meta=meta)
     except ResourceError as exc:
@@ -177,6 +183,8 @@ def _train_from_hydra(cfg: DictConfig) -> dict:
         fail(f"interrupted (SIGINT) outside the training loop; the last checkpoint in {run_dir} is kept", 130)
     except OSError as exc:
         if no_space(exc):
-            fail(f"no space left on device while writing into {run_dir}; the last checkpoint is kept; free some "
-                 "space and run the same command again to resume")
+            fail(
+                f"no space left on device while writing into {run_dir}; the last checkpoint is kept; free some "
+                "space and run the same command again to resume"
+            )
         raise

@@ -12,10 +12,10 @@
 
 from __future__ import annotations
 
-import math
 import csv
 import hashlib
 import io
+import math
 import os
 import shlex
 import sys
@@ -31,8 +31,14 @@ COLUMNS = ("replica", "episode", "step", "length", *TERMS, "total", "total_minus
 # a wall); every other column is a sum of rewards, written with 6 significant digits
 INTEGER_COLUMNS = frozenset({"replica", "episode", "step", "length", "success", "wall"})
 # TensorBoard's train/<tag> of each episode statistic, and the column of episodes.csv it averages
-SCALARS = {"return": "total", **{k: k for k in TERMS}, "return_minus_rotation": "total_minus_rotation",
-           "score": "score", "success": "success", "length": "length"}
+SCALARS = {
+    "return": "total",
+    **{k: k for k in TERMS},
+    "return_minus_rotation": "total_minus_rotation",
+    "score": "score",
+    "success": "success",
+    "length": "length",
+}
 
 
 class RecordsError(RuntimeError):
@@ -67,8 +73,12 @@ class EpisodeRecords:
 
     def write(self, episodes: dict[str, torch.Tensor]) -> None:
         """One row per finished episode: ``episodes`` maps every name of ``COLUMNS`` to its values ``[k]``."""
-        columns = [[int(x) for x in episodes[c].tolist()] if c in INTEGER_COLUMNS
-                   else [f"{x:.6g}" for x in episodes[c].double().tolist()] for c in COLUMNS]
+        columns = [
+            [int(x) for x in episodes[c].tolist()]
+            if c in INTEGER_COLUMNS
+            else [f"{x:.6g}" for x in episodes[c].double().tolist()]
+            for c in COLUMNS
+        ]
         rows = list(zip(*columns))
         if rows:
             self._emit(rows)
@@ -97,15 +107,23 @@ class EpisodeRecords:
                 rows = list(csv.reader(io.StringIO(head.decode(), newline="")))
             except (UnicodeDecodeError, csv.Error) as exc:
                 rows, problem = [], f"it is not readable CSV ({exc})"
-            if problem is None and (not rows or tuple(rows[0]) != COLUMNS or any(len(r) != len(COLUMNS) for r in rows[1:])):
+            if problem is None and (
+                not rows or tuple(rows[0]) != COLUMNS or any(len(r) != len(COLUMNS) for r in rows[1:])
+            ):
                 problem = "its header or rows are not those of boxpush episode records"
             elif problem is None and len(rows) - 1 != saved["rows"]:
                 problem = f"it holds {len(rows) - 1:,} episodes, the checkpoint recorded {saved['rows']:,}"
-            elif problem is None and saved.get("last") is not None and [int(x) for x in rows[-1][:2]] != list(saved["last"]):
+            elif (
+                problem is None
+                and saved.get("last") is not None
+                and [int(x) for x in rows[-1][:2]] != list(saved["last"])
+            ):
                 problem = f"its last episode is (replica, episode) {tuple(rows[-1][:2])}, the checkpoint's {tuple(saved['last'])}"
         if problem is not None:
-            raise RecordsError(f"{self.path} does not match the run's checkpoint: {problem}; put back the original "
-                               "file, or start the run in a new folder")
+            raise RecordsError(
+                f"{self.path} does not match the run's checkpoint: {problem}; put back the original "
+                "file, or start the run in a new folder"
+            )
         self._file.flush()
         self._file.truncate(size)
         self._file.seek(size)

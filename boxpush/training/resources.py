@@ -33,8 +33,10 @@ def available_memory() -> int | None:
         for line in meminfo.splitlines():
             if line.startswith("MemAvailable:"):
                 values.append(int(line.split()[1]) * 1024)
-    for limit_file, usage_file in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
-                                   ("/sys/fs/cgroup/memory/memory.limit_in_bytes", "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
+    for limit_file, usage_file in (
+        ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+        ("/sys/fs/cgroup/memory/memory.limit_in_bytes", "/sys/fs/cgroup/memory/memory.usage_in_bytes"),
+    ):
         limit, usage = _read(limit_file), _read(usage_file)
         if limit and usage and limit.isdigit() and usage.isdigit() and int(limit) < 1 << 60:
             values.append(int(limit) - int(usage))
@@ -73,5 +75,6 @@ def require_memory(parts: dict[str, int], what: str, advice: str, available: int
     total = sum(parts.values())
     if available is not None and total > available:
         detail = ", ".join(f"{k} {gb(v)}" for k, v in parts.items())
-        raise ResourceError(f"{what} needs about {gb(total)} of memory ({detail}) but only {gb(available)} is "
-                            f"available; {advice}")
+        raise ResourceError(
+            f"{what} needs about {gb(total)} of memory ({detail}) but only {gb(available)} is available; {advice}"
+        )

@@ -25,9 +25,16 @@ class TrainConfig:
     def __post_init__(self) -> None:
         require(self.n_seeds >= 1, f"train.n_seeds must be >= 1, got {self.n_seeds}")
         require(self.episodes >= 1, f"train.episodes must be >= 1, got {self.episodes}")
-        require(self.eval_every_steps >= 0, f"train.eval_every_steps must be >= 0 (0: off), got {self.eval_every_steps}")
+        require(
+            self.eval_every_steps >= 0, f"train.eval_every_steps must be >= 0 (0: off), got {self.eval_every_steps}"
+        )
         require(self.eval_episodes >= 1, f"train.eval_episodes must be >= 1, got {self.eval_episodes}")
-        require(self.final_eval_episodes >= 1, f"train.final_eval_episodes must be >= 1, got {self.final_eval_episodes}")
+        require(
+            self.final_eval_episodes >= 1, f"train.final_eval_episodes must be >= 1, got {self.final_eval_episodes}"
+        )
         require(self.log_every_steps >= 1, f"train.log_every_steps must be >= 1, got {self.log_every_steps}")
-        require(self.checkpoint_every_steps >= 0, f"train.checkpoint_every_steps must be >= 0 (0: off), got {self.checkpoint_every_steps}")
+        require(
+            self.checkpoint_every_steps >= 0,
+            f"train.checkpoint_every_steps must be >= 0 (0: off), got {self.checkpoint_every_steps}",
+        )
         require(self.threads >= 0, f"train.threads must be >= 0 (0: torch's default), got {self.threads}")

@@ -25,8 +25,23 @@ from omegaconf import OmegaConf
 from .entry import FAILED_FILE
 from .trainer import RUN_FILE, read_run_file
 
-FIELDS = ("job", "status", "reason", "n_agents", "reward", "reward_rotation", "seed", "n_seeds", "episodes",
-          "final_score_mean", "final_score_se", "final_scores", "final_success_mean", "env_steps", "networks")
+FIELDS = (
+    "job",
+    "status",
+    "reason",
+    "n_agents",
+    "reward",
+    "reward_rotation",
+    "seed",
+    "n_seeds",
+    "episodes",
+    "final_score_mean",
+    "final_score_se",
+    "final_scores",
+    "final_success_mean",
+    "env_steps",
+    "networks",
+)
 
 
 def job_dirs(sweep_dir: Path) -> list[Path]:
@@ -54,8 +69,12 @@ def job_config(job: Path) -> tuple[dict, str]:
 def job_row(job: Path, sweep_dir: Path) -> dict:
     cfg, reward = job_config(job)
     row = {
-        "job": str(job.relative_to(sweep_dir)), "n_agents": cfg["env"]["n_agents"], "reward": reward,
-        "reward_rotation": cfg["reward"]["rotation"], "seed": cfg["seed"], "n_seeds": cfg["train"]["n_seeds"],
+        "job": str(job.relative_to(sweep_dir)),
+        "n_agents": cfg["env"]["n_agents"],
+        "reward": reward,
+        "reward_rotation": cfg["reward"]["rotation"],
+        "seed": cfg["seed"],
+        "n_seeds": cfg["train"]["n_seeds"],
         "episodes": cfg["train"]["episodes"],
     }
     result = job / "result.json"
@@ -64,8 +83,20 @@ def job_row(job: Path, sweep_dir: Path) -> dict:
     except ValueError:  # a result being written or cut short: not finished
         r = None
     if r is not None:
-        row.update(status="finished", **{k: r[k] for k in ("final_score_mean", "final_score_se", "final_scores",
-                                                            "final_success_mean", "env_steps", "networks")})
+        row.update(
+            status="finished",
+            **{
+                k: r[k]
+                for k in (
+                    "final_score_mean",
+                    "final_score_se",
+                    "final_scores",
+                    "final_success_mean",
+                    "env_steps",
+                    "networks",
+                )
+            },
+        )
     else:
         row["status"] = "unfinished" if (job / "checkpoint.pt").exists() else "failed"
     failed = job / FAILED_FILE
@@ -89,7 +120,9 @@ def summarize(sweep_dir: Path, quiet: bool = False) -> list[dict]:
     (sweep_dir / "summary.json").write_text(json.dumps({"sweep": str(sweep_dir.resolve()), "jobs": rows}, indent=2))
     if not quiet:
         done = [r for r in rows if r["status"] == "finished"]
-        print(f"boxpush: {len(done)} of {len(rows)} jobs finished; summary in {sweep_dir / 'summary.csv'} and summary.json")
+        print(
+            f"boxpush: {len(done)} of {len(rows)} jobs finished; summary in {sweep_dir / 'summary.csv'} and summary.json"
+        )
         for r in rows:
             if r["status"] != "finished":
                 print(f"  {r['status']}: {r['job']}" + (f": {r['reason']}" if r.get("reason") else ""))
