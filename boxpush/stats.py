@@ -8,7 +8,6 @@ analysis), so that each of them imports it without importing a layer above its o
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
 
 
 def _scalar_or_array(x: np.ndarray):
@@ -65,6 +64,8 @@ def cluster_bootstrap_ci(
     total = np.bincount(which, weights=x, minlength=K)
     picks = np.random.default_rng(seed).integers(K, size=(resamples, K))  # [B, K] clusters drawn
     means = total[picks].sum(1) / size[picks].sum(1)
+    from scipy import stats  # here: importing scipy.stats costs every train.py start about a second
+
     half = stats.t.ppf(1 - (1 - confidence) / 2, K - 1) * np.sqrt(K / (K - 1)) * means.std(ddof=1)
     centre = x.mean()
     return float(centre - half), float(centre + half)
