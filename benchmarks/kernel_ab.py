@@ -23,12 +23,13 @@ from pathlib import Path
 
 import torch
 
+from boxpush.env import EnvConfig
 from boxpush.learners import native
 from boxpush.learners.iql import IQLearners
 from boxpush.learners.optim import fused_adam_step
 from boxpush.learners.schema import IQLConfig
 
-OBS = 76
+OBS = EnvConfig().obs_size  # the paper's 76 inputs
 
 
 def build(source: Path, isa: str, folder: Path):

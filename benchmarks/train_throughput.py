@@ -40,13 +40,14 @@ import time
 import torch
 from torch import nn
 
-from boxpush.env import BoxPushEnv
+from boxpush.env import BoxPushEnv, EnvConfig
+from boxpush.env.geometry import N_ACTIONS
 from boxpush.learners.iql import IQLearners
 from boxpush.learners.native import machine_summary
 from boxpush.learners.optim import fused_adam_step
 from boxpush.learners.schema import IQLConfig
 
-OBS, ACTIONS = 76, 6
+OBS, ACTIONS = EnvConfig().obs_size, N_ACTIONS  # the paper's 76 inputs, 6 push regions
 
 
 def agent_update_flop(batch: int = 32, hidden=(64, 128)) -> float:

@@ -28,12 +28,13 @@ import time
 import torch
 from torch.profiler import profile
 
+from boxpush.env import EnvConfig
 from boxpush.learners.iql import IQLearners
 from boxpush.learners.native import machine_summary
 from boxpush.learners.optim import fused_adam_step
 from boxpush.learners.schema import IQLConfig
 
-OBS, FLOAT = 76, 4
+OBS, FLOAT = EnvConfig().obs_size, 4  # the paper's 76 inputs; bytes per float32
 # operators that only make views (no work, no traffic)
 MATMULS = ("aten::bmm", "aten::baddbmm")
 VIEWS = {

@@ -23,6 +23,7 @@ import numpy as np  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
 from ..stats import mean_and_se  # noqa: E402
+from ..training.layout import RESULT_FILE  # noqa: E402
 
 
 def read_records(run_dir: Path) -> dict[str, np.ndarray]:
@@ -72,8 +73,8 @@ def run_info(run_dir: Path) -> dict:
             "name": str(run_dir.name),
             "algo": str(cfg["algo"].get("name", "iql")),
         }  # runs from before VDN/QMIX have no algo.name: IQL
-    if (run_dir / "result.json").exists():
-        result = json.loads((run_dir / "result.json").read_text())
+    if (run_dir / RESULT_FILE).exists():
+        result = json.loads((run_dir / RESULT_FILE).read_text())
         return {"n_agents": result["n_agents"], "rotation": result["reward_rotation"], "name": str(run_dir.name)}
     cfg_path = run_dir / ".hydra" / "config.yaml"
     if not cfg_path.exists():
@@ -81,7 +82,7 @@ def run_info(run_dir: Path) -> dict:
     if cfg_path.exists():
         cfg = OmegaConf.load(cfg_path)
         return {"n_agents": int(cfg.env.n_agents), "rotation": float(cfg.reward.rotation), "name": str(run_dir.name)}
-    result = json.loads((run_dir / "result.json").read_text())
+    result = json.loads((run_dir / RESULT_FILE).read_text())
     return {"n_agents": result["n_agents"], "rotation": result["reward_rotation"], "name": str(run_dir.name)}
 
 

@@ -32,7 +32,8 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-CONFIDENCE = 0.95
+from .inference import CONFIDENCE
+
 RESAMPLES = 4_000
 
 

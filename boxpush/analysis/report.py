@@ -32,6 +32,7 @@ import numpy as np
 from scipy import stats
 
 from ..stats import mean_and_se, standard_error
+from ..training.layout import RESULT_FILE
 from .cli import expand_runs
 from .curves import read_records, run_info, smooth
 
@@ -39,7 +40,7 @@ from .curves import read_records, run_info, smooth
 def training_rows(runs: list[Path], window: int) -> list[dict]:
     rows = []
     for run in runs:
-        result_path = run / "result.json"
+        result_path = run / RESULT_FILE
         if not result_path.exists():
             raise FileNotFoundError(f"{run} has not finished (no result.json)")
         result = json.loads(result_path.read_text())

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..training.layout import RESULT_FILE
 from .cli import expand_runs
 from .inference import bootstrap_ci
 from .report import training_rows
@@ -91,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--window", type=int, default=100, help="episodes at the end averaged for the training return")
     args = ap.parse_args(argv)
     try:
-        runs = [r for r in expand_runs(args.runs) if (r / "result.json").exists()]
+        runs = [r for r in expand_runs(args.runs) if (r / RESULT_FILE).exists()]
         if not runs:
             raise FileNotFoundError(f"no finished run (with result.json) in {', '.join(args.runs)}")
         rows = [table_row(r) for r in training_rows(runs, args.window)]

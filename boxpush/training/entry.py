@@ -12,6 +12,7 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from ..errors import ConfigError
+from .layout import FAILED_FILE
 from .logging import command
 
 HYDRA_COPY = ".boxpush-hydra"  # the .hydra/ files of the start that the run's own files belong to
@@ -27,9 +28,6 @@ def versions() -> str:
         f"python {platform.python_version()}, torch {torch.__version__}, torchrl {torchrl.__version__}, "
         f"tensordict {tensordict.__version__}, pymunk {pymunk.version}"
     )
-
-
-FAILED_FILE = "error.txt"  # a multirun job's one-line reason for failing, read by the sweep summary
 
 
 class JobFailed(Exception):

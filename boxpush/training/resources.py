@@ -5,8 +5,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..env.geometry import N_ACTIONS
+
 WORLD_BYTES = 32 * 1024  # one BoxPushEnv world with its cached state (measured: 28 kB)
-N_ACTIONS = 6
 
 
 class ResourceError(RuntimeError):

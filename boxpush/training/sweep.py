@@ -22,8 +22,8 @@ from pathlib import Path
 from hydra.experimental.callback import Callback
 from omegaconf import OmegaConf
 
-from .entry import FAILED_FILE
-from .trainer import RUN_FILE, read_run_file
+from .layout import FAILED_FILE, RESULT_FILE, RUN_FILE
+from .trainer import read_run_file
 
 FIELDS = (
     "job",
@@ -77,7 +77,7 @@ def job_row(job: Path, sweep_dir: Path) -> dict:
         "n_seeds": cfg["train"]["n_seeds"],
         "episodes": cfg["train"]["episodes"],
     }
-    result = job / "result.json"
+    result = job / RESULT_FILE
     try:
         r = json.loads(result.read_text()) if result.exists() else None
     except ValueError:  # a result being written or cut short: not finished

@@ -45,6 +45,7 @@ from ..learners.iql import NumericalError
 from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet, greedy_actions
 from ..learners.registry import make_learners
 from . import checkpoint as ckpt
+from .layout import RESULT_FILE, RUN_FILE
 from .logging import EpisodeRecords, Scalars, command, flatten_config, mean_and_se
 from .resources import require_memory, training_memory
 
@@ -70,9 +71,6 @@ MAY_CHANGE = {
     ("train", "checkpoint_every_steps"),
     ("train", "log_every_steps"),
 }
-RUN_FILE = (
-    "run.json"  # the run's own configuration, written by the trainer (Hydra's .hydra/ is rewritten by every start)
-)
 RUN_FORMAT = "boxpush.run/1"
 STOP_SIGNALS = (
     signal.SIGTERM,
@@ -242,7 +240,7 @@ class Trainer:
         """A folder with no checkpoint: new (only what Hydra put there), this run's own (its run.json),
         finished (result and networks kept, checkpoints deleted: returns its result), or refused."""
         run = read_run_file(self.run_dir)
-        if run is None and _readable_json(self.run_dir / "result.json") and (self.run_dir / ckpt.FINAL).exists():
+        if run is None and _readable_json(self.run_dir / RESULT_FILE) and (self.run_dir / ckpt.FINAL).exists():
             raise ckpt.CheckpointError(
                 f"{self.run_dir} holds a finished run from before run.json existed, and no "
                 "checkpoint to check its settings against; its results stay as they are; "
@@ -267,7 +265,7 @@ class Trainer:
                 f"{self.run_dir} holds a run with another configuration ({'; '.join(diffs)}); "
                 "resume with the original settings or choose a new run folder"
             )
-        result_file = self.run_dir / "result.json"
+        result_file = self.run_dir / RESULT_FILE
         if result_file.exists() or (self.run_dir / ckpt.FINAL).exists():
             if _readable_json(result_file) and (self.run_dir / ckpt.FINAL).exists():
                 return json.loads(result_file.read_text())
@@ -435,7 +433,7 @@ class Trainer:
         cfg, tc = self.cfg, self.cfg.train
         S, n = self.S, self.n
         self.log(f"run folder: {self.run_dir}")
-        result_file = self.run_dir / "result.json"
+        result_file = self.run_dir / RESULT_FILE
         if self.finished_result is not None:  # finished, its checkpoints deleted: report, never retrain
             self.log(f"already finished: {result_file} (its checkpoints are gone; the result and networks are kept)")
             return self.finished_result
@@ -604,7 +602,7 @@ class Trainer:
         }
         tmp = self.run_dir / ".result.json.tmp"
         tmp.write_text(json.dumps(result, indent=2))
-        tmp.replace(self.run_dir / "result.json")  # atomic: a reader never sees half a result
+        tmp.replace(self.run_dir / RESULT_FILE)  # atomic: a reader never sees half a result
         self.writer.add_scalar("final/score", score_m, self.step)
         self.writer.add_hparams(
             flatten_config(asdict(cfg)),
