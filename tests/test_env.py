@@ -308,7 +308,8 @@ def test_restart_states_computed_by_the_step_equal_the_physics_read_back():
 def test_scripted_team_solves_the_task_and_random_teams_rarely_score():
     env = BoxPushEnv(batch_size=40, n_agents=4, start_jitter_px=20, start_jitter_deg=10, seed=3)
     scripted = run_episodes(env, ScriptedTeam(env))
-    rnd = run_episodes(env, lambda td: torch.randint(0, 6, (40, 4)), episodes_per_world=3)
+    gen = torch.Generator().manual_seed(3)  # its own draws: the global RNG's state depends on the tests before
+    rnd = run_episodes(env, lambda td: torch.randint(0, 6, (40, 4), generator=gen), episodes_per_world=3)
     good = (scripted["score"] >= 80).float().mean().item()
     lucky = (rnd["score"] > 50).float().mean().item()
     print(f"scripted: score>=80 in {good:.0%}, mean {scripted['score'].mean():.1f}; random: score>50 in {lucky:.0%}")

@@ -279,8 +279,10 @@ def test_tiny_joint_training_beats_a_random_team(algo, tmp_path):
     """Four replicas of a 2-agent team, 120 episodes each (about a minute on one core).
 
     Measured with this budget, seed 0: VDN 23.6 (replicas 25, 42, 10, 17), QMIX 22.1 (58, 2, 15, 14); with
-    200 episodes 23.1 and 38.5; a random 2-agent team scores 3.9. The bar: three times the random team's
-    score and at least 10.
+    200 episodes 23.1 and 38.5 (Intel, AVX-512); VDN 39.7, QMIX 18.0 (AMD EPYC, AVX2). The bar: three times
+    the random team's score and at least 10; the random 2-agent team, over 1,000 episodes from its own
+    generator, scores 5.9 ± 0.6 (3.9 over the 80 episodes from the global RNG it drew before, whose value
+    depended on the tests run earlier in the process).
     """
     from boxpush.env import EnvConfig
     from boxpush.env.episodes import run_episodes
@@ -300,8 +302,10 @@ def test_tiny_joint_training_beats_a_random_team(algo, tmp_path):
         timeout=900,
     )
     result = json.loads((run / "result.json").read_text())
-    env = BoxPushEnv(EnvConfig(n_agents=2, start_jitter_px=20, start_jitter_deg=10), batch_size=40, seed=5)
-    random = run_episodes(env, lambda td: torch.randint(0, 6, (40, 2)), episodes_per_world=2)["score"].mean().item()
+    env = BoxPushEnv(EnvConfig(n_agents=2, start_jitter_px=20, start_jitter_deg=10), batch_size=100, seed=5)
+    gen = torch.Generator().manual_seed(5)  # its own draws: the global RNG's state depends on the tests before
+    random_team = lambda td: torch.randint(0, 6, (100, 2), generator=gen)
+    random = run_episodes(env, random_team, episodes_per_world=10)["score"].mean().item()
     print(
         f"{algo}: trained greedy score {result['final_score_mean']:.1f} (replicas {result['final_scores']}) "
         f"vs random team {random:.1f}"

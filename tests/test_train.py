@@ -150,8 +150,10 @@ def test_tiny_training_run_beats_a_random_team(tmp_path):
     """Four replicas of a 4-agent team, 300 episodes each: about 1.5 minutes on one core.
 
     DQN with a 1000-transition memory varies a lot by replica (one of these scored 6, another 63), so the
-    test asserts the mean of four. Measured with this budget: seed 0 → 40.7, seed 1 → 22.9, seed 2 → 31.6,
-    against 5–6 for a random team; the bar is three times the random team's score (at least 15).
+    test asserts the mean of four. Measured with this budget: seed 0 → 40.7, seed 1 → 22.9, seed 2 → 31.6
+    (Intel, AVX-512), seed 0 → 22.5 (AMD EPYC, AVX2); the bar is three times the random team's score (at
+    least 15), measured over 1,000 episodes from its own generator: 6.3 ± 0.6. (It drew from the global RNG
+    over 80 episodes, so its value depended on the tests run before it in the same process: 9.7 once.)
     """
     from boxpush.env import BoxPushEnv, EnvConfig
     from boxpush.env.episodes import run_episodes
@@ -172,8 +174,10 @@ def test_tiny_training_run_beats_a_random_team(tmp_path):
     )
     seconds = time.time() - t0
     result = json.loads((run / "result.json").read_text())
-    env = BoxPushEnv(EnvConfig(n_agents=4, start_jitter_px=20, start_jitter_deg=10), batch_size=40, seed=5)
-    random = run_episodes(env, lambda td: torch.randint(0, 6, (40, 4)), episodes_per_world=2)["score"].mean().item()
+    env = BoxPushEnv(EnvConfig(n_agents=4, start_jitter_px=20, start_jitter_deg=10), batch_size=100, seed=5)
+    gen = torch.Generator().manual_seed(5)
+    random_team = lambda td: torch.randint(0, 6, (100, 4), generator=gen)
+    random = run_episodes(env, random_team, episodes_per_world=10)["score"].mean().item()
     print(
         f"trained greedy score {result['final_score_mean']:.1f} (replicas {result['final_scores']}) "
         f"vs random team {random:.1f}, {seconds:.0f} s"

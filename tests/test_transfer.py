@@ -106,7 +106,8 @@ def test_full_noise_scores_like_a_random_team(tmp_path):
     )
     ours = res["mean"][0, 0, 0].item()
     env = BoxPushEnv(EnvConfig(n_agents=3), batch_size=400, seed=9)
-    rnd = run_episodes(env, lambda td: torch.randint(0, 6, (400, 3)))["score"]
+    gen = torch.Generator().manual_seed(9)  # its own draws: the global RNG's state depends on the tests before
+    rnd = run_episodes(env, lambda td: torch.randint(0, 6, (400, 3), generator=gen))["score"]
     se = (res["se"][0, 0, 0] ** 2 + (rnd.std() / 20) ** 2).sqrt().item()
     assert abs(ours - rnd.mean().item()) < 3.5 * se + 1e-6, (ours, rnd.mean().item(), se)
 
