@@ -25,6 +25,7 @@ from omegaconf import OmegaConf
 from .layout import FAILED_FILE, RESULT_FILE, RUN_FILE
 from .trainer import read_run_file
 
+RESULT_KEYS = ("final_score_mean", "final_score_se", "final_scores", "final_success_mean", "env_steps", "networks")
 FIELDS = (
     "job",
     "status",
@@ -35,12 +36,7 @@ FIELDS = (
     "seed",
     "n_seeds",
     "episodes",
-    "final_score_mean",
-    "final_score_se",
-    "final_scores",
-    "final_success_mean",
-    "env_steps",
-    "networks",
+    *RESULT_KEYS,
 )
 
 
@@ -85,17 +81,7 @@ def job_row(job: Path, sweep_dir: Path) -> dict:
     if r is not None:
         row.update(
             status="finished",
-            **{
-                k: r[k]
-                for k in (
-                    "final_score_mean",
-                    "final_score_se",
-                    "final_scores",
-                    "final_success_mean",
-                    "env_steps",
-                    "networks",
-                )
-            },
+            **{k: r[k] for k in RESULT_KEYS},
         )
     else:
         row["status"] = "unfinished" if (job / "checkpoint.pt").exists() else "failed"
