@@ -22,6 +22,8 @@ import helpers
 import pytest
 import torch
 
+from boxpush.training.sweep import FIELDS
+
 ROOT = helpers.ROOT
 SCRIPT = ROOT / "scripts" / "slurm_local.sh"
 
@@ -266,20 +268,7 @@ def test_preemption_by_scontrol_requeue_resumes_bit_for_bit(cluster, reference, 
     )
 
 
-RESULT_FIELDS = (
-    "status",
-    "n_agents",
-    "reward",
-    "reward_rotation",
-    "seed",
-    "n_seeds",
-    "episodes",
-    "final_score_mean",
-    "final_score_se",
-    "final_scores",
-    "final_success_mean",
-    "env_steps",
-)
+RESULT_FIELDS = tuple(f for f in FIELDS if f not in ("job", "reason", "networks"))  # what must equal the local sweep
 
 
 def test_four_job_sweep_through_slurm_equals_the_local_sweep(cluster, tmp_path):
