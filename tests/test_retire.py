@@ -142,7 +142,8 @@ def test_subsets_carry_the_worlds_and_learners_of_the_chosen_replicas():
     adam, sub_adam = learners.optimizer.state_dict()["state"][2], sub.optimizer.state_dict()["state"][2]
     assert torch.equal(sub_adam["exp_avg_sq"], adam["exp_avg_sq"][keep]) and sub_adam["step"] == adam["step"]
     assert len(sub.memory) == len(learners.memory) == 50
-    stored = lambda l: l.memory._storage._storage["next", "observation"]
+    # Only the written rows: the rest of a lazy storage is torch.empty memory, whose garbage may hold NaNs.
+    stored = lambda l: l.memory._storage._storage["next", "observation"][: len(l.memory)]
     assert torch.equal(stored(sub), stored(learners)[:, keep])
     assert sub.epsilon == learners.epsilon and sub.target_sync.counter == learners.target_sync.counter
     with pytest.raises(IndexError, match="world indices"):
