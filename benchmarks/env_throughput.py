@@ -7,9 +7,12 @@ Both columns are measured in the same run, so read the ratio, not the absolute n
                TorchRL: what the env costs beyond simulating its worlds.
 * naive pymunk: the obvious physics: one space per world and one ``apply_impulse_at_local_point`` per agent
                (boxes put back at the start each step, so no contacts: a lower bound on its cost).
-* BoxPushEnv:  ``env.step_and_maybe_reset`` with uniformly random actions (partial resets included).
+* BoxPushEnv:  ``env.step_and_maybe_reset`` with uniformly random actions (partial resets included), one
+               column per task (``--tasks``; the pymunk columns use the first); ``÷ first`` is each later
+               task's rate over the first one's.
 
-Usage: ``python benchmarks/env_throughput.py [--batches 1 16 64 256] [--agents 8] [--seconds 2]``
+Usage: ``python benchmarks/env_throughput.py [--batches 1 16 64 256] [--agents 8] [--seconds 2]
+[--tasks t t_obstacles]``
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ import torch
 from boxpush.env import BoxPushEnv, EnvConfig
 from boxpush.env.geometry import push_effect_tables, push_regions
 from boxpush.env.physics import PhysicsWorlds
+from boxpush.env.task import task_preset
 from boxpush.learners.native import machine_summary
 
 
@@ -42,34 +46,49 @@ def interleaved(fns, seconds: float, rounds: int = 8) -> list[float]:
     return [c / t for c, t in zip(counts, spent)]
 
 
+def env_stepper(env: BoxPushEnv, n_agents: int):
+    """One env step with uniformly random actions per call."""
+    td = env.reset()
+    B = env.batch_size[0]
+
+    def env_step():
+        nonlocal td
+        td.set(("agents", "action"), torch.randint(0, 6, (B, n_agents)))
+        _, td = env.step_and_maybe_reset(td)
+
+    return env_step
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--batches", type=int, nargs="+", default=[1, 16, 64, 256])
     ap.add_argument("--agents", type=int, default=8)
     ap.add_argument("--seconds", type=float, default=2.0)
+    ap.add_argument("--tasks", nargs="+", default=["t", "t_obstacles"], help="tasks (conf/task/), one column each")
     args = ap.parse_args()
     torch.set_num_threads(1)
     cfg = EnvConfig(n_agents=args.agents)
-    points, dirs = push_regions(*cfg.box_size)
+    tasks = [task_preset(name) for name in args.tasks]
+    task = tasks[0]
+    box = task.box
+    points, dirs = push_regions(*box.size)
     rng = np.random.default_rng(0)
     print(machine_summary())
-    print(f"n_agents={args.agents}, substeps={cfg.substeps}, torch threads=1")
-    print("| B | BoxPushEnv env-steps/s | raw pymunk env-steps/s | env / raw | naive per-agent pymunk env-steps/s |")
-    print("|---:|---:|---:|---:|---:|")
+    print(f"n_agents={args.agents}, substeps={cfg.substeps}, torch threads=1; pymunk columns: task {task.name}")
+    env_columns = [f"BoxPushEnv {t.name} env-steps/s" for t in tasks]
+    env_columns += [f"{t.name} ÷ {task.name}" for t in tasks[1:]]
+    print(
+        f"| B | {' | '.join(env_columns)} | raw pymunk env-steps/s | env / raw | naive per-agent pymunk env-steps/s |"
+    )
+    print("|---:" * (len(env_columns) + 4) + "|")
     for B in args.batches:
-        env = BoxPushEnv(cfg, batch_size=B, seed=0)
-        td = env.reset()
+        env_steps = [env_stepper(BoxPushEnv(cfg, batch_size=B, seed=0, task=t), args.agents) for t in tasks]
 
-        def env_step():
-            nonlocal td
-            td.set(("agents", "action"), torch.randint(0, 6, (B, args.agents)))
-            _, td = env.step_and_maybe_reset(td)
+        worlds = PhysicsWorlds(cfg, task, B)
 
-        worlds = PhysicsWorlds(cfg, B)
-
-        dv_table, dw_table = (t.numpy() for t in push_effect_tables(*cfg.box_size, cfg.impulse, cfg.box_mass))
+        dv_table, dw_table = (t.numpy() for t in push_effect_tables(*box.size, cfg.impulse, box.mass))
         steps = np.zeros(B, dtype=int)
-        start = np.array([cfg.start_position] * B)
+        start = np.array([task.start.position] * B)
 
         def raw_step():
             # The same workload as the env: random team pushes, contacts, and a reset of each finished world.
@@ -84,9 +103,9 @@ def main() -> None:
         spaces = []
         for _ in range(B):
             s = pymunk.Space()
-            body = pymunk.Body(cfg.box_mass, pymunk.moment_for_box(cfg.box_mass, tuple(cfg.box_size)))
-            body.position = tuple(cfg.start_position)
-            s.add(body, pymunk.Poly.create_box(body, tuple(cfg.box_size)))
+            body = pymunk.Body(box.mass, pymunk.moment_for_box(box.mass, tuple(box.size)))
+            body.position = tuple(task.start.position)
+            s.add(body, pymunk.Poly.create_box(body, tuple(box.size)))
             for a, b in (((0, 0), (800, 0)), ((800, 0), (800, 800)), ((800, 800), (0, 800)), ((0, 800), (0, 0))):
                 s.add(pymunk.Segment(s.static_body, a, b, 1))
             spaces.append((s, body))
@@ -100,11 +119,12 @@ def main() -> None:
                     body.apply_impulse_at_local_point(imp[a], pts[a])
                 for _ in range(cfg.substeps):
                     s.step(cfg.step_seconds / cfg.substeps)
-                body.position = tuple(cfg.start_position)  # keep it in the arena
+                body.position = tuple(task.start.position)  # keep it in the arena
                 body.velocity = (0.0, 0.0)
 
-        e, r, nv = (B * x for x in interleaved((env_step, raw_step, naive_step), args.seconds))
-        print(f"| {B} | {e:,.0f} | {r:,.0f} | {e / r:.0%} | {nv:,.0f} |", flush=True)
+        *es, r, nv = (B * x for x in interleaved((*env_steps, raw_step, naive_step), args.seconds))
+        cells = [f"{e:,.0f}" for e in es] + [f"{e / es[0]:.2f}" for e in es[1:]]
+        print(f"| {B} | {' | '.join(cells)} | {r:,.0f} | {es[0] / r:.0%} | {nv:,.0f} |", flush=True)
 
 
 if __name__ == "__main__":

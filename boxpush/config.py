@@ -22,6 +22,7 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from .env.schema import EnvConfig, RewardConfig
+from .env.task import TaskConfig, check_in_arena
 from .errors import ConfigError, require
 from .evaluation.schema import TransferConfig
 from .learners.schema import SCHEMAS, AlgoConfig
@@ -33,6 +34,7 @@ __all__ = [
     "EnvConfig",
     "RewardConfig",
     "RunConfig",
+    "TaskConfig",
     "TrainConfig",
     "register",
     "to_run_config",
@@ -49,6 +51,9 @@ def _non_finite(tree, prefix: str = "") -> list[str]:
         values = v if isinstance(v, (list, tuple)) else [v]
         if isinstance(v, dict):
             bad += _non_finite(v, f"{prefix}{k}.")
+        elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):  # e.g. task.obstacles
+            for i, x in enumerate(v):
+                bad += _non_finite(x, f"{prefix}{k}[{i}].")
         elif any(isinstance(x, float) and not math.isfinite(x) for x in values):
             bad.append(f"{prefix}{k} ({v})")
     return bad
@@ -59,6 +64,7 @@ class RunConfig:
     """The whole run: what ``conf/config.yaml`` composes."""
 
     env: EnvConfig
+    task: TaskConfig
     reward: RewardConfig
     algo: AlgoConfig
     train: TrainConfig
@@ -73,6 +79,7 @@ class RunConfig:
         )
         bad = _non_finite(asdict(self))  # an infinite learning rate or weight only shows as NaN losses later
         require(not bad, f"every number must be finite: {', '.join(bad)}")
+        check_in_arena(self.task, self.env.arena_size)
 
 
 def register() -> None:

@@ -17,7 +17,7 @@ from boxpush.env.boxpush_env import INFO_FLAGS, INFO_KEYS
 from boxpush.env.scripted import ScriptedTeam
 
 # jitter on, so that seeds matter and a wrong seeding shows up as different starts
-JITTER = dict(start_jitter_px=20.0, start_jitter_deg=10.0)
+JITTER = dict(task="t")  # the T's starts: ±20 px, ±10°
 # long episodes: walls only penalise, so episodes run to max_steps and end by truncation
 LONG = dict(JITTER, on_wall="continue", max_steps=60)
 

@@ -9,7 +9,7 @@ from tensordict import TensorDict
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import check_env_specs
 
-from boxpush.env import BoxPushEnv, ConfigError, EnvConfig, RewardConfig, geometry, reward_preset
+from boxpush.env import BoxPushEnv, ConfigError, EnvConfig, RewardConfig, geometry, reward_preset, task_preset
 from boxpush.env.episodes import run_episodes
 from boxpush.env.rewards import TERMS, reward_terms
 from boxpush.env.scripted import ScriptedTeam
@@ -48,7 +48,7 @@ def test_shapes_follow_the_contract():
 
 
 def rollout(seed, steps=60):
-    env = BoxPushEnv(batch_size=4, n_agents=3, start_jitter_px=20, start_jitter_deg=10, seed=seed)
+    env = BoxPushEnv(batch_size=4, n_agents=3, seed=seed)
     gen = torch.Generator().manual_seed(123)  # the same actions for both seeds: only the env differs
     td = env.reset()
     obs = [td["agents", "observation"].clone()]
@@ -106,7 +106,7 @@ def test_pushes_of_a_team_add_up_and_opposite_pushes_cancel():
 def test_perfect_t_scores_100_and_a_30_degree_turn_scores_the_formula():
     env = BoxPushEnv(n_agents=1)
     env.reset()
-    (x, y), ang = geometry.t_pose((600, 400), 0.0, 60, 150)
+    (x, y), ang = env.task.goal_pose()
     assert (x, y) == (495, 400) and ang == pytest.approx(math.pi / 2)
     place(env, x - 0.5, y, 90)
     out = step(env, [0])  # at 90°, region 1 pushes towards +x: into the target
@@ -120,7 +120,8 @@ def test_perfect_t_scores_100_and_a_30_degree_turn_scores_the_formula():
     out = step(env, [0])
     assert out["info", "success"].item()
     pos, a, target = env.physics.position[0], env.physics.angle[0], np.array([600.0, 400.0])
-    expected = 100 * geometry.goal_quality(geometry.alpha(pos, a, target), geometry.beta(pos, target, 0.0))
+    alpha, beta = geometry.alpha(pos, a, target), geometry.beta(pos, target, 0.0)
+    expected = 100 * abs(math.sin(alpha)) * abs(math.cos(beta))  # the paper's Eq. 9
     assert out["info", "score"].item() == pytest.approx(float(expected), abs=1e-3)
     assert out["info", "score"].item() == pytest.approx(100 * math.sin(math.radians(120)), abs=3.0)
 
@@ -217,9 +218,8 @@ def test_env_reward_is_the_sum_of_its_terms_and_closer_is_positive():
 
 
 def test_partial_reset_only_resets_finished_worlds():
-    env = BoxPushEnv(
-        batch_size=3, n_agents=1, max_steps=3, start_jitter_px=0.0, start_jitter_deg=0.0
-    )  # the exact start pose
+    still = task_preset("t").updated({"start.jitter_px": 0.0, "start.jitter_deg": 0.0})  # the exact start pose
+    env = BoxPushEnv(batch_size=3, n_agents=1, max_steps=3, task=still)
     td = env.reset()
     place(env, 400, 400, 0, index=1)
     env.steps[1] = 1  # world 1 is one step behind: it truncates first, alone
@@ -252,9 +252,7 @@ def test_a_reset_keeps_the_final_observation_of_the_finished_episode():
 @pytest.mark.parametrize("on_wall", ["end", "continue"])
 def test_fast_maybe_reset_equals_torchrl_generic_path(on_wall):
     """BoxPushEnv.maybe_reset skips TorchRL's generic merge; its result must be the same, leaf for leaf."""
-    make = lambda: BoxPushEnv(
-        batch_size=16, n_agents=3, max_steps=12, on_wall=on_wall, start_jitter_px=20, start_jitter_deg=10, seed=5
-    )
+    make = lambda: BoxPushEnv(batch_size=16, n_agents=3, max_steps=12, on_wall=on_wall, seed=5)
     fast, generic = make(), make()
     td_f, td_g = fast.reset(), generic.reset()
     gen = torch.Generator().manual_seed(0)
@@ -277,7 +275,7 @@ def test_fast_maybe_reset_equals_torchrl_generic_path(on_wall):
 def test_restart_states_computed_by_the_step_equal_the_physics_read_back():
     """A finishing step computes its worlds' next start states ahead, before the boxes are placed: they must
     be the states the physics reports after placing, bit for bit, whether maybe_reset or reset follows."""
-    env = BoxPushEnv(batch_size=16, n_agents=3, max_steps=5, start_jitter_px=20, start_jitter_deg=10, seed=1)
+    env = BoxPushEnv(batch_size=16, n_agents=3, max_steps=5, seed=1)
     td = env.reset()
     gen = torch.Generator().manual_seed(0)
     restarted = 0
@@ -306,7 +304,7 @@ def test_restart_states_computed_by_the_step_equal_the_physics_read_back():
 
 
 def test_scripted_team_solves_the_task_and_random_teams_rarely_score():
-    env = BoxPushEnv(batch_size=40, n_agents=4, start_jitter_px=20, start_jitter_deg=10, seed=3)
+    env = BoxPushEnv(batch_size=40, n_agents=4, seed=3)
     scripted = run_episodes(env, ScriptedTeam(env))
     gen = torch.Generator().manual_seed(3)  # its own draws: the global RNG's state depends on the tests before
     rnd = run_episodes(env, lambda td: torch.randint(0, 6, (40, 4), generator=gen), episodes_per_world=3)
@@ -321,12 +319,9 @@ def test_scripted_team_solves_the_task_and_random_teams_rarely_score():
     "kwargs, match",
     [
         ({"n_agents": 0}, "n_agents"),
-        ({"box_size": [60, -1]}, "box_size"),
-        ({"target_size": [0, 210]}, "target_size"),
         ({"substeps": 0}, "substeps"),
         ({"on_wall": "bounce"}, "on_wall"),
         ({"max_steps": 0}, "max_steps"),
-        ({"start_position": [10, 10]}, "start_position"),
     ],
 )
 def test_bad_settings_fail_at_construction(kwargs, match):
@@ -362,7 +357,7 @@ def test_render_shows_box_target_and_agents():
 def test_a_seed_set_after_an_episode_ended_decides_the_next_start():
     """A finishing step draws the next starts ahead; reseeding must drop them, so that set_seed(s) then
     reset() starts where a fresh env with seed s starts (found by the PettingZoo adapter's seed test)."""
-    cfg = EnvConfig(start_jitter_px=20.0, start_jitter_deg=10.0)
+    cfg = EnvConfig()
     env = BoxPushEnv(cfg, batch_size=1, n_agents=2, seed=0)
     td = env.reset()
     for _ in range(200):

@@ -8,7 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from tensordict import TensorDict
 
-from boxpush.env import BoxPushEnv
+from boxpush.env import BoxPushEnv, task_preset
 from boxpush.env.geometry import box_corners
 
 TARGET_HALF = np.array([30.0, 105.0])
@@ -42,9 +42,8 @@ team_step = st.one_of(
 )
 def test_random_play_keeps_the_world_sound(n, jitter, on_wall, plan, repeat, seed):
     cap = 60
-    env = BoxPushEnv(
-        n_agents=n, start_jitter_px=jitter[0], start_jitter_deg=jitter[1], on_wall=on_wall, max_steps=cap, seed=seed
-    )
+    task = task_preset("t").updated({"start.jitter_px": jitter[0], "start.jitter_deg": jitter[1]})
+    env = BoxPushEnv(n_agents=n, on_wall=on_wall, max_steps=cap, seed=seed, task=task)
     td = env.reset()
     steps_in_episode = 0
     for kind, value in [p for p in plan for _ in range(repeat)]:
@@ -84,7 +83,8 @@ def test_random_play_keeps_the_world_sound(n, jitter, on_wall, plan, repeat, see
 
 def test_largest_reachable_speed_does_not_tunnel_through_a_wall():
     """Ten agents push one way for as long as the arena allows, with wall contacts not ending the episode."""
-    env = BoxPushEnv(n_agents=10, on_wall="continue", start_position=[400.0, 100.0], max_steps=150)
+    task = task_preset("t").updated({"start.position": [400.0, 100.0]})
+    env = BoxPushEnv(n_agents=10, on_wall="continue", max_steps=150, task=task)
     env.reset()
     td = TensorDict({("agents", "action"): torch.full((1, 10), 3)}, batch_size=[1])  # region 4 pushes +y
     top = 0.0

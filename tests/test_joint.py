@@ -302,7 +302,7 @@ def test_tiny_joint_training_beats_a_random_team(algo, tmp_path):
         timeout=900,
     )
     result = json.loads((run / "result.json").read_text())
-    env = BoxPushEnv(EnvConfig(n_agents=2, start_jitter_px=20, start_jitter_deg=10), batch_size=100, seed=5)
+    env = BoxPushEnv(EnvConfig(n_agents=2), batch_size=100, seed=5)
     gen = torch.Generator().manual_seed(5)  # its own draws: the global RNG's state depends on the tests before
     random_team = lambda td: torch.randint(0, 6, (100, 2), generator=gen)
     random = run_episodes(env, random_team, episodes_per_world=10)["score"].mean().item()

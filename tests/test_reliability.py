@@ -20,7 +20,7 @@ import pytest
 import torch
 
 from boxpush.config import EVAL_SEED_OFFSET, RunConfig, TrainConfig
-from boxpush.env import EnvConfig, RewardConfig
+from boxpush.env import EnvConfig, RewardConfig, task_preset
 from boxpush.errors import ConfigError
 from boxpush.learners.iql import NumericalError
 from boxpush.learners.schema import IQLConfig
@@ -44,9 +44,10 @@ TINY = [
 
 def config(episodes=12, checkpoint_every=20, seeds=3, **train) -> RunConfig:
     # short episodes near a wall, so replicas finish (and retire) at different steps within ~200 env steps
-    env = EnvConfig(n_agents=2, max_steps=20, start_position=[110.0, 400.0], start_jitter_px=20, start_jitter_deg=10)
+    env = EnvConfig(n_agents=2, max_steps=20)
     return RunConfig(
         env,
+        task_preset("t").updated({"start.position": [110.0, 400.0]}),
         RewardConfig(),
         IQLConfig(eps_steps=200, target_update_steps=20),
         TrainConfig(
@@ -458,6 +459,11 @@ def test_ctrl_c_of_train_py_checkpoints_and_exits_with_one_line(tmp_path):
         ("algo=iqll", "Could not find 'algo/iqll' (choose one of: iql, qmix, vdn)"),
         ("env.n_agents=abc", "env.n_agents=abc: Value 'abc' of type 'str' could not be converted to Integer"),
         ("env.n_agents=[1,", "cannot parse the override 'env.n_agents=[1,'"),
+        # the task layer's checks (tests/test_tasks.py has them all): each one line, before any world is built
+        ("task=u", "Could not find 'task/u' (choose one of: l, line, t, t_obstacles)"),
+        ("task.goal.face=front", "task.goal.face must be one of left, right, bottom, top, got 'front'"),
+        ("task.obstacles=[{size:[60,60],position:[610,400]}]", "task.target overlaps task.obstacles[0]"),
+        ("task.start.position=[40,400]", "task.start.position [40.0, 400.0] (with jitter 20.0 px, 10.0°) lets the box"),
     ],
 )
 def test_bad_input_stops_at_start_up_with_one_line_and_leaves_no_folder(tmp_path, override, message):
@@ -471,8 +477,8 @@ def test_every_seed_accepted_reaches_the_end(tmp_path):
     cfg = config(episodes=1, checkpoint_every=0, seeds=1)
     for seed in (2**64, 2**64 - EVAL_SEED_OFFSET, -1):  # torch refuses 2**64; the test worlds add the offset
         with pytest.raises(ConfigError, match="seed must be in"):
-            RunConfig(cfg.env, cfg.reward, cfg.algo, cfg.train, seed=seed)
-    top = RunConfig(cfg.env, cfg.reward, cfg.algo, cfg.train, seed=2**64 - 1 - EVAL_SEED_OFFSET)
+            RunConfig(cfg.env, cfg.task, cfg.reward, cfg.algo, cfg.train, seed=seed)
+    top = RunConfig(cfg.env, cfg.task, cfg.reward, cfg.algo, cfg.train, seed=2**64 - 1 - EVAL_SEED_OFFSET)
     assert Trainer(top, tmp_path / "run", log=lambda *_: None).run()["seed"] == top.seed  # final evaluation included
 
 

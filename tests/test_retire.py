@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from boxpush.config import RunConfig, TrainConfig
-from boxpush.env import BoxPushEnv, EnvConfig, RewardConfig
+from boxpush.env import BoxPushEnv, EnvConfig, RewardConfig, task_preset
 from boxpush.learners.iql import IQLearners
 from boxpush.learners.schema import IQLConfig
 from boxpush.training.trainer import Trainer
@@ -18,9 +18,10 @@ from boxpush.training.trainer import Trainer
 def config(retire: bool, checkpoint_every: int = 0) -> RunConfig:
     # starts near the left wall and short episodes: about a third end on the wall at uneven lengths, so
     # the replicas finish their episodes at different steps
-    env = EnvConfig(n_agents=2, max_steps=20, start_position=[110.0, 400.0], start_jitter_px=20, start_jitter_deg=10)
+    env = EnvConfig(n_agents=2, max_steps=20)
     return RunConfig(
         env,
+        task_preset("t").updated({"start.position": [110.0, 400.0]}),
         RewardConfig(),
         IQLConfig(eps_steps=200, target_update_steps=20),
         TrainConfig(
@@ -120,7 +121,7 @@ def test_a_run_killed_after_a_retirement_resumes_to_identical_results(tmp_path):
 
 def test_subsets_carry_the_worlds_and_learners_of_the_chosen_replicas():
     torch.manual_seed(0)
-    env = BoxPushEnv(batch_size=4, n_agents=2, seed=0, start_jitter_px=20, start_jitter_deg=10)
+    env = BoxPushEnv(batch_size=4, n_agents=2, seed=0)
     learners = IQLearners(IQLConfig(target_update_steps=7), (4, 2), 76)
     td = env.reset()
     for _ in range(50):

@@ -58,7 +58,7 @@ def test_bad_input_fails_at_start_up_with_a_clear_message(override, message, tmp
         ("algo.eps_init=1.5", "algo.eps_init must be in [0, 1]"),
         ("env.substeps=abc", "substeps"),  # wrong type
         ("reward=nonexistent", "nonexistent"),  # unknown preset
-        ("env.box_size=[60,-1]", "env.box_size must be positive"),
+        ("task.box.size=[60,-1]", "task.box.size must be positive"),
     ],
 )
 def test_bad_values_are_refused_when_the_config_is_built(override, message):
@@ -174,7 +174,7 @@ def test_tiny_training_run_beats_a_random_team(tmp_path):
     )
     seconds = time.time() - t0
     result = json.loads((run / "result.json").read_text())
-    env = BoxPushEnv(EnvConfig(n_agents=4, start_jitter_px=20, start_jitter_deg=10), batch_size=100, seed=5)
+    env = BoxPushEnv(EnvConfig(n_agents=4), batch_size=100, seed=5)
     gen = torch.Generator().manual_seed(5)
     random_team = lambda td: torch.randint(0, 6, (100, 4), generator=gen)
     random = run_episodes(env, random_team, episodes_per_world=10)["score"].mean().item()
@@ -187,13 +187,14 @@ def test_tiny_training_run_beats_a_random_team(tmp_path):
 
 def test_non_finite_loss_stops_the_run_naming_step_and_replica(tmp_path):
     from boxpush.config import RunConfig, TrainConfig
-    from boxpush.env import EnvConfig, RewardConfig
+    from boxpush.env import EnvConfig, RewardConfig, task_preset
     from boxpush.learners.iql import NumericalError
     from boxpush.learners.schema import IQLConfig
     from boxpush.training.trainer import Trainer
 
     cfg = RunConfig(
         EnvConfig(n_agents=2),
+        task_preset("t"),
         RewardConfig(),
         IQLConfig(eps_steps=100),
         TrainConfig(n_seeds=3, episodes=50, eval_every_steps=0, checkpoint_every_steps=40, progress=False),

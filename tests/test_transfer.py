@@ -9,8 +9,9 @@ import helpers
 import pytest
 import torch
 
-from boxpush.env import BoxPushEnv, EnvConfig
+from boxpush.env import BoxPushEnv, EnvConfig, task_preset
 from boxpush.env.episodes import run_episodes
+from boxpush.errors import ConfigError
 from boxpush.evaluation.schema import TransferConfig
 from boxpush.evaluation.transfer import EvaluationError, Pool, evaluate_transfer, sample_teams, top_k
 from boxpush.learners.qnet import PARAM_NAMES, StackedDuelingQNet
@@ -19,8 +20,9 @@ from boxpush.training import checkpoint as ckpt
 ROOT = helpers.ROOT
 
 
-def fake_run(path: Path, n_agents: int, scores, seed=0, rotation=0.1, **env_overrides) -> Path:
-    """A final_networks.pt of untrained networks with the given per-replica scores."""
+def fake_run(path: Path, n_agents: int, scores, seed=0, rotation=0.1, task=None, **env_overrides) -> Path:
+    """A final_networks.pt of untrained networks with the given per-replica scores (trained on ``task``, a
+    name; None: a file from before the task layer, which records no task: the T)."""
     torch.manual_seed(seed)
     env = EnvConfig(n_agents=n_agents, **env_overrides)
     net = StackedDuelingQNet((len(scores), n_agents), env.obs_size)
@@ -38,6 +40,7 @@ def fake_run(path: Path, n_agents: int, scores, seed=0, rotation=0.1, **env_over
             "obs_layout": env.obs_layout(),
             "env": asdict(env),
             "reward": {"rotation": rotation},
+            **({} if task is None else {"task": asdict(task_preset(task))}),
             "name": "fake",
             "final_score": torch.tensor(scores, dtype=torch.float64),
             "final_success": torch.zeros(len(scores)),
@@ -66,7 +69,7 @@ def test_j_up_to_i_draws_distinct_networks_and_j_above_i_includes_all():
 
 
 def test_top_k_keeps_the_best_and_defaults_to_half():
-    pool = Pool(2, {}, torch.tensor([10.0, 90.0, 50.0, 70.0, 20.0, 95.0]), [], {}, {}, {}, {})
+    pool = Pool(2, {}, torch.tensor([10.0, 90.0, 50.0, 70.0, 20.0, 95.0]), [], {}, {}, {}, {}, {})
     assert top_k(pool, None).tolist() == [5, 1, 3]
     assert top_k(pool, 2).tolist() == [5, 1]
     with pytest.raises(EvaluationError, match="only 6 replicas"):
@@ -326,3 +329,32 @@ def test_only_omegaconf_errors_are_reported_as_bad_configuration(monkeypatch, ca
     monkeypatch.setattr(entry.OmegaConf, "to_object", lambda c: (_ for _ in ()).throw(AttributeError("a bug")))
     with pytest.raises(AttributeError, match="a bug"):
         entry.evaluate_from_hydra(cfg)
+
+
+def test_teams_are_tested_on_the_task_named_and_a_pool_mixing_tasks_is_refused(tmp_path, monkeypatch):
+    from boxpush.evaluation import transfer
+
+    fake_run(tmp_path / "t", 2, [50.0, 60.0])  # an old file: the T
+    fake_run(tmp_path / "l", 3, [50.0, 60.0], task="l")
+    built = []
+
+    class Recording(BoxPushEnv):
+        def __init__(self, *args, task, **kwargs):
+            built.append(task.name)
+            super().__init__(*args, task=task, **kwargs)
+
+    monkeypatch.setattr(transfer, "BoxPushEnv", Recording)
+    cfg = dict(test_sizes=[2], noise=[0.0], episodes=4)
+    own = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "t")], **cfg), log=lambda *_: None)
+    assert built == ["t"] and own["protocol"]["test_task"] == "t" and own["protocol"]["world"]["task"]["name"] == "t"
+    other = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "t")], test_task="l", **cfg), log=lambda *_: None)
+    assert built[1:] == ["l"] and other["protocol"]["test_task"] == "l"
+    assert other["protocol"]["world"] == own["protocol"]["world"]  # the world the teams were trained in
+    back = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "l")], test_task="t", **cfg), log=lambda *_: None)
+    assert built[2:] == ["t"] and back["protocol"]["world"]["task"]["name"] == "l"
+    with pytest.raises(EvaluationError, match="was trained in another world"):
+        evaluate_transfer(
+            TransferConfig(sources=[str(tmp_path / "t"), str(tmp_path / "l")], **cfg), log=lambda *_: None
+        )
+    with pytest.raises(ConfigError, match="test_task must be a task of conf/task/"):
+        TransferConfig(sources=["x"], test_task="u")

@@ -32,8 +32,8 @@ class Transition:
 class OneWorld:
     """A single world of :class:`BoxPushEnv`, stepped with ``n`` integer actions at a time.
 
-    ``options`` are :class:`BoxPushEnv`'s keyword arguments (``n_agents``, ``reward``, any
-    :class:`~boxpush.env.EnvConfig` field such as ``start_jitter_px`` or ``max_steps``), validated by it.
+    ``options`` are :class:`BoxPushEnv`'s keyword arguments (``n_agents``, ``reward``, ``task``, any
+    :class:`~boxpush.env.EnvConfig` field such as ``on_wall`` or ``max_steps``), validated by it.
     ``batch_size`` is fixed to 1: several worlds are what the TorchRL env itself is for.
 
     Seeding follows Gymnasium and PettingZoo: ``reset(seed=s)`` makes the episodes that follow a function

@@ -36,6 +36,10 @@ COMMANDS = {
         "plot.py trajectory <run> --replica 3",
     ),
     "video": ("one greedy episode of one replica as episode.gif and episode.mp4", "plot.py video <run> --fps 4"),
+    "task": (
+        "a task's layout: bodies, start pose and jitter, goal pose, goal quality (no run needed)",
+        "plot.py task t_obstacles --out t_obstacles.png",
+    ),
 }
 
 
@@ -52,6 +56,11 @@ def parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="what", required=True, title="commands", metavar="COMMAND")
     for name, (what, example) in COMMANDS.items():
         p = sub.add_parser(name, help=what, description=f"{what}.", epilog=f"example: {example}")
+        if name == "task":
+            p.add_argument("task", metavar="TASK", help="a task name (conf/task/<name>.yaml) or a task YAML file")
+            p.add_argument("--out", type=Path, default=None, help="output file (default: task_<name>.png here)")
+            p.add_argument("--pdf", action="store_true", help="write PDF instead of PNG")
+            continue
         if name == "curves":
             p.add_argument(
                 "runs", nargs="+", metavar="RUN", help="run folders, or sweep folders (each of their jobs is one run)"
@@ -84,6 +93,26 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
+def task_command(args, ext: str) -> int:
+    from ..errors import ConfigError
+    from .task_layout import task_figure
+
+    try:
+        from ..env.schema import EnvConfig
+        from ..env.task import check_in_arena, task_preset
+
+        task = task_preset(args.task)
+        check_in_arena(
+            task, EnvConfig().arena_size
+        )  # the checks a run makes: a figure of a task that cannot run misleads
+        out = args.out if args.out else Path(f"task_{task.name}{ext}")
+        print(task_figure(task, out))
+    except (ConfigError, OSError) as exc:
+        print(f"boxpush: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = parser()
     args = ap.parse_args(argv)
@@ -92,6 +121,8 @@ def main(argv: list[str] | None = None) -> int:
     from .episode import VideoError, trajectory_figure, video
 
     ext = ".pdf" if getattr(args, "pdf", False) else ".png"
+    if args.what == "task":
+        return task_command(args, ext)
     folder, made = None, False
     try:
         for flag in ("fps", "every", "window"):

@@ -1,13 +1,11 @@
 """Fig. 3 (a greedy trajectory with motion traces) and GIF/MP4 videos of greedy episodes of a trained run.
 
-Both replay one greedy episode of one replica's networks from the exact start pose (no jitter), so the
-picture is the policy itself, reproducible from the run folder alone.
+Both replay one greedy episode of one replica's networks from the exact start pose (no jitter; a moving
+target at its nominal pose), so the picture is the policy itself, reproducible from the run folder alone.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import asdict
 from pathlib import Path
 
 import matplotlib
@@ -21,12 +19,14 @@ from matplotlib.patches import Polygon, Rectangle  # noqa: E402
 from ..env import BoxPushEnv, EnvConfig, RewardConfig  # noqa: E402
 from ..env.boxpush_env import INFO_FLAGS, INFO_KEYS  # noqa: E402
 from ..env.geometry import box_corners  # noqa: E402
+from ..env.task import TaskConfig  # noqa: E402
 from ..learners.qnet import StackedDuelingQNet, greedy_actions  # noqa: E402
 from ..training.checkpoint import load_final  # noqa: E402
+from .task_layout import draw_bodies  # noqa: E402
 
 
 def replica_team(run_dir: Path, replica: int | None = None):
-    """(env config, reward config, network of one replica [1, n], replica index, its final score)."""
+    """(env config, task, reward config, network of one replica [1, n], replica index, its final score)."""
     final = load_final(run_dir)
     scores = final["final_score"]
     r = int(torch.argmax(scores)) if replica is None else replica
@@ -34,13 +34,14 @@ def replica_team(run_dir: Path, replica: int | None = None):
         raise ValueError(f"replica {r} outside 0..{final['n_seeds'] - 1}")
     net = StackedDuelingQNet.from_params({k: v[r : r + 1] for k, v in final["params"].items()}, final["architecture"])
     reward = RewardConfig(**final["reward"]) if final["reward"] else RewardConfig()
-    return EnvConfig(**final["env"]), reward, net, r, float(scores[r])
+    return EnvConfig(**final["env"]), TaskConfig(**final["task"]), reward, net, r, float(scores[r])
 
 
-def greedy_episode(env_cfg: EnvConfig, reward: RewardConfig, net: StackedDuelingQNet) -> dict:
+def greedy_episode(env_cfg: EnvConfig, task: TaskConfig, reward: RewardConfig, net: StackedDuelingQNet) -> dict:
     """Poses ``[T + 1, 3]``, actions ``[T, n]`` and per-step info of one greedy episode from the start pose."""
-    cfg = EnvConfig(**{**asdict(env_cfg), "start_jitter_px": 0.0, "start_jitter_deg": 0.0})
-    env = BoxPushEnv(cfg, reward, batch_size=1, seed=0)
+    still = ("start.jitter_px", "start.jitter_deg", "target.jitter_px", "target.jitter_deg")
+    task = task.updated(dict.fromkeys(still, 0.0))  # the start and a moving target at the task's own poses
+    env = BoxPushEnv(env_cfg, reward, batch_size=1, seed=0, task=task)
     td = env.reset()
     pose = lambda: np.array([*env.physics.position[0], env.physics.angle[0]])
     poses, actions, infos = [pose()], [], []
@@ -56,7 +57,8 @@ def greedy_episode(env_cfg: EnvConfig, reward: RewardConfig, net: StackedDueling
             break
         td = env.step_mdp(td)
     return {
-        "env": cfg,
+        "env": env_cfg,
+        "task": task,
         "poses": np.stack(poses),
         "actions": np.stack(actions),
         "info": infos,
@@ -66,23 +68,18 @@ def greedy_episode(env_cfg: EnvConfig, reward: RewardConfig, net: StackedDueling
 
 
 def trajectory_figure(run_dir: Path, path: Path, replica: int | None = None, every: int = 3) -> Path:
-    env_cfg, reward, net, r, final_score = replica_team(run_dir, replica)
-    ep = greedy_episode(env_cfg, reward, net)
+    env_cfg, task, reward, net, r, final_score = replica_team(run_dir, replica)
+    ep = greedy_episode(env_cfg, task, reward, net)
     poses = ep["poses"]
     cfg = ep["env"]
     fig, ax = plt.subplots(figsize=(6.2, 6.2), dpi=120)
     s = cfg.arena_size
     ax.add_patch(Rectangle((0, 0), s, s, fill=False, lw=2.5, edgecolor="0.2"))
-    tw, tl = cfg.target_size
-    tc = np.array(cfg.target_position)
-    t_corners = box_corners(
-        torch.tensor(tc), torch.tensor(math.radians(cfg.target_angle_deg), dtype=torch.float64), tw, tl
-    ).numpy()
-    ax.add_patch(Polygon(t_corners, closed=True, color="0.6", label="target"))
+    draw_bodies(ax, task)
     steps = list(range(0, len(poses), max(1, every)))
     if steps[-1] != len(poses) - 1:
         steps.append(len(poses) - 1)
-    w, l = cfg.box_size
+    w, l = task.box.size
     for k, t in enumerate(steps):
         alpha = 0.12 + 0.88 * (k + 1) / len(steps)
         c = box_corners(torch.tensor(poses[t, :2]), torch.tensor(poses[t, 2]), w, l).numpy()
@@ -157,13 +154,13 @@ def video(run_dir: Path, path: Path, replica: int | None = None, fps: int = 4, s
     """A GIF of one greedy episode at ``path`` and the same as an MP4 beside it (``save_video``)."""
     from ..env.render import render_frame
 
-    env_cfg, reward, net, r, _ = replica_team(run_dir, replica)
-    ep = greedy_episode(env_cfg, reward, net)
+    env_cfg, task, reward, net, r, _ = replica_team(run_dir, replica)
+    ep = greedy_episode(env_cfg, task, reward, net)
     frames = []
     fig = plt.figure(figsize=(size / 100, size / 100), dpi=100)
     for t in range(len(ep["poses"])):
         acts = ep["actions"][t] if t < len(ep["actions"]) else None
-        img = render_frame(ep["env"], ep["poses"][t, :2], float(ep["poses"][t, 2]), acts, size=size)
+        img = render_frame(ep["env"], task, ep["poses"][t, :2], float(ep["poses"][t, 2]), acts, size=size)
         fig.clf()
         ax = fig.add_axes([0, 0, 1, 1])
         ax.imshow(img)

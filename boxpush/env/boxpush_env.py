@@ -40,6 +40,7 @@ from .render import render_frame
 from .rewards import TERMS, reward_terms
 from .schema import EnvConfig, RewardConfig, reward_preset
 from .sensing import Sensor, state_vector
+from .task import TaskConfig, check_in_arena, rect_corners_batch, task_preset
 
 
 @dataclass
@@ -49,6 +50,7 @@ class _Restart:
     index: np.ndarray
     position: np.ndarray
     angle: np.ndarray
+    target: tuple[np.ndarray, np.ndarray] | None  # the worlds' new target poses (a moving target), else None
     obs: torch.Tensor
     dist: np.ndarray
     alpha: np.ndarray
@@ -72,7 +74,8 @@ INFO_FLAGS = ("success", "wall")
 
 
 class BoxPushEnv(EnvBase):
-    """B worlds × n agents. ``reward`` is a :class:`RewardConfig` or a preset name (``"full"``, …)."""
+    """B worlds × n agents. ``reward`` is a :class:`RewardConfig` or a preset name (``"full"``, …); ``task``
+    a :class:`TaskConfig` or a task name (``"t"``: the paper's T, ``conf/task/<name>.yaml``)."""
 
     def __init__(
         self,
@@ -81,6 +84,7 @@ class BoxPushEnv(EnvBase):
         batch_size: int = 1,
         seed: int | None = None,
         pose_repeat: int = 1,
+        task: TaskConfig | str = "t",
         **overrides,
     ):
         if overrides:  # keyword overrides of single fields, validated like a config file
@@ -95,14 +99,21 @@ class BoxPushEnv(EnvBase):
         # so R replicas evaluated side by side meet the same (jittered) test starts
         self.pose_repeat = pose_repeat
         self.reward_cfg = reward_preset(reward) if isinstance(reward, str) else reward
+        self.task = task_preset(task) if isinstance(task, str) else task
+        check_in_arena(self.task, cfg.arena_size)
         super().__init__(device="cpu", batch_size=torch.Size([batch_size]))
         B, n = batch_size, cfg.n_agents
         self.n_agents = n
-        self.physics = PhysicsWorlds(cfg, B)
-        self.sensor = Sensor(cfg)
-        self._dv_table, self._dw_table = geometry.push_effect_tables(*cfg.box_size, cfg.impulse, cfg.box_mass)
-        self.target_pos = np.array(cfg.target_position, dtype=np.float64)
-        self.target_angle = math.radians(cfg.target_angle_deg)
+        self.physics = PhysicsWorlds(cfg, self.task, B)
+        self.sensor = Sensor(cfg, self.task)
+        box = self.task.box
+        self._dv_table, self._dw_table = geometry.push_effect_tables(*box.size, cfg.impulse, box.mass)
+        self.target_pos = np.array(self.task.target.position, dtype=np.float64)
+        self.target_angle = math.radians(self.task.target.angle_deg)
+        # A target that moves between episodes: each world's pose ([B, 2] px, [B] rad), else None
+        self.targets = (
+            (np.tile(self.target_pos, (B, 1)), np.full(B, self.target_angle)) if self.task.target.moves else None
+        )
         self._dv_np, self._dw_np = self._dv_table.numpy(), self._dw_table.numpy()
         self.steps = torch.zeros(B, dtype=torch.int64)
         self._steps = self.steps.numpy()  # the same memory: numpy's view for the per-step arithmetic
@@ -133,17 +144,20 @@ class BoxPushEnv(EnvBase):
         self.done_spec = Composite(**flags((B, 1)), agents=Composite(flags((B, n, 1)), shape=(B, n)), shape=(B,))
 
     # ---------------------------------------------------------------- state
-    def _state(self, pos: np.ndarray, ang: np.ndarray, w: np.ndarray, vx: np.ndarray):
-        """State vector (tensor ``[k, obs]``), distance to the target, α and β (numpy ``[k]``) of k poses."""
-        a = geometry.alpha(pos, ang, self.target_pos)
-        b = geometry.beta(pos, self.target_pos, self.target_angle)
-        dist = np.hypot(self.target_pos[0] - pos[:, 0], self.target_pos[1] - pos[:, 1])
-        return state_vector(self.cfg, self.sensor.read(pos, ang), a, b, w, vx), dist, a, b
+    def _state(self, pos: np.ndarray, ang: np.ndarray, w: np.ndarray, vx: np.ndarray, targets=None):
+        """State vector (tensor ``[k, obs]``), distance to the target, α and β (numpy ``[k]``) of k poses;
+        ``targets``: the k target poses ``([k, 2], [k])`` of a moving target (None: the task's one)."""
+        target_pos, target_angle = (self.target_pos, self.target_angle) if targets is None else targets
+        a = geometry.alpha(pos, ang, target_pos)
+        b = geometry.beta(pos, target_pos, target_angle)
+        dist = np.hypot(target_pos[..., 0] - pos[:, 0], target_pos[..., 1] - pos[:, 1])
+        corners = None if targets is None else rect_corners_batch(target_pos, target_angle, self.task.target.size)
+        return state_vector(self.cfg, self.sensor.read(pos, ang, corners), a, b, w, vx), dist, a, b
 
     def _observe(self):
         """Recompute the cached state of every world from the physics (after placing boxes by hand)."""
         ph = self.physics
-        obs, dist, a, b = self._state(ph.position, ph.angle, ph.angular_velocity, ph.velocity[:, 0])
+        obs, dist, a, b = self._state(ph.position, ph.angle, ph.angular_velocity, ph.velocity[:, 0], self.targets)
         self._now = _Now(obs, dist, a)
         return obs, dist, a, b
 
@@ -193,24 +207,41 @@ class BoxPushEnv(EnvBase):
             self._now.pending_restart = None
 
     def start_poses(self, count: int) -> tuple[np.ndarray, np.ndarray]:
-        """``count`` start poses: the configured one, jittered uniformly if jitter is set."""
-        pos = torch.tensor(self.cfg.start_position, dtype=torch.float64).expand(count, 2).clone()
-        ang = torch.full((count,), math.radians(self.cfg.start_angle_deg), dtype=torch.float64)
-        if self.cfg.start_jitter_px > 0:
-            pos += (torch.rand(count, 2, generator=self.rng, dtype=torch.float64) * 2 - 1) * self.cfg.start_jitter_px
-        if self.cfg.start_jitter_deg > 0:
-            ang += (torch.rand(count, generator=self.rng, dtype=torch.float64) * 2 - 1) * math.radians(
-                self.cfg.start_jitter_deg
-            )
+        """``count`` start poses: the task's, jittered uniformly if jitter is set."""
+        start = self.task.start
+        pos = torch.tensor(start.position, dtype=torch.float64).expand(count, 2).clone()
+        ang = torch.full((count,), math.radians(start.angle_deg), dtype=torch.float64)
+        if start.jitter_px > 0:
+            pos += (torch.rand(count, 2, generator=self.rng, dtype=torch.float64) * 2 - 1) * start.jitter_px
+        if start.jitter_deg > 0:
+            ang += (torch.rand(count, generator=self.rng, dtype=torch.float64) * 2 - 1) * math.radians(start.jitter_deg)
         return pos.numpy(), ang.numpy()
 
-    def _draw_starts(self, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Start poses for the worlds ``index``; a restart of every world repeats each pose ``pose_repeat`` times."""
-        B = self.batch_size[0]
-        if index.size == B and self.pose_repeat > 1:
-            pos, ang = self.start_poses(B // self.pose_repeat)
-            return pos.repeat(self.pose_repeat, 0), ang.repeat(self.pose_repeat, 0)
-        return self.start_poses(index.size)
+    def target_poses(self, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """``count`` poses of a moving target: the task's, jittered uniformly (drawn after the starts)."""
+        target = self.task.target
+        pos = torch.tensor(target.position, dtype=torch.float64).expand(count, 2).clone()
+        pos += (torch.rand(count, 2, generator=self.rng, dtype=torch.float64) * 2 - 1) * target.jitter_px
+        ang = torch.full((count,), math.radians(target.angle_deg), dtype=torch.float64)
+        ang += (torch.rand(count, generator=self.rng, dtype=torch.float64) * 2 - 1) * math.radians(target.jitter_deg)
+        return pos.numpy(), ang.numpy()
+
+    def _draw_starts(self, index: np.ndarray):
+        """Start poses for the worlds ``index``, and their target poses where the target moves (else None);
+        a restart of every world repeats each draw ``pose_repeat`` times."""
+        B, R = self.batch_size[0], self.pose_repeat
+        k = B // R if index.size == B and R > 1 else index.size
+        pos, ang = self.start_poses(k)
+        targets = self.target_poses(k) if self.targets is not None else None
+        if k < index.size:
+            pos, ang = pos.repeat(R, 0), ang.repeat(R, 0)
+            targets = None if targets is None else (targets[0].repeat(R, 0), targets[1].repeat(R, 0))
+        return pos, ang, targets
+
+    def _place_targets(self, index: np.ndarray, targets) -> None:
+        if targets is not None:
+            self.physics.set_target(index, *targets)
+            self.targets[0][index], self.targets[1][index] = targets
 
     def _restart(self, index: np.ndarray) -> None:
         """Put the worlds ``index`` at (jittered) start poses and refresh their cached state.
@@ -223,11 +254,13 @@ class BoxPushEnv(EnvBase):
         if index.size == 0:
             return
         if pending is not None and np.array_equal(pending.index, index):
-            pos, ang, obs, dist, alpha = pending.position, pending.angle, pending.obs, pending.dist, pending.alpha
+            pos, ang, targets = pending.position, pending.angle, pending.target
+            obs, dist, alpha = pending.obs, pending.dist, pending.alpha
         else:
-            pos, ang = self._draw_starts(index)
+            pos, ang, targets = self._draw_starts(index)
             at_rest = np.zeros(index.size)
-            obs, dist, alpha, _ = self._state(self.physics.as_placed(index, pos), ang, at_rest, at_rest)
+            obs, dist, alpha, _ = self._state(self.physics.as_placed(index, pos), ang, at_rest, at_rest, targets)
+        self._place_targets(index, targets)
         self.physics.set_pose(index, pos, ang)
         self._steps[index] = 0
         if index.size == self.batch_size[0]:
@@ -299,29 +332,39 @@ class BoxPushEnv(EnvBase):
         truncated = (self._steps >= self.cfg.max_steps) & ~terminated
         finished = np.flatnonzero(terminated | truncated)
         pos, ang, w, vx = ph.position, ph.angle, ph.angular_velocity, ph.velocity[:, 0]
+        targets = self.targets  # this step's, then the restarts' new ones
         if finished.size:  # draw the restarts maybe_reset will ask for: their states join this one pass
-            start_pos, start_ang = self._draw_starts(finished)
+            start_pos, start_ang, new_targets = self._draw_starts(finished)
             at_rest = np.zeros(finished.size)
             pos = np.concatenate([pos, ph.as_placed(finished, start_pos)])
             ang, w, vx = np.concatenate([ang, start_ang]), np.concatenate([w, at_rest]), np.concatenate([vx, at_rest])
-        obs, dist, alpha, beta = self._state(pos, ang, w, vx)
+            if targets is not None:
+                targets = tuple(np.concatenate([now_, new]) for now_, new in zip(targets, new_targets))
+        obs, dist, alpha, beta = self._state(pos, ang, w, vx, targets)
         if finished.size:
-            now.pending_restart = _Restart(finished, start_pos, start_ang, obs[B:], dist[B:], alpha[B:])
+            now.pending_restart = _Restart(finished, start_pos, start_ang, new_targets, obs[B:], dist[B:], alpha[B:])
             obs, dist, alpha, beta = obs[:B], dist[:B], alpha[:B], beta[:B]
         now.obs, now.dist, now.alpha = obs, dist, alpha
-        terms = reward_terms(self.reward_cfg, dist_old, dist, alpha_old, alpha, beta, wall, goal)
+        terms = reward_terms(
+            self.reward_cfg, dist_old, dist, alpha_old, alpha, self.task.quality(alpha, beta), wall, goal
+        )
         info = {k: torch.from_numpy(terms[k].astype(np.float32)) for k in INFO_KEYS}
         info.update(success=torch.from_numpy(goal), wall=torch.from_numpy(wall))
         return self._pack(obs, torch.from_numpy(terminated), torch.from_numpy(truncated), info, reward=info["total"])
 
     # ---------------------------------------------------------------- exact save/restore, rendering
     def world_state(self) -> dict:
-        return {"physics": self.physics.get_state(), "steps": self.steps.clone(), "rng": self.rng.get_state()}
+        state = {"physics": self.physics.get_state(), "steps": self.steps.clone(), "rng": self.rng.get_state()}
+        if self.targets is not None:
+            state["targets"] = tuple(t.copy() for t in self.targets)
+        return state
 
     def load_world_state(self, state: dict) -> None:
         self.physics.set_state(state["physics"])
         self.steps.copy_(state["steps"])
         self.rng.set_state(state["rng"])
+        if self.targets is not None:
+            self._place_targets(np.arange(self.batch_size[0]), state["targets"])
         self._observe()  # the cached state (and no pending restart) of the loaded worlds
 
     def subset(self, index) -> BoxPushEnv:
@@ -332,13 +375,33 @@ class BoxPushEnv(EnvBase):
         index = np.asarray(index, dtype=np.int64).reshape(-1)
         if index.size == 0 or index.min() < 0 or index.max() >= self.batch_size[0]:
             raise IndexError(f"a subset needs world indices in 0..{self.batch_size[0] - 1}, got {index.tolist()}")
-        env = BoxPushEnv(self.cfg, self.reward_cfg, batch_size=int(index.size))
+        env = BoxPushEnv(self.cfg, self.reward_cfg, batch_size=int(index.size), task=self.task)
         physics = {k: v[index] for k, v in self.physics.get_state().items()}
         physics["position"] = physics["position"] - self.physics.offsets[index] + env.physics.offsets
-        env.load_world_state(
-            {"physics": physics, "steps": self.steps[torch.from_numpy(index)], "rng": self.rng.get_state()}
-        )
+        state = {"physics": physics, "steps": self.steps[torch.from_numpy(index)], "rng": self.rng.get_state()}
+        if self.targets is not None:
+            state["targets"] = tuple(t[index] for t in self.targets)
+        env.load_world_state(state)
         return env
+
+    def goal_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each world's goal pose of the box: centres ``[B, 2]`` px and angles ``[B]`` rad (it moves with a
+        moving target)."""
+        B = self.batch_size[0]
+        gx, gy = self.task.goal_in_target_frame()
+        if self.targets is None:
+            (x, y), a = self.task.goal_pose()
+            return np.tile([x, y], (B, 1)), np.full(B, a)
+        (tx, ty), ta = self.targets[0].T, self.targets[1]
+        c, s = np.cos(ta), np.sin(ta)
+        pos = np.stack([tx + c * gx - s * gy, ty + s * gx + c * gy], axis=1)
+        return pos, ta + math.radians(self.task.goal.angle_deg)
+
+    def target_pose(self, index: int) -> tuple[tuple[float, float], float]:
+        """World ``index``'s target pose: centre (px) and angle (rad)."""
+        if self.targets is None:
+            return tuple(self.target_pos), self.target_angle
+        return tuple(self.targets[0][index]), float(self.targets[1][index])
 
     def observe(self) -> TensorDict:
         """The current observation of every world without stepping (after ``load_world_state`` or
@@ -351,8 +414,10 @@ class BoxPushEnv(EnvBase):
             raise IndexError(f"world index {index} outside 0..{self.batch_size[0] - 1}")
         return render_frame(
             self.cfg,
+            self.task,
             self.physics.position[index],
             float(self.physics.angle[index]),
             None if actions is None else np.asarray(actions).reshape(-1),
             size=size,
+            target_pose=self.target_pose(index),
         )

@@ -1,4 +1,4 @@
-"""Geometry of the box-pushing world: push regions, the angles α and β, the T pose.
+"""Geometry of the box-pushing world: push regions, the angles α and β (the goal pose is the task's: task.py).
 
 Frames. Both boxes have their local x-axis along the 60-px side and their local y-axis along the long side
 (pymunk ``create_box((60, L))``), as the paper's text implies: a push on a short side moves the box along
@@ -15,8 +15,8 @@ box at its region's centre, so a long-side push turns the box by J·r/I = 37.5/2
 short-side push only translates it.
 
 All functions are pure and vectorized: arrays carry a leading batch shape ``[...]``. The per-step state
-math (α, β, the goal quality) takes float64 numpy arrays: the env computes it every step on ``[B]`` arrays,
-where numpy's per-call overhead is a fraction of torch's; the rest (push tables, T pose, corners) is torch.
+math (α, β) takes float64 numpy arrays: the env computes it every step on ``[B]`` arrays,
+where numpy's per-call overhead is a fraction of torch's; the rest (push tables, corners) is torch.
 """
 
 from __future__ import annotations
@@ -76,33 +76,18 @@ def wrap_angle(a):
 
 
 def alpha(box_pos: np.ndarray, box_angle: np.ndarray, target_pos: np.ndarray) -> np.ndarray:
-    """α in (−π, π]: the target vector's angle in the moving box's frame (``[..., 2]``, ``[...]`` → ``[...]``)."""
-    dx, dy = target_pos[0] - box_pos[..., 0], target_pos[1] - box_pos[..., 1]
+    """α in (−π, π]: the target vector's angle in the moving box's frame (``[..., 2]``, ``[...]`` → ``[...]``;
+    the target ``[2]``, or ``[..., 2]`` for one per box)."""
+    dx, dy = target_pos[..., 0] - box_pos[..., 0], target_pos[..., 1] - box_pos[..., 1]
     c, s = np.cos(box_angle), np.sin(box_angle)
     return np.arctan2(c * dy - s * dx, c * dx + s * dy)  # the target vector rotated by −angle
 
 
 def beta(box_pos: np.ndarray, target_pos: np.ndarray, target_angle: float) -> np.ndarray:
     """β in (−π, π]: the moving box centre's angle in the target box's frame."""
-    return wrap_angle(np.arctan2(box_pos[..., 1] - target_pos[1], box_pos[..., 0] - target_pos[0]) - target_angle)
-
-
-def goal_quality(alpha_: np.ndarray, beta_: np.ndarray) -> np.ndarray:
-    """|sin α|·|cos β| ∈ [0, 1]: 1 for a perfect T (paper Eq. 9 without its factor 100)."""
-    return np.abs(np.sin(alpha_) * np.cos(beta_))
-
-
-def t_pose(
-    target_pos: tuple[float, float], target_angle: float, target_width: float, box_length: float, side: int = -1
-) -> tuple[tuple[float, float], float]:
-    """The moving box's pose that forms a perfect T on the target's ``side`` (−1: its −x face).
-
-    The box centre sits on the target's x-axis, touching it end-on, with the box's long axis along it.
-    """
-    offset = side * (target_width / 2 + box_length / 2)
-    c, s = math.cos(target_angle), math.sin(target_angle)
-    pos = (target_pos[0] + c * offset, target_pos[1] + s * offset)
-    return pos, target_angle + math.pi / 2
+    return wrap_angle(
+        np.arctan2(box_pos[..., 1] - target_pos[..., 1], box_pos[..., 0] - target_pos[..., 0]) - target_angle
+    )
 
 
 def box_corners(pos: torch.Tensor, angle: torch.Tensor, width: float, length: float) -> torch.Tensor:

@@ -21,18 +21,30 @@ import pymunk
 from pymunk._chipmunk import lib as _cp  # see _read_state: pymunk has no batched body accessors
 
 from .schema import EnvConfig
+from .task import TaskConfig
 
-BOX, WALL, TARGET = 1, 2, 3
+BOX, WALL, TARGET = 1, 2, 3  # collision types; the task's obstacles are WALL: touching one is a wall contact
 WALL_RADIUS = 1.0  # segment thickness; the walls' inner faces are at 1 px from the border lines
+
+
+def _placed_vertices(size, position, angle_deg: float, shift_x: float) -> list[tuple[float, float]]:
+    """A rectangle's vertices in the shared space: pymunk's own box vertices, turned and moved into place."""
+    a = math.radians(angle_deg)
+    x, y = position
+    local = pymunk.Poly.create_box(None, tuple(size)).get_vertices()
+    return [
+        (shift_x + x + v.x * math.cos(a) - v.y * math.sin(a), y + v.x * math.sin(a) + v.y * math.cos(a)) for v in local
+    ]
 
 
 class PhysicsWorlds:
     """The pymunk side of the env: B worlds, their box states and their contacts."""
 
-    def __init__(self, cfg: EnvConfig, batch: int):
+    def __init__(self, cfg: EnvConfig, task: TaskConfig, batch: int):
         if batch < 1:
             raise ValueError(f"the number of worlds must be >= 1, got {batch}")
         self.cfg = cfg
+        self.task = task
         self.batch = batch
         self.dt = cfg.step_seconds / cfg.substeps
         self.space = pymunk.Space()  # zero gravity, damping 1.0 (none): velocity carries over between steps
@@ -40,13 +52,15 @@ class PhysicsWorlds:
         self.offsets = np.stack([np.arange(batch, dtype=np.float64) * spacing, np.zeros(batch)], axis=1)
         self.bodies: list[pymunk.Body] = []
         self.boxes: list[pymunk.Poly] = []
-        w, l = cfg.box_size
-        moment = pymunk.moment_for_box(cfg.box_mass, (w, l))
+        w, l = task.box.size
+        moment = pymunk.moment_for_box(task.box.mass, (w, l))
         s = cfg.arena_size
         static = self.space.static_body
-        tx, ty = cfg.target_position
-        target_local = pymunk.Poly.create_box(None, tuple(cfg.target_size)).get_vertices()
-        ta = math.radians(cfg.target_angle_deg)
+        statics = ([] if task.target.moves else [(task.target, TARGET)]) + [(o, WALL) for o in task.obstacles]
+        # A target that moves between episodes hangs off a static body of its own per world, placed by
+        # set_target; a fixed one is a shape of the space's static body, like the walls.
+        self.target_bodies: list[pymunk.Body] = []
+        target_local = pymunk.Poly.create_box(None, tuple(task.target.size)).get_vertices()
         for i in range(batch):
             ox = float(self.offsets[i, 0])
             shapes = []
@@ -54,18 +68,24 @@ class PhysicsWorlds:
                 seg = pymunk.Segment(static, (a[0] + ox, a[1]), (b[0] + ox, b[1]), WALL_RADIUS)
                 seg.collision_type = WALL
                 shapes.append(seg)
-            verts = [
-                (ox + tx + v.x * math.cos(ta) - v.y * math.sin(ta), ty + v.x * math.sin(ta) + v.y * math.cos(ta))
-                for v in target_local
-            ]
-            target = pymunk.Poly(static, verts)
-            target.collision_type = TARGET
-            shapes.append(target)
-            body = pymunk.Body(cfg.box_mass, moment)
+            for rect, kind in statics:
+                poly = pymunk.Poly(static, _placed_vertices(rect.size, rect.position, rect.angle_deg, ox))
+                poly.collision_type = kind
+                shapes.append(poly)
+            if task.target.moves:
+                target_body = pymunk.Body(body_type=pymunk.Body.STATIC)
+                target_body.position = (ox + task.target.position[0], task.target.position[1])
+                target_body.angle = math.radians(task.target.angle_deg)
+                target = pymunk.Poly(target_body, target_local)
+                target.collision_type = TARGET
+                self.space.add(target_body)
+                shapes.append(target)
+                self.target_bodies.append(target_body)
+            body = pymunk.Body(task.box.mass, moment)
             box = pymunk.Poly.create_box(body, (w, l))
             box.collision_type = BOX
             box.world_index = i
-            body.position = (ox + cfg.start_position[0], cfg.start_position[1])
+            body.position = (ox + task.start.position[0], task.start.position[1])
             self.space.add(*shapes, body, box)
             self.bodies.append(body)
             self.boxes.append(box)
@@ -149,6 +169,14 @@ class PhysicsWorlds:
         self.space.remove(old_box, old_body)
         self.space.add(body, box)
         self.bodies[i], self.boxes[i], self._ptrs[i] = body, box, body._body
+
+    def set_target(self, index: np.ndarray, position: np.ndarray, angle: np.ndarray) -> None:
+        """Move the targets of worlds ``index`` (only a task whose target moves has them to move)."""
+        xy = (position + self.offsets[index]).tolist()
+        for k, i in enumerate(index.tolist()):
+            body = self.target_bodies[i]
+            body.position, body.angle = xy[k], float(angle[k])
+            self.space.reindex_shapes_for_body(body)
 
     def as_placed(self, index: np.ndarray, position: np.ndarray) -> np.ndarray:
         """The positions ``set_pose(index, position, …)`` will report: the shift into the shared space and

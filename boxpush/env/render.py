@@ -1,6 +1,6 @@
 """RGB frames of one world, rasterized with numpy (no window, no extra dependency).
 
-Colours follow the paper's Fig. 1: brown moving box, grey target, green agents. World y points up, so the
+Colours follow the paper's Fig. 1: brown moving box, grey target, green agents; obstacles are dark like walls. World y points up, so the
 image is flipped vertically. Agents are drawn as small squares just outside the region they push from;
 several agents in one region stack outwards.
 """
@@ -13,6 +13,7 @@ import numpy as np
 
 from .geometry import push_regions
 from .schema import EnvConfig
+from .task import TaskConfig
 
 BACKGROUND = (245, 242, 232)
 WALL = (60, 60, 60)
@@ -30,9 +31,17 @@ def _rect_mask(xs, ys, center, angle, half_w, half_h):
 
 
 def render_frame(
-    cfg: EnvConfig, box_pos, box_angle: float, actions=None, size: int = 400, sensor: bool = True
+    cfg: EnvConfig,
+    task: TaskConfig,
+    box_pos,
+    box_angle: float,
+    actions=None,
+    size: int = 400,
+    sensor: bool = True,
+    target_pose: tuple | None = None,
 ) -> np.ndarray:
-    """Frame ``[size, size, 3]`` uint8 of a box at ``box_pos`` (px), ``box_angle`` (rad)."""
+    """Frame ``[size, size, 3]`` uint8 of a box at ``box_pos`` (px), ``box_angle`` (rad); ``target_pose``
+    ((x, y), angle in rad) places a moving target (None: at the task's pose)."""
     scale = size / cfg.arena_size
     coords = (np.arange(size) + 0.5) / scale
     xs, ys = np.meshgrid(coords, coords[::-1])
@@ -40,9 +49,15 @@ def render_frame(
     img[:] = BACKGROUND
     if sensor:
         img[(xs - box_pos[0]) ** 2 + (ys - box_pos[1]) ** 2 <= cfg.sensor_range**2] = SENSOR
-    tw, tl = cfg.target_size
-    img[_rect_mask(xs, ys, cfg.target_position, math.radians(cfg.target_angle_deg), tw / 2, tl / 2)] = TARGET
-    bw, bl = cfg.box_size
+    (tx, ty), ta = (
+        target_pose if target_pose is not None else (task.target.position, math.radians(task.target.angle_deg))
+    )
+    tw, tl = task.target.size
+    img[_rect_mask(xs, ys, (tx, ty), ta, tw / 2, tl / 2)] = TARGET
+    for rect in task.obstacles:
+        w, l = rect.size
+        img[_rect_mask(xs, ys, rect.position, math.radians(rect.angle_deg), w / 2, l / 2)] = WALL
+    bw, bl = task.box.size
     img[_rect_mask(xs, ys, box_pos, box_angle, bw / 2, bl / 2)] = BOX
     if actions is not None and len(actions):
         points, dirs = push_regions(bw, bl)

@@ -8,16 +8,9 @@ leaves open are explained in docs/choices.md.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from ..errors import require
-
-
-def _pair(name: str, value, positive: bool = False) -> None:
-    require(len(value) == 2, f"{name} must have 2 entries, got {list(value)}")
-    if positive:
-        require(all(float(v) > 0 for v in value), f"{name} must be positive, got {list(value)}")
-
 
 OBS_LAYOUT_KEYS = (
     "obs_size",
@@ -33,15 +26,6 @@ OBS_LAYOUT_KEYS = (
 class EnvConfig:
     n_agents: int = 8
     arena_size: float = 800.0
-    box_size: list = field(default_factory=lambda: [60.0, 150.0])
-    box_mass: float = 1.0
-    target_size: list = field(default_factory=lambda: [60.0, 210.0])
-    target_position: list = field(default_factory=lambda: [600.0, 400.0])
-    target_angle_deg: float = 0.0
-    start_position: list = field(default_factory=lambda: [200.0, 200.0])
-    start_angle_deg: float = 0.0
-    start_jitter_px: float = 20.0
-    start_jitter_deg: float = 10.0
     impulse: float = 1.0
     step_seconds: float = 1.0
     substeps: int = 10
@@ -56,11 +40,6 @@ class EnvConfig:
     def __post_init__(self) -> None:
         require(self.n_agents >= 1, f"env.n_agents must be >= 1, got {self.n_agents}")
         require(self.arena_size > 0, f"env.arena_size must be positive, got {self.arena_size}")
-        _pair("env.box_size", self.box_size, positive=True)
-        _pair("env.target_size", self.target_size, positive=True)
-        _pair("env.target_position", self.target_position)
-        _pair("env.start_position", self.start_position)
-        require(self.box_mass > 0, f"env.box_mass must be positive, got {self.box_mass}")
         require(self.impulse > 0, f"env.impulse must be positive, got {self.impulse}")
         require(self.step_seconds > 0, f"env.step_seconds must be positive, got {self.step_seconds}")
         require(self.substeps >= 1, f"env.substeps must be >= 1, got {self.substeps}")
@@ -69,29 +48,10 @@ class EnvConfig:
             3 <= self.n_sectors <= 62,
             f"env.n_sectors must be in 3..62 (the sensor packs sectors into int64 bit masks), got {self.n_sectors}",
         )
-        require(self.start_jitter_px >= 0, f"env.start_jitter_px must be >= 0, got {self.start_jitter_px}")
-        require(self.start_jitter_deg >= 0, f"env.start_jitter_deg must be >= 0, got {self.start_jitter_deg}")
         require(self.on_wall in ("end", "continue"), f"env.on_wall must be 'end' or 'continue', got {self.on_wall!r}")
         require(self.max_steps >= 1, f"env.max_steps must be >= 1, got {self.max_steps}")
         require(self.angular_velocity_scale_deg > 0, "env.angular_velocity_scale_deg must be positive")
         require(self.velocity_scale > 0, "env.velocity_scale must be positive")
-        self.box_size = [float(v) for v in self.box_size]
-        self.target_size = [float(v) for v in self.target_size]
-        self.target_position = [float(v) for v in self.target_position]
-        self.start_position = [float(v) for v in self.start_position]
-        half = max(self.box_size) / 2
-        for name, (x, y) in (
-            ("env.start_position", self.start_position),
-            ("env.target_position", self.target_position),
-        ):
-            require(0 < x < self.arena_size and 0 < y < self.arena_size, f"{name} {[x, y]} lies outside the arena")
-        require(
-            all(
-                half + self.start_jitter_px < c < self.arena_size - half - self.start_jitter_px
-                for c in self.start_position
-            ),
-            f"env.start_position {self.start_position} (with jitter {self.start_jitter_px} px) lets the box touch a wall at reset",
-        )
 
     # The observation layout is defined here and only here: 3 one-hot classes per sector, then these values in
     # this order (env/sensing.py fills them by name; a trained network records obs_layout() and transfer compares it).

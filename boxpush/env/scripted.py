@@ -1,7 +1,8 @@
 """A scripted team that solves the task with privileged pose information: the solvability baseline.
 
-Each step the team asks for a change of the box's velocity and spin that steers it to the T pose: turn the
-long axis to face the target while sliding onto the target's mid-line, then push end-on into the target.
+Each step the team asks for a change of the box's velocity and spin that steers it to each world's goal pose:
+turn the box to the goal angle while sliding onto the goal face's normal line 80 px short of contact, then
+push straight into the face. It knows no obstacles.
 Agents then pick, one after another, the push that brings the team's summed effect closest to the request
 (pushes that cancel are allowed, so a large team can still make small moves). It is a yardstick for the
 environment (is the task solvable? what does a good trajectory look like?), not a learner.
@@ -15,27 +16,37 @@ import torch
 
 from . import geometry
 from .boxpush_env import BoxPushEnv
+from .task import FACES, cos_sin_deg
 
 
 class ScriptedTeam:
     def __init__(self, env: BoxPushEnv, max_speed: float = 25.0, gain: float = 0.15, turn_gain: float = 0.3):
-        cfg = env.cfg
+        task = env.task
         self.env = env
         self.max_speed, self.gain, self.turn_gain = max_speed, gain, turn_gain
-        (px, py), self.goal_angle = geometry.t_pose(
-            cfg.target_position, math.radians(cfg.target_angle_deg), cfg.target_size[0], cfg.box_size[1]
-        )
+        (px, py), self.goal_angle = task.goal_pose()
         self.goal = torch.tensor([px, py], dtype=torch.float64)
-        back = torch.tensor(
-            [math.cos(math.radians(cfg.target_angle_deg)), math.sin(math.radians(cfg.target_angle_deg))],
-            dtype=torch.float64,
-        )
-        self.staging = self.goal - 80.0 * back  # on the mid-line, 80 px short of contact
-        self.push_dir = back
+        nx, ny = FACES[task.goal.face]
+        c, s = cos_sin_deg(task.target.angle_deg)
+        into_face = torch.tensor([-(c * nx - s * ny), -(s * nx + c * ny)], dtype=torch.float64)
+        self.staging = self.goal - 80.0 * into_face  # on the face's normal line, 80 px short of contact
+        self.push_dir = into_face
         self.dv, self.dw = env._dv_table, env._dw_table
+
+    def _follow_the_target(self) -> None:
+        """A moving target: each world's goal, staging point and push direction from its target's pose."""
+        goal, goal_angle = self.env.goal_poses()
+        self.goal, self.goal_angle = torch.from_numpy(goal), torch.from_numpy(goal_angle)
+        nx, ny = FACES[self.env.task.goal.face]
+        ta = torch.from_numpy(self.env.targets[1])
+        c, s = torch.cos(ta), torch.sin(ta)
+        self.push_dir = -torch.stack([c * nx - s * ny, s * nx + c * ny], dim=-1)
+        self.staging = self.goal - 80.0 * self.push_dir
 
     def __call__(self, td=None) -> torch.Tensor:
         """Actions ``[B, n]`` for the env's current state."""
+        if self.env.targets is not None:
+            self._follow_the_target()
         ph = self.env.physics
         pos = torch.from_numpy(ph.position)
         ang = torch.from_numpy(ph.angle)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from ..env.task import task_names
 from ..errors import require
 
 
@@ -18,6 +19,7 @@ class TransferConfig:
     episodes: int = 100
     noise: list = field(default_factory=lambda: [0.0, 0.1])
     seed: int = 0
+    test_task: str | None = None
     add_rows_from: list = field(default_factory=list)
     output_dir: str | None = None
 
@@ -39,6 +41,11 @@ class TransferConfig:
             f"noise levels must lie in [0, 1], got {list(self.noise)}",
         )
         require(0 <= self.seed < 2**64, f"seed must be in [0, 2**64 - 1] (what torch takes), got {self.seed}")
+        require(
+            self.test_task is None or self.test_task in task_names() or str(self.test_task).endswith(".yaml"),
+            f"test_task must be a task of conf/task/ ({', '.join(task_names())}), a task YAML file or null, "
+            f"got {self.test_task!r}",
+        )
         require(
             all(str(f).endswith(".json") for f in self.add_rows_from),
             f"add_rows_from takes transfer.json files of earlier evaluations, got {list(self.add_rows_from)}",

@@ -39,9 +39,11 @@ import torch
 from ..env import BoxPushEnv, EnvConfig, RewardConfig
 from ..env.episodes import run_episodes
 from ..env.schema import OBS_LAYOUT_KEYS
+from ..env.task import TaskConfig, check_in_arena, task_preset
+from ..errors import ConfigError
 from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet, greedy_actions
 from ..stats import cluster_bootstrap_ci, mean_and_se
-from ..training.checkpoint import FINAL, CheckpointError, load_final
+from ..training.checkpoint import FINAL, CheckpointError, load_final, split_task
 from ..training.resources import WORLD_BYTES, ResourceError, qnet_params, require_memory
 from .schema import TransferConfig
 
@@ -94,6 +96,7 @@ class Pool:
     architecture: dict
     layout: dict
     env: dict
+    task: dict
     reward: dict
 
 
@@ -109,7 +112,7 @@ def load_pools(sources: list, rotation_weight: float | None = None) -> tuple[dic
     for f in files:
         try:
             data = load_final(f)
-            EnvConfig(**data["env"]), RewardConfig(**data["reward"])  # a file from another version or edited by hand
+            EnvConfig(**data["env"]), TaskConfig(**data["task"]), RewardConfig(**data["reward"])  # edited by hand?
             (
                 [data["obs_layout"][k] for k in OBS_LAYOUT_KEYS],
                 [data["architecture"][k] for k in ("obs_size", "hidden", "n_actions")],
@@ -147,7 +150,7 @@ def load_pools(sources: list, rotation_weight: float | None = None) -> tuple[dic
                 f"{f} has another observation layout or network than {layout_ref[0]}: "
                 f"{diff or 'architecture ' + str((layout_ref[2], data['architecture']))}"
             )
-        world = world_of(data["env"])
+        world = world_of(data["env"], data["task"])
         if env_ref is None:
             env_ref = (f, world)
         elif world != env_ref[1]:
@@ -169,6 +172,7 @@ def load_pools(sources: list, rotation_weight: float | None = None) -> tuple[dic
             items[0][1]["architecture"],
             layout_ref[1],
             items[0][1]["env"],
+            items[0][1]["task"],
             items[0][1]["reward"],
         )
     return pools, [str(f) for f in files]
@@ -227,9 +231,18 @@ def cell_seed(seed: int, stream: int, i: int, j: int, p: float = 0.0) -> int:
     return int(np.random.SeedSequence(int(seed), spawn_key=key).generate_state(1, np.uint64)[0])
 
 
-def world_of(env: dict) -> dict:
-    """The world a team was trained in: its env config without the team size (what transfer holds fixed)."""
-    return {k: v for k, v in env.items() if k != "n_agents"}
+def world_of(env: dict, task: dict) -> dict:
+    """The world a team was trained in: its env config without the team size, and its task (what transfer
+    holds fixed)."""
+    return {**{k: v for k, v in env.items() if k != "n_agents"}, "task": task}
+
+
+def recorded_world(world: dict) -> dict:
+    """A protocol's ``world`` as :func:`world_of` writes it now (one written before the task layer held the
+    T's bodies among the env keys)."""
+    if "task" in world:
+        return world
+    return world_of(*split_task(world))
 
 
 def evaluate_transfer(cfg: TransferConfig, log=print) -> dict:
@@ -256,6 +269,11 @@ def evaluate_rows(cfg: TransferConfig, log=print, before_cells=None) -> dict:
     kept = {i: top_k(pools[i], cfg.top_k) for i in train_sizes}
     ref = pools[train_sizes[0]]
     arch = ref.architecture
+    test_task = TaskConfig(**ref.task) if cfg.test_task is None else task_preset(cfg.test_task)
+    try:
+        check_in_arena(test_task, float(ref.env["arena_size"]))
+    except ConfigError as exc:
+        raise EvaluationError(f"test_task {test_task.name}: {exc}") from None
     M, I, P = cfg.episodes, len(train_sizes), len(noise)
     try:  # before any env or network is built: a cell of the largest test size is what must fit
         require_memory(
@@ -278,7 +296,8 @@ def evaluate_rows(cfg: TransferConfig, log=print, before_cells=None) -> dict:
         "replicas_available": {str(i): len(pools[i].scores) for i in train_sizes},
         "seed": cfg.seed,
         "rotation_weight": float(next(iter(pools.values())).reward.get("rotation", float("nan"))),
-        "world": world_of(ref.env),
+        "world": world_of(ref.env, ref.task),  # what the teams were trained in
+        "test_task": test_task.name,
         "obs_layout": ref.layout,
         "score": "goal reward (Eq. 9), 0 when the target is not reached",
     }
@@ -303,6 +322,7 @@ def evaluate_rows(cfg: TransferConfig, log=print, before_cells=None) -> dict:
                     RewardConfig(),
                     batch_size=M,
                     seed=cell_seed(cfg.seed, STARTS, i, j),
+                    task=test_task,
                 )
                 flips = torch.Generator().manual_seed(cell_seed(cfg.seed, NOISE, i, j, p))
                 res = run_episodes(env, policy, episodes_per_world=1, noise=p, generator=flips)
@@ -338,7 +358,7 @@ def evaluate_rows(cfg: TransferConfig, log=print, before_cells=None) -> dict:
 
 # What must agree between an earlier evaluation and this one for its rows to be the rows this one would
 # compute: every cell's draws depend on the seed and the cell's (i, j, p) alone (``cell_seed``).
-SAME_PROTOCOL = ("test_sizes", "noise", "episodes", "seed", "rotation_weight", "score")
+SAME_PROTOCOL = ("test_sizes", "noise", "episodes", "seed", "rotation_weight", "score", "test_task")
 ROW_TENSORS = ("mean", "se", "ci95_low", "ci95_high", "success", "replica_mean")  # [noise, i, ...]
 
 
@@ -347,6 +367,7 @@ def read_rows(path: Path) -> dict:
     try:
         data = json.loads(path.read_text())
         p = data["protocol"]
+        p.setdefault("test_task", "t")  # a file from before the task layer: the T was the only task
         [p[k] for k in (*SAME_PROTOCOL, "train_sizes", "top_k", "replicas_available")]
         out = {
             **data,
@@ -384,6 +405,8 @@ def plan_rows(p: dict, top_k_rule: int | None, earlier: list[dict], log=print) -
                     "its rows would not be the ones this protocol computes"
                 )
         recorded = all(key in q for key in ("world", "obs_layout"))
+        if "world" in q:
+            q = {**q, "world": recorded_world(q["world"])}
         for key in ("world", "obs_layout"):
             if key not in q:
                 log(f"add_rows_from: {where} does not record its {key} (an older file); its rows are taken as given")

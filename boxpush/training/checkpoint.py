@@ -21,6 +21,7 @@ import fcntl
 import os
 import re
 import signal
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -314,4 +315,30 @@ def load_final(path: Path) -> dict:
         bad = ["params"]
     if bad:
         raise CheckpointError(f"{path} is a damaged boxpush final-networks file (missing or wrong: {', '.join(bad)})")
+    if "task" not in data:
+        data["env"], data["task"] = split_task(data["env"])
     return data
+
+
+# The env keys that held the T's geometry before the task layer (conf/task/), and where each went.
+_TASK_KEYS_OF_OLD_ENV = {
+    "box_size": "box.size",
+    "box_mass": "box.mass",
+    "target_size": "target.size",
+    "target_position": "target.position",
+    "target_angle_deg": "target.angle_deg",
+    "start_position": "start.position",
+    "start_angle_deg": "start.angle_deg",
+    "start_jitter_px": "start.jitter_px",
+    "start_jitter_deg": "start.jitter_deg",
+}
+
+
+def split_task(env: dict) -> tuple[dict, dict]:
+    """(env, task) of a final-networks file written before the task layer, whose env held the T's bodies:
+    the T task with those values (the networks stay usable by evaluate.py and plot.py)."""
+    from ..env.task import task_preset
+
+    old = {k: env[k] for k in _TASK_KEYS_OF_OLD_ENV if k in env}
+    task = task_preset("t").updated({_TASK_KEYS_OF_OLD_ENV[k]: v for k, v in old.items()})
+    return {k: v for k, v in env.items() if k not in old}, asdict(task)

@@ -31,6 +31,7 @@ FIELDS = (
     "status",
     "reason",
     "n_agents",
+    "task",
     "reward",
     "reward_rotation",
     "seed",
@@ -67,6 +68,7 @@ def job_row(job: Path, sweep_dir: Path) -> dict:
     row = {
         "job": str(job.relative_to(sweep_dir)),
         "n_agents": cfg["env"]["n_agents"],
+        "task": cfg.get("task", {}).get("name", "?"),
         "reward": reward,
         "reward_rotation": cfg["reward"]["rotation"],
         "seed": cfg["seed"],

@@ -40,6 +40,7 @@ from ..config import EVAL_SEED_OFFSET, RunConfig
 from ..env import BoxPushEnv, EnvConfig, RewardConfig
 from ..env.boxpush_env import INFO_FLAGS, INFO_KEYS
 from ..env.episodes import run_episodes
+from ..env.task import TaskConfig
 from ..learners import auto_update
 from ..learners.iql import NumericalError
 from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet, greedy_actions
@@ -108,7 +109,13 @@ def read_run_file(run_dir: Path) -> dict | None:
 
 
 def evaluate_greedy(
-    qnet: StackedDuelingQNet, env_cfg: EnvConfig, reward: RewardConfig, episodes: int, seed: int, noise: float = 0.0
+    qnet: StackedDuelingQNet,
+    env_cfg: EnvConfig,
+    reward: RewardConfig,
+    episodes: int,
+    seed: int,
+    noise: float = 0.0,
+    task: TaskConfig | str = "t",
 ) -> dict[str, torch.Tensor]:
     """``episodes`` greedy test episodes of each replica of ``qnet`` (group ``[R, n]``), all at once.
 
@@ -116,7 +123,7 @@ def evaluate_greedy(
     per-replica ``score``, ``success`` and ``length`` means ``[R]``.
     """
     R = qnet.group_shape[0]
-    env = BoxPushEnv(env_cfg, reward, batch_size=R * episodes, seed=seed, pose_repeat=R)
+    env = BoxPushEnv(env_cfg, reward, batch_size=R * episodes, seed=seed, pose_repeat=R, task=task)
     gen = torch.Generator().manual_seed(seed)
     res = run_episodes(env, lambda td: greedy_actions(qnet, td["agents", "observation"]), 1, noise, gen)
     replica = res["world"] % R
@@ -184,7 +191,7 @@ class Trainer:
         S, n = cfg.train.n_seeds, cfg.env.n_agents
         self.S, self.n = S, n
         torch.manual_seed(cfg.seed)  # networks' init, exploration coins and replay sampling
-        self.env = BoxPushEnv(cfg.env, cfg.reward, batch_size=S, seed=cfg.seed)
+        self.env = BoxPushEnv(cfg.env, cfg.reward, batch_size=S, seed=cfg.seed, task=cfg.task)
         self.learners = make_learners(cfg.algo, (S, n), cfg.env.obs_size)
         self.live = torch.arange(S)  # the replica number of each env world / learner replica
         self.step = 0
@@ -320,7 +327,7 @@ class Trainer:
         self.live = state.get("live", torch.arange(self.S)).clone()
         if len(self.live) < self.S:  # saved after replicas retired: rebuild at the live size, then load
             cfg = self.cfg
-            self.env = BoxPushEnv(cfg.env, cfg.reward, batch_size=len(self.live))
+            self.env = BoxPushEnv(cfg.env, cfg.reward, batch_size=len(self.live), task=cfg.task)
             # a private generator: initialising parameters that the checkpoint overwrites must not touch the RNG
             self.learners = make_learners(
                 cfg.algo, (len(self.live), self.n), cfg.env.obs_size, generator=torch.Generator()
@@ -448,7 +455,7 @@ class Trainer:
             return json.loads(result_file.read_text())
         update = getattr(self.learners, "update_kind", None)
         self.log(
-            f"team size n={n}, replicas S={S}, seed={cfg.seed}, reward: "
+            f"task: {cfg.task.name}, team size n={n}, replicas S={S}, seed={cfg.seed}, reward: "
             f"C_d={cfg.reward.distance} C_r={cfg.reward.rotation}, episodes per replica: {tc.episodes:,}"
             + (f", update: {update}" if update else "")
         )
@@ -518,7 +525,9 @@ class Trainer:
         if self.step % tc.log_every_steps == 0:
             self._log_scalars(bar)
         if tc.eval_every_steps and self.step % tc.eval_every_steps == 0:
-            ev = evaluate_greedy(self.learners.qnet, cfg.env, cfg.reward, tc.eval_episodes, cfg.seed + EVAL_SEED_OFFSET)
+            ev = evaluate_greedy(
+                self.learners.qnet, cfg.env, cfg.reward, tc.eval_episodes, cfg.seed + EVAL_SEED_OFFSET, task=cfg.task
+            )
             training = ~self.frozen[self.live]
             for key in ("score", "success", "length"):
                 m, se = mean_and_se(ev[key][training] if bool(training.any()) else ev[key])
@@ -560,7 +569,9 @@ class Trainer:
     def _finish(self, seconds: float, steps0: int, replica_steps: int) -> dict:
         cfg, tc = self.cfg, self.cfg.train
         net = self.final_qnet()
-        ev = evaluate_greedy(net, cfg.env, cfg.reward, tc.final_eval_episodes, cfg.seed + EVAL_SEED_OFFSET)
+        ev = evaluate_greedy(
+            net, cfg.env, cfg.reward, tc.final_eval_episodes, cfg.seed + EVAL_SEED_OFFSET, task=cfg.task
+        )
         final = {
             "format": ckpt.FINAL_FORMAT,
             "params": {k: v.clone() for k, v in self.final.items()},  # [S, n, ...]
@@ -570,6 +581,7 @@ class Trainer:
             "seed": cfg.seed,
             "obs_layout": cfg.env.obs_layout(),
             "env": asdict(cfg.env),
+            "task": asdict(cfg.task),  # the task the networks were trained on
             "reward": asdict(cfg.reward),
             "name": cfg.name,
             "algo": cfg.algo.name,
@@ -588,6 +600,7 @@ class Trainer:
             "n_agents": self.n,
             "n_seeds": self.S,
             "seed": cfg.seed,
+            "task": cfg.task.name,
             "reward_rotation": cfg.reward.rotation,
             "episodes": tc.episodes,
             "final_score_mean": score_m,

@@ -18,6 +18,7 @@ template: |
     top_k=50                replicas kept per i, by final greedy score (default: half of them)
     rotation_weight=0.1     use only runs trained with this C_r (needed when the sources mix several)
     seed=0                  seeds every draw: replicas, networks, noise, start jitter
+    test_task=l             test on another task than the teams trained on (task transfer; conf/task/)
     add_rows_from=[F.json]  rows of sizes not evaluated here, from earlier transfer.json files (same protocol and world)
     output_dir=PATH         where the matrix and figures go
 

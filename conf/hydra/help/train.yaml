@@ -1,7 +1,7 @@
 # `python train.py --help`: what train.py does, its groups and main keys. Hydra's own options: --hydra-help.
 app_name: train.py
 template: |
-  train.py: train a team of dueling-DQN agents to push the box into a T (Ji & Jin).
+  train.py: train a team of dueling-DQN agents to push the box into a T (Ji & Jin), or into another task's goal.
 
   One run trains train.n_seeds replicas of an env.n_agents-agent team side by side and writes its folder
   outputs/runs/<date>/<time>_<token>_<experiment>_n<agents>_<reward>_s<seed>/: run.json, episodes.csv,
@@ -10,7 +10,8 @@ template: |
   == Config groups (group=option) ==
     experiment       quick (default) | paper | paper_small | study | study_sizes   a named protocol
     reward           full (default) | no_rotation | rotation_0.05 | rotation_0.2    the reward weights
-    env              default    the world: team size, geometry, start jitter, sensor, wall rule, step cap
+    task             t (default) | l | line | t_obstacles    what is assembled where: bodies, start, goal
+    env              default    the world: team size, arena, physics, sensor, wall rule, step cap
     algo             iql (default) | vdn | qmix    the learner: independent (the paper's), VDN or QMIX
     train            default    run length, replicas, evaluation, logging, checkpoints
     hydra/launcher   local | slurm    for -m sweeps: joblib on this machine, or Slurm through submitit
@@ -27,6 +28,7 @@ template: |
   == Examples ==
     python train.py
     python train.py experiment=paper env.n_agents=8 train.n_seeds=10 reward=no_rotation
+    python train.py task=l task.start.jitter_px=0      # another assembly (conf/task/l.yaml), fixed start
     python train.py -m env.n_agents=1,2,4,8 seed=0,1 hydra/launcher=local
     python train.py --cfg job        # print the composed configuration and exit
 
