@@ -3,7 +3,7 @@
 The suite runs on two xdist workers, one test file per worker at a time (``addopts`` in pyproject.toml:
 ``-n 2 --dist loadfile``; module-scoped fixtures, such as a trained run or the Slurm cluster, are then built
 once). Files go out in the order below, the longest first, so that the Slurm tests' waits overlap with the
-others instead of ending the run alone. ``pytest -p no:xdist`` runs everything in one process, in file order.
+others instead of ending the run alone. ``pytest -n 0`` runs everything in one process, in file order (``-p no:xdist`` fails: the addopts name ``-n``).
 """
 
 from __future__ import annotations

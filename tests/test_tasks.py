@@ -173,6 +173,9 @@ def test_every_task_renders_its_bodies(name):
             {"obstacles": [{"size": [50.0, 50.0], "position": [300.0, 300.0]}] * 2},
             "task.obstacles[0] overlaps task.obstacles[1]",
         ),
+        # tilted 45°, the box meets the face's plane at one corner: 202 px along it, off the 210-px face
+        ({"goal.angle_deg": 45.0, "goal.offset": 170.0}, "task.goal.offset 170.0 puts the box beside"),
+        ({"targt.size": [1.0, 1.0]}, "task has no key 'targt.size'"),
     ],
 )
 def test_a_bad_task_is_refused_with_one_line_naming_the_key(changes, message):
@@ -199,6 +202,12 @@ def test_a_task_that_does_not_fit_the_arena_is_refused(changes, message):
     assert message in str(err.value)
     with pytest.raises(ConfigError):  # the env checks it too
         BoxPushEnv(task=task)
+
+
+def test_a_tilted_goal_that_still_meets_the_face_is_accepted():
+    tilted = task_preset("t").updated({"goal.angle_deg": 45.0, "goal.offset": 30.0})
+    (x, y), angle = tilted.goal_pose()
+    assert angle == pytest.approx(math.radians(45.0)) and x < 570.0
 
 
 def test_networks_saved_before_the_task_layer_load_as_the_t_with_their_values():
@@ -333,3 +342,42 @@ def test_the_adapters_take_a_task():
     assert pz.world.task.name == "l" and len(observations) == 2
     with pytest.raises(ConfigError, match="unknown task"):
         parallel_env(n_agents=2, task="u")
+
+
+def old_env_config(**values) -> dict:
+    """An env config as saved before the task layer: the T's bodies among the env keys."""
+    old = asdict(EnvConfig())
+    old.update(
+        box_size=[60.0, 150.0],
+        box_mass=1.0,
+        target_size=[60.0, 210.0],
+        target_position=[600.0, 400.0],
+        target_angle_deg=0.0,
+        start_position=[200.0, 200.0],
+        start_angle_deg=0.0,
+        start_jitter_px=20.0,
+        start_jitter_deg=10.0,
+    )
+    return {**old, **values}
+
+
+def test_a_run_saved_before_the_task_layer_resumes_as_the_t():
+    from boxpush.training.trainer import config_diffs
+
+    current = {"env": asdict(EnvConfig()), "task": asdict(task_preset("t")), "seed": 0}
+    assert config_diffs({"env": old_env_config(), "seed": 0}, current) == []
+    assert config_diffs({"env": old_env_config(start_jitter_px=0.0), "seed": 0}, current) == [
+        f"task.start: {asdict(task_preset('t').start) | {'jitter_px': 0.0}!r} -> {asdict(task_preset('t').start)!r}"
+    ]
+
+
+def test_a_moving_targets_poses_go_through_a_checkpoint(tmp_path):
+    from boxpush.training import checkpoint as ckpt
+
+    env = BoxPushEnv(batch_size=3, n_agents=2, seed=4, task="t_moving_target")
+    env.reset()
+    ckpt.save_checkpoint({"env": env.world_state()}, tmp_path)
+    state = ckpt.load_checkpoint(tmp_path)["env"]  # weights_only: tensors and plain data only
+    twin = BoxPushEnv(batch_size=3, n_agents=2, seed=0, task="t_moving_target")
+    twin.load_world_state(state)
+    assert all(np.array_equal(a, b) for a, b in zip(twin.targets, env.targets))

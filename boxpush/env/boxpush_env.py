@@ -15,9 +15,10 @@ done / terminated / truncated   [B, 1]       root flags; the same three under "a
 
 An episode terminates when the box touches the target (goal) or, with ``on_wall="end"``, a wall; it is
 truncated after ``max_steps`` steps. Envs reset independently (``step_and_maybe_reset`` resets only the
-finished ones). The only randomness is the optional start jitter, drawn from the env's own generator
-seeded by ``set_seed``: a world's next start is drawn by the step that ends its episode (its state is
-computed in the same pass as everyone's new state), any other reset draws when it happens.
+finished ones). The only randomness is the task's optional start jitter and moving target, drawn from the
+env's own generator seeded by ``set_seed``: a world's next start (and target) is drawn by the step that ends
+its episode (its state is computed in the same pass as everyone's new state), any other reset draws when it
+happens.
 
 The per-step state math (sensor, α, β, distances, rewards) runs in numpy on ``[B]`` arrays: at these sizes
 numpy's per-call overhead is a fraction of torch's, and the pymunk state arrives as numpy anyway.

@@ -3,8 +3,9 @@
 All B worlds live in one ``pymunk.Space``, each shifted by its own offset far enough that no two worlds
 can touch. One ``space.step`` then advances every world (about 5x faster than B separate spaces at
 B = 256, measured with this repo's benchmark); the worlds stay independent because their bodies never
-share a contact, and the static walls/target hang off the infinitely heavy static body. Positions are
-reported relative to each world's own origin.
+share a contact, and the static walls, target and obstacles hang off the infinitely heavy static body (a
+target that moves between episodes off a static body of its own per world, placed at each reset).
+Positions are reported relative to each world's own origin.
 
 A step: every world gets the sum of its agents' impulses as one velocity change (identical to applying
 the impulses one by one, because they act at the same instant on a rigid body), then the space advances

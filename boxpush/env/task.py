@@ -166,11 +166,12 @@ class TaskConfig:
             rect.size, rect.position = [float(v) for v in rect.size], [float(v) for v in rect.position]
         self.start.position = [float(v) for v in self.start.position]
         along = self.target.size[1] if FACES[self.goal.face][0] else self.target.size[0]  # the face's length
-        extent = self._goal_box_extent()[1]
+        low, high = self._goal_contact_span()
         require(
-            abs(self.goal.offset) < along / 2 + extent,
+            low < along / 2 and high > -along / 2,
             f"task.goal.offset {self.goal.offset} puts the box beside the target's {self.goal.face} face "
-            f"(|offset| must be below {along / 2 + extent:g} px for the box to touch it)",
+            f"(where it would touch the face's plane, {low:g} to {high:g} px along it, misses the face's "
+            f"{-along / 2:g} to {along / 2:g})",
         )
         # a moving target and the goal pose, which moves with it, are checked at every pose they can take
         named = list(self.bodies())
@@ -192,11 +193,12 @@ class TaskConfig:
         """A validated copy with dotted keys changed, e.g. ``{"start.jitter_px": 0.0}``."""
         data = asdict(self)
         for key, value in changes.items():
-            *path, last = key.split(".")
             node = data
+            *path, last = key.split(".")
             for part in path:
+                require(isinstance(node, dict) and part in node, f"task has no key {key!r}")
                 node = node[part]
-            require(last in node, f"task has no key {key!r}")
+            require(isinstance(node, dict) and last in node, f"task has no key {key!r}")
             node[last] = value
         return TaskConfig(**data)
 
@@ -215,6 +217,16 @@ class TaskConfig:
         normal = abs(nx * c + ny * s) * hw + abs(-nx * s + ny * c) * hl
         tangent = abs(-ny * c + nx * s) * hw + abs(ny * s + nx * c) * hl
         return normal, tangent
+
+    def _goal_contact_span(self) -> tuple[float, float]:
+        """Where along the goal face (px from its middle) the box at its goal pose meets the face's plane: its
+        corners nearest the face (one corner of a tilted box, a whole side of a square-on one)."""
+        gx, gy = self.goal_in_target_frame()
+        corners = rect_corners((gx, gy), self.goal.angle_deg, self.box.size)  # in the target's frame
+        nx, ny = FACES[self.goal.face]
+        normal, tangent = corners @ np.array([nx, ny]), corners @ np.array([-ny, nx])
+        touching = tangent[normal <= normal.min() + 1e-9]
+        return float(touching.min()), float(touching.max())
 
     def goal_in_target_frame(self) -> tuple[float, float]:
         """The goal centre of the moving box in the target's frame (px)."""

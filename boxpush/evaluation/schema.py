@@ -42,7 +42,7 @@ class TransferConfig:
         )
         require(0 <= self.seed < 2**64, f"seed must be in [0, 2**64 - 1] (what torch takes), got {self.seed}")
         require(
-            self.test_task is None or self.test_task in task_names() or str(self.test_task).endswith(".yaml"),
+            self.test_task is None or self.test_task in task_names() or str(self.test_task).endswith((".yaml", ".yml")),
             f"test_task must be a task of conf/task/ ({', '.join(task_names())}), a task YAML file or null, "
             f"got {self.test_task!r}",
         )

@@ -146,8 +146,8 @@ def _encode(tree):
         out = copy.copy(tree)
         out.update(changed)
         return out
-    if isinstance(tree, list):
-        items = [_encode(v) for v in tree]
+    if isinstance(tree, (list, tuple)):
+        items = type(tree)(_encode(v) for v in tree)
         return tree if all(a is b for a, b in zip(items, tree)) else items
     return tree
 

@@ -68,7 +68,7 @@ def job_row(job: Path, sweep_dir: Path) -> dict:
     row = {
         "job": str(job.relative_to(sweep_dir)),
         "n_agents": cfg["env"]["n_agents"],
-        "task": cfg.get("task", {}).get("name", "?"),
+        "task": cfg.get("task", {}).get("name", "t"),  # a job from before the task layer trained the T
         "reward": reward,
         "reward_rotation": cfg["reward"]["rotation"],
         "seed": cfg["seed"],

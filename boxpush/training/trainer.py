@@ -83,6 +83,9 @@ HYDRA_OWN = {".hydra", ".lock", ".boxpush-hydra"}  # what Hydra, the lock and th
 
 def config_diffs(saved: dict, current: dict) -> list[str]:
     """``key: saved -> current`` for every setting that differs, except those that may change."""
+    if "task" not in saved and isinstance(saved.get("env"), dict):  # saved before the task layer: the T
+        env, task = ckpt.split_task(saved["env"])
+        saved = {**saved, "env": env, "task": task}
     was = lambda g, k: saved.get(g, {}).get(k, KEYS_ADDED_LATER.get((g, k)))
     diffs = [
         f"{g}.{k}: {was(g, k)!r} -> {current[g][k]!r}"
