@@ -211,19 +211,7 @@ def test_a_tilted_goal_that_still_meets_the_face_is_accepted():
 
 
 def test_networks_saved_before_the_task_layer_load_as_the_t_with_their_values():
-    old_env = {k: v for k, v in asdict(EnvConfig()).items()}
-    old_env.update(
-        box_size=[60.0, 150.0],
-        box_mass=1.0,
-        target_size=[60.0, 210.0],
-        target_position=[600.0, 400.0],
-        target_angle_deg=0.0,
-        start_position=[200.0, 200.0],
-        start_angle_deg=0.0,
-        start_jitter_px=0.0,  # this old run trained without jitter
-        start_jitter_deg=10.0,
-    )
-    env, task = split_task(old_env)
+    env, task = split_task(old_env_config(start_jitter_px=0.0))  # this old run trained without jitter
     assert env == asdict(EnvConfig())
     assert task == asdict(task_preset("t").updated({"start.jitter_px": 0.0}))
 

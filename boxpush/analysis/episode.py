@@ -14,7 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-from matplotlib.patches import Polygon, Rectangle  # noqa: E402
+from matplotlib.patches import Polygon  # noqa: E402
 
 from ..env import BoxPushEnv, EnvConfig, RewardConfig  # noqa: E402
 from ..env.boxpush_env import INFO_FLAGS, INFO_KEYS  # noqa: E402
@@ -22,7 +22,7 @@ from ..env.geometry import box_corners  # noqa: E402
 from ..env.task import TaskConfig  # noqa: E402
 from ..learners.qnet import StackedDuelingQNet, greedy_actions  # noqa: E402
 from ..training.checkpoint import load_final  # noqa: E402
-from .task_layout import draw_bodies  # noqa: E402
+from .task_layout import draw_bodies, frame_arena  # noqa: E402
 
 
 def replica_team(run_dir: Path, replica: int | None = None):
@@ -73,8 +73,7 @@ def trajectory_figure(run_dir: Path, path: Path, replica: int | None = None, eve
     poses = ep["poses"]
     cfg = ep["env"]
     fig, ax = plt.subplots(figsize=(6.2, 6.2), dpi=120)
-    s = cfg.arena_size
-    ax.add_patch(Rectangle((0, 0), s, s, fill=False, lw=2.5, edgecolor="0.2"))
+    frame_arena(ax, cfg.arena_size)
     draw_bodies(ax, task)
     steps = list(range(0, len(poses), max(1, every)))
     if steps[-1] != len(poses) - 1:
@@ -95,11 +94,6 @@ def trajectory_figure(run_dir: Path, path: Path, replica: int | None = None, eve
         )
     ax.plot(poses[:, 0], poses[:, 1], color="tab:green", lw=1.2, alpha=0.8, label="box centre")
     ax.plot(*poses[0, :2], "o", color="tab:green", ms=4)
-    ax.set_xlim(-10, s + 10)
-    ax.set_ylim(-10, s + 10)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (px)")
-    ax.set_ylabel("y (px)")
     last = ep["info"][-1]
     outcome = (
         "target reached"

@@ -22,6 +22,16 @@ from ..env.schema import EnvConfig  # noqa: E402
 from ..env.task import TaskConfig, rect_corners  # noqa: E402
 
 
+def frame_arena(ax, arena_size: float) -> None:
+    """The arena's walls and the axes of a figure in world px."""
+    ax.add_patch(Rectangle((0, 0), arena_size, arena_size, fill=False, lw=2.5, edgecolor="0.2"))
+    ax.set_xlim(-10, arena_size + 10)
+    ax.set_ylim(-10, arena_size + 10)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (px)")
+    ax.set_ylabel("y (px)")
+
+
 def draw_bodies(ax, task: TaskConfig) -> None:
     """The task's target (grey) and obstacles (dark, like the walls) on matplotlib axes in world px."""
     ax.add_patch(Polygon(task.target.corners(), closed=True, color="0.6", label="target"))
@@ -50,7 +60,7 @@ def task_figure(task: TaskConfig, path: Path, env: EnvConfig | None = None) -> P
         quality_map(task, s), extent=(0, s, 0, s), origin="lower", cmap="Greens", vmin=0, vmax=1, alpha=0.45
     )
     fig.colorbar(shade, ax=ax, fraction=0.046, pad=0.03, label="goal quality q at the goal angle")
-    ax.add_patch(Rectangle((0, 0), s, s, fill=False, lw=2.5, edgecolor="0.2"))
+    frame_arena(ax, s)
     draw_bodies(ax, task)
     target = task.target
     for dx, dy, da in ((-1, -1, -1), (1, 1, 1), (-1, 1, 1), (1, -1, -1)) if target.moves else ():
@@ -77,11 +87,6 @@ def task_figure(task: TaskConfig, path: Path, env: EnvConfig | None = None) -> P
     tx, ty = task.target.position
     twin = rect_corners((2 * tx - gx, 2 * ty - gy), math.degrees(ga) + 180, task.box.size)
     ax.add_patch(Polygon(twin, closed=True, fill=False, ls=":", lw=1.0, edgecolor="tab:red", label="scores the same"))
-    ax.set_xlim(-10, s + 10)
-    ax.set_ylim(-10, s + 10)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (px)")
-    ax.set_ylabel("y (px)")
     ax.set_title(
         f"task {task.name}: goal on the target's {task.goal.face} face, offset {task.goal.offset:g} px, "
         f"at {task.goal.angle_deg:g}°",

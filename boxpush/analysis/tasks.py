@@ -74,7 +74,7 @@ def study_figure(rows: list[dict], path: Path) -> Path:
 
     sizes = sorted({r["n_agents"] for r in rows})
     tasks = list(dict.fromkeys(r["task"] for r in rows))
-    fig, ax = plt.subplots(figsize=(1.2 + 1.1 * len(tasks), 3.4), dpi=120)
+    fig, ax = plt.subplots(figsize=(1.4 + 1.1 * len(tasks), 3.6), dpi=120)
     width = 0.8 / len(sizes)
     for k, n in enumerate(sizes):
         for t, task in enumerate(tasks):
@@ -94,7 +94,8 @@ def study_figure(rows: list[dict], path: Path) -> Path:
             ax.plot([x] * len(row["scores"]), row["scores"], ".", color="0.3", ms=3)
     ax.set_xticks(range(len(tasks)), tasks)
     ax.set_ylim(0, 100)
-    ax.set_ylabel("final greedy score (mean, 95% CI; dots: replicas)")
+    ax.set_ylabel("final greedy score")
+    ax.set_title("each task's mean over replicas with its 95% CI; dots: the replicas", fontsize=8)
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path)
