@@ -216,29 +216,67 @@ def test_networks_saved_before_the_task_layer_load_as_the_t_with_their_values():
     assert task == asdict(task_preset("t").updated({"start.jitter_px": 0.0}))
 
 
-@pytest.mark.parametrize("name", ["l", "t_obstacles"])
-def test_train_py_trains_and_records_a_task(tmp_path, name):
+STUDY_TASKS = ("l", "t_obstacles")
+
+
+@pytest.fixture(scope="module")
+def tiny_study(tmp_path_factory):
+    """One tiny train.py run per task in one folder, as a study's sweep holds them: (folder, stdout of each)."""
+    folder = tmp_path_factory.mktemp("study")
+    out = {}
+    for name in STUDY_TASKS:
+        proc = helpers.run_script(
+            "train.py",
+            f"task={name}",
+            "env.n_agents=2",
+            "train.n_seeds=2",
+            "train.episodes=3",
+            "train.eval_every_steps=0",
+            "train.final_eval_episodes=1",
+            "train.progress=false",
+            f"hydra.run.dir={folder / name}",
+            timeout=240,
+        )
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        out[name] = proc.stdout
+    return folder, out
+
+
+@pytest.mark.parametrize("name", STUDY_TASKS)
+def test_train_py_trains_and_records_a_task(tiny_study, name):
     import json
 
-    run = tmp_path / name
-    proc = helpers.run_script(
-        "train.py",
-        f"task={name}",
-        "env.n_agents=2",
-        "train.n_seeds=1",
-        "train.episodes=3",
-        "train.eval_every_steps=0",
-        "train.final_eval_episodes=1",
-        "train.progress=false",
-        f"hydra.run.dir={run}",
-        timeout=240,
-    )
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    folder, stdout = tiny_study
+    run = folder / name
     assert json.loads((run / "result.json").read_text())["task"] == name
     assert json.loads((run / "run.json").read_text())["config"]["task"]["name"] == name
     final = torch.load(run / "final_networks.pt", weights_only=True)
     assert final["task"] == asdict(task_preset(name))
-    assert f"task: {name}" in proc.stdout
+    assert f"task: {name}" in stdout[name]
+
+
+def test_the_study_report_gives_each_task_its_row_and_the_task_transfer_matrix(tiny_study, tmp_path):
+    import csv
+
+    from boxpush.analysis import tasks
+
+    folder, _ = tiny_study
+    assert tasks.main([str(folder), "--out", str(tmp_path), "--transfer-episodes", "2"]) == 0
+    rows = list(csv.DictReader(open(tmp_path / "study.csv")))
+    assert [(r["task"], r["n_agents"], r["replicas"]) for r in rows] == [("l", "2", "2"), ("t_obstacles", "2", "2")]
+    for r in rows:  # the row's mean is its replicas' (result.json), its interval around it
+        scores = [
+            float(x["final_score"]) for x in csv.DictReader(open(tmp_path / "replicas.csv")) if x["task"] == r["task"]
+        ]
+        assert float(r["final_score_mean"]) == pytest.approx(np.mean(scores), abs=1e-3)
+        assert float(r["ci95_low"]) <= float(r["final_score_mean"]) <= float(r["ci95_high"])
+        assert float(r["late_success"]) + float(r["late_wall"]) + float(r["late_timeout"]) == pytest.approx(1.0)
+    cells = list(csv.DictReader(open(tmp_path / "transfer_n2.csv")))
+    assert {(c["train_task"], c["test_task"]) for c in cells} == {(a, b) for a in STUDY_TASKS for b in STUDY_TASKS}
+    assert all(c["kept_replicas"] == "1" and c["episodes"] == "2" for c in cells)  # half of 2, 2 episodes
+    for name in ("study.png", "transfer_n2.png", "l_n2.gif", "t_obstacles_n2.gif"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert not list(tmp_path.glob("*.mp4"))
 
 
 def fresh_state(env: BoxPushEnv) -> torch.Tensor:
