@@ -12,7 +12,8 @@
 #   n8      the same at n = 8
 #   quick   n = 4 on every task at the quick protocol's budget (700 episodes, ε over 5,000 steps): what a
 #           task needs beyond the default run
-#   report  the numbers, figures, transfer matrices and GIFs of the sizes trained so far, into docs/tasks/
+#   report  the numbers, figures, task transfer matrices and GIFs of the sizes trained so far, and the L's
+#           team-size matrix once both sizes are trained, into docs/tasks/ (about 3 minutes)
 set -euo pipefail
 SWEEPS=outputs/sweeps
 TASKS=t,l,line,t_obstacles,t_moving_target
@@ -36,6 +37,11 @@ for p in "$@"; do
         sweeps=()
         for n in 4 8; do [ -d "$SWEEPS/tasks_n$n" ] && sweeps+=("$SWEEPS/tasks_n$n"); done
         python -m boxpush.analysis.tasks "${sweeps[@]}" --out docs/tasks
+        if [ -d "$SWEEPS/tasks_n4/l_n4" ] && [ -d "$SWEEPS/tasks_n8/l_n8" ]; then
+            stamp "the team-size matrix on the L (trained n = 4 and 8, tested at 2 to 10)"
+            python evaluate.py "sources=[$SWEEPS/tasks_n4/l_n4,$SWEEPS/tasks_n8/l_n8]" "test_sizes=[2,4,6,8,10]" \
+                "noise=[0.0,0.1]" episodes=100 output_dir=docs/tasks/l_sizes
+        fi
         if [ -d "$SWEEPS/tasks_quick_n4" ]; then
             python -m boxpush.analysis.tasks "$SWEEPS/tasks_quick_n4" --out docs/tasks/quick \
                 --transfer-episodes 0 --no-videos

@@ -28,9 +28,11 @@ LATE = 0.2  # the share of each replica's training episodes, at its end, whose o
 
 
 def interval(values) -> tuple[float, float]:
-    """The t-interval of the mean over replicas (one value per replica: the cluster bootstrap's equal-size case)."""
+    """The t-interval of the mean over replicas (one value per replica: the cluster bootstrap's equal-size
+    case), cut to 0-100, where a score lies."""
     values = np.asarray(values, dtype=np.float64)
-    return cluster_bootstrap_ci(values, np.arange(len(values)))
+    low, high = cluster_bootstrap_ci(values, np.arange(len(values)))
+    return max(low, 0.0), min(high, 100.0)
 
 
 def job_summary(job: Path) -> dict:
@@ -42,7 +44,8 @@ def job_summary(job: Path) -> dict:
     with open(job / "episodes.csv") as f:
         rows = list(csv.DictReader(f))
     late = [r for r in rows if int(r["episode"]) > (1 - LATE) * config["train"]["episodes"]]
-    ends = lambda key: float(np.mean([float(r[key]) for r in late])) if late else float("nan")
+    share = lambda ended: float(np.mean([ended(r) for r in late])) if late else float("nan")
+    ends = lambda key: share(lambda r: float(r[key]))
     lengths = np.array([float(r["length"]) for r in late]) if late else np.array([np.nan])
     return {
         "task": config["task"]["name"],
@@ -58,7 +61,7 @@ def job_summary(job: Path) -> dict:
         "final_length": float(final["final_length"].double().mean()),
         "late_success": ends("success"),
         "late_wall": ends("wall"),
-        "late_timeout": 1.0 - ends("success") - ends("wall"),
+        "late_timeout": share(lambda r: float(r["success"]) == 0 and float(r["wall"]) == 0),
         "late_length": float(lengths.mean()),
         "env_steps": int(result["env_steps"]),
         "job": str(job),

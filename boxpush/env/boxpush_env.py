@@ -41,7 +41,7 @@ from .render import render_frame
 from .rewards import TERMS, reward_terms
 from .schema import EnvConfig, RewardConfig, reward_preset
 from .sensing import Sensor, state_vector
-from .task import TaskConfig, check_in_arena, rect_corners_batch, task_preset
+from .task import TaskConfig, check_in_arena, goal_quality, rect_corners_batch, task_preset
 
 
 @dataclass
@@ -111,6 +111,7 @@ class BoxPushEnv(EnvBase):
         self._dv_table, self._dw_table = geometry.push_effect_tables(*box.size, cfg.impulse, box.mass)
         self.target_pos = np.array(self.task.target.position, dtype=np.float64)
         self.target_angle = math.radians(self.task.target.angle_deg)
+        self._goal_directions = self.task.goal_directions()
         # A target that moves between episodes: each world's pose ([B, 2] px, [B] rad), else None
         self.targets = (
             (np.tile(self.target_pos, (B, 1)), np.full(B, self.target_angle)) if self.task.target.moves else None
@@ -347,7 +348,14 @@ class BoxPushEnv(EnvBase):
             obs, dist, alpha, beta = obs[:B], dist[:B], alpha[:B], beta[:B]
         now.obs, now.dist, now.alpha = obs, dist, alpha
         terms = reward_terms(
-            self.reward_cfg, dist_old, dist, alpha_old, alpha, self.task.quality(alpha, beta), wall, goal
+            self.reward_cfg,
+            dist_old,
+            dist,
+            alpha_old,
+            alpha,
+            goal_quality(alpha, beta, self._goal_directions),
+            wall,
+            goal,
         )
         info = {k: torch.from_numpy(terms[k].astype(np.float32)) for k in INFO_KEYS}
         info.update(success=torch.from_numpy(goal), wall=torch.from_numpy(wall))

@@ -254,9 +254,15 @@ class TaskConfig:
         return (ax / r, ay / r), (gx / r, gy / r)
 
     def quality(self, alpha: np.ndarray, beta: np.ndarray) -> np.ndarray:
-        """q = |cos(α − α*)|·|cos(β − β*)| ∈ [0, 1] (float64 numpy ``[...]``), from the cos/sin expansion."""
-        (ca, sa), (cb, sb) = self.goal_directions()
-        return np.abs((np.cos(alpha) * ca + np.sin(alpha) * sa) * (np.cos(beta) * cb + np.sin(beta) * sb))
+        """q = |cos(α − α*)|·|cos(β − β*)| ∈ [0, 1] (float64 numpy ``[...]``): :func:`goal_quality`."""
+        return goal_quality(alpha, beta, self.goal_directions())
+
+
+def goal_quality(alpha: np.ndarray, beta: np.ndarray, directions) -> np.ndarray:
+    """q = |cos(α − α*)|·|cos(β − β*)| from the cos/sin expansion, ``directions`` being
+    :meth:`TaskConfig.goal_directions` (the env computes them once, not every step)."""
+    (ca, sa), (cb, sb) = directions
+    return np.abs((np.cos(alpha) * ca + np.sin(alpha) * sa) * (np.cos(beta) * cb + np.sin(beta) * sb))
 
 
 def _pair(name: str, value) -> None:
