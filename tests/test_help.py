@@ -35,7 +35,7 @@ def test_plot_help_lists_every_command_with_what_it_draws():
     ).stdout
     from boxpush.analysis.cli import COMMANDS
 
-    assert set(COMMANDS) == {"all", "curves", "trajectory", "video"}
+    assert set(COMMANDS) == {"all", "curves", "trajectory", "video", "task"}
     for name, (what, _) in COMMANDS.items():
         # listed with the start of what it draws (argparse wraps the rest), and an example of it
         assert re.search(rf"^ {{4}}{name}\s+{re.escape(what.split()[0])} ", text, re.M), name
@@ -67,7 +67,7 @@ def test_train_help_names_its_groups_with_their_options_and_keys_that_exist():
     for line in section(text, "Config groups (group=option)"):
         group, opts, _ = re.split(r"\s{2,}", line)
         groups[group] = {o.replace("(default)", "").strip() for o in opts.split("|")}
-    assert set(groups) == {"experiment", "reward", "env", "algo", "train", "hydra/launcher"}  # not evaluate/
+    assert set(groups) == {"experiment", "task", "reward", "env", "algo", "train", "hydra/launcher"}  # not evaluate/
     for group, opts in groups.items():
         assert opts == options(group), f"conf/hydra/help/train.yaml lists other {group} options than conf/{group}/"
     defaults = {
@@ -78,6 +78,7 @@ def test_train_help_names_its_groups_with_their_options_and_keys_that_exist():
     }
     assert f"experiment       {defaults['experiment']} (default) |" in text
     assert f"reward           {defaults['reward']} (default) |" in text
+    assert f"task             {defaults['task']} (default) |" in text
 
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf

@@ -3,13 +3,14 @@
 ARM64 (NEON) has no machine here: where an aarch64 cross compiler and QEMU's user-mode emulator are
 installed (Debian: gcc-aarch64-linux-gnu, qemu-user), the kernel is built for ARM64 and for this CPU, both
 run three updates and a forward on the same inputs (tests/kernel_harness.c), and every output must agree to
-float32 rounding (both targets fuse multiply-adds, so nearly all outputs agree bit for bit). Elsewhere these
-tests skip and say why."""
+float32 rounding at their scale (both targets fuse multiply-adds; how many outputs agree to the bit depends
+on how the compiler schedules this CPU's build). Elsewhere these tests skip and say why."""
 
 import shutil
 import struct
 import subprocess
 
+import numpy as np
 import pytest
 
 from boxpush.learners import native
@@ -48,6 +49,10 @@ def test_the_arm64_build_computes_what_this_cpus_build_computes(tmp_path):
         runner=["qemu-aarch64"],
     )
     assert len(arm) == len(here) > 100_000
-    differ = [(a, b) for a, b in zip(here, arm) if a != b]
-    assert all(abs(a - b) <= 1e-6 * max(abs(a), 1e-3) for a, b in differ), differ[:5]
-    assert len(differ) <= len(here) // 1000  # rounding, not a different computation
+    here, arm = np.array(here), np.array(arm)
+    # Float32 rounding at the outputs' scale (weights, moments and Q-values of about 0.01-1): on a Zen 1 nearly
+    # every output agreed to the bit, on a Zen 3 (gcc -march=native, AVX2) a quarter differ in their last
+    # bits, by at most 9e-8; a different computation would differ in most outputs, and by far more.
+    off = np.abs(here - arm) > 4e-6 * np.maximum(np.abs(here), 0.1)
+    assert not off.any(), list(zip(here[off][:5], arm[off][:5]))
+    assert np.abs(here - arm).mean() <= 1e-6 * np.abs(here).mean()  # 2e-9 relative on the Zen 3
