@@ -460,7 +460,7 @@ def test_ctrl_c_of_train_py_checkpoints_and_exits_with_one_line(tmp_path):
         ("env.n_agents=abc", "env.n_agents=abc: Value 'abc' of type 'str' could not be converted to Integer"),
         ("env.n_agents=[1,", "cannot parse the override 'env.n_agents=[1,'"),
         # the task layer's checks (tests/test_tasks.py has them all): each one line, before any world is built
-        ("task=u", "Could not find 'task/u' (choose one of: l, line, t, t_moving_target, t_obstacles)"),
+        ("task=u", "Could not find 'task/u' (choose one of: l, line, t, t_moving_target, t_obstacles, t_passage)"),
         ("task.goal.face=front", "task.goal.face must be one of left, right, bottom, top, got 'front'"),
         ("task.obstacles=[{size:[60,60],position:[610,400]}]", "task.target overlaps task.obstacles[0]"),
         ("task.start.position=[40,400]", "task.start.position [40.0, 400.0] (with jitter 20.0 px, 10.0°) lets the box"),

@@ -10,7 +10,7 @@ template: |
   == Config groups (group=option) ==
     experiment       quick (default) | paper | paper_small | study | study_sizes   a named protocol
     reward           full (default) | no_rotation | rotation_0.05 | rotation_0.2    the reward weights
-    task             t (default) | l | line | t_obstacles | t_moving_target    bodies, start, goal (conf/task/)
+    task             t (default) | l | line | t_obstacles | t_passage | t_moving_target    bodies, start, goal
     env              default    the world: team size, arena, physics, sensor, wall rule, step cap
     algo             iql (default) | vdn | qmix    the learner: independent (the paper's), VDN or QMIX
     train            default    run length, replicas, evaluation, logging, checkpoints
