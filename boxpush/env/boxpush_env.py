@@ -208,25 +208,26 @@ class BoxPushEnv(EnvBase):
         if hasattr(self, "_now"):  # starts drawn ahead by a finishing step came from the old seed's generator
             self._now.pending_restart = None
 
+    def _jittered(self, count: int, position, angle_deg: float, jitter_px: float, jitter_deg: float):
+        """``count`` poses (``[count, 2]`` px, ``[count]`` rad): one pose, jittered uniformly by ± ``jitter_px``
+        in x and y and ± ``jitter_deg``; a jitter of 0 draws nothing from the generator."""
+        pos = torch.tensor(position, dtype=torch.float64).expand(count, 2).clone()
+        ang = torch.full((count,), math.radians(angle_deg), dtype=torch.float64)
+        if jitter_px > 0:
+            pos += (torch.rand(count, 2, generator=self.rng, dtype=torch.float64) * 2 - 1) * jitter_px
+        if jitter_deg > 0:
+            ang += (torch.rand(count, generator=self.rng, dtype=torch.float64) * 2 - 1) * math.radians(jitter_deg)
+        return pos.numpy(), ang.numpy()
+
     def start_poses(self, count: int) -> tuple[np.ndarray, np.ndarray]:
         """``count`` start poses: the task's, jittered uniformly if jitter is set."""
-        start = self.task.start
-        pos = torch.tensor(start.position, dtype=torch.float64).expand(count, 2).clone()
-        ang = torch.full((count,), math.radians(start.angle_deg), dtype=torch.float64)
-        if start.jitter_px > 0:
-            pos += (torch.rand(count, 2, generator=self.rng, dtype=torch.float64) * 2 - 1) * start.jitter_px
-        if start.jitter_deg > 0:
-            ang += (torch.rand(count, generator=self.rng, dtype=torch.float64) * 2 - 1) * math.radians(start.jitter_deg)
-        return pos.numpy(), ang.numpy()
+        s = self.task.start
+        return self._jittered(count, s.position, s.angle_deg, s.jitter_px, s.jitter_deg)
 
     def target_poses(self, count: int) -> tuple[np.ndarray, np.ndarray]:
         """``count`` poses of a moving target: the task's, jittered uniformly (drawn after the starts)."""
-        target = self.task.target
-        pos = torch.tensor(target.position, dtype=torch.float64).expand(count, 2).clone()
-        pos += (torch.rand(count, 2, generator=self.rng, dtype=torch.float64) * 2 - 1) * target.jitter_px
-        ang = torch.full((count,), math.radians(target.angle_deg), dtype=torch.float64)
-        ang += (torch.rand(count, generator=self.rng, dtype=torch.float64) * 2 - 1) * math.radians(target.jitter_deg)
-        return pos.numpy(), ang.numpy()
+        t = self.task.target
+        return self._jittered(count, t.position, t.angle_deg, t.jitter_px, t.jitter_deg)
 
     def _draw_starts(self, index: np.ndarray):
         """Start poses for the worlds ``index``, and their target poses where the target moves (else None);
