@@ -23,7 +23,7 @@ class Transition:
     """What one step of the world returns, already as numpy arrays and Python scalars."""
 
     observations: np.ndarray  # [n, obs] float32: row i is agent i's observation (the same shared state)
-    rewards: np.ndarray  # [n] float32: each agent's reward (the shared R_tot, repeated)
+    rewards: np.ndarray  # [n] float32: each agent's reward (the shared R_tot repeated, or its difference reward)
     terminated: bool  # the box touched the target, or a wall with on_wall="end"
     truncated: bool  # max_steps reached without terminating
     info: dict  # every reward term, the score, success and wall flags of this step

@@ -19,8 +19,9 @@ What PettingZoo sees:
   reached: ``truncations``). Stepping after that raises until ``reset``.
 * each agent's observation space is the TorchRL env's ``("agents", "observation")`` spec of one agent
   (``Box(-inf, inf, (76,), float32)`` by default) and its action space the ``("agents", "action")`` spec
-  (``Discrete(6)``: the push region). Every agent sees the same state and gets the same reward R_tot.
-* ``infos[agent]`` after a step: every reward term (``distance``, ``rotation``, ``collision``, ``goal``),
+  (``Discrete(6)``: the push region). Every agent sees the same state; its reward is the team's R_tot, or
+  its own difference reward with ``reward="difference"`` (``rewards`` then differ between agents).
+* ``infos[agent]`` after a step: every reward term (``rewards.TERMS``: the paper's four and the two shaping terms),
   their sum ``total``, the 0–100 ``score`` and the ``success`` and ``wall`` flags of that step; ``{}``
   after a reset.
 * ``state()`` is the shared state (the observation every agent sees), ``state_space`` its space.

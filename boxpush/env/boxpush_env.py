@@ -7,7 +7,8 @@ key                             shape        meaning
 ==============================  ===========  ==========================================================
 ("agents", "observation")       [B, n, obs]  the shared state (sensor + α, β, ω, v), the same for all n
 ("agents", "action")            [B, n]       int64 in 0..5: the push region each agent pushes from
-("agents", "reward")            [B, n, 1]    the shared reward R_tot (the same for all n)
+("agents", "reward")            [B, n, 1]    each agent's reward: the team reward R_tot (``reward.credit=shared``,
+                                             the paper) or its difference reward R_tot − R₋ᵢ (``difference``)
 done / terminated / truncated   [B, 1]       root flags; the same three under "agents" as [B, n, 1]
 ("info", term)                  [B, 1]       each reward term (``rewards.TERMS``), total, score (0–100),
                                              success (target reached), wall (wall touched this step)
@@ -36,6 +37,7 @@ from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from . import geometry
+from .credit import Counterfactuals
 from .physics import PhysicsWorlds
 from .render import render_frame
 from .rewards import TERMS, reward_terms
@@ -55,6 +57,7 @@ class _Restart:
     obs: torch.Tensor
     dist: np.ndarray
     alpha: np.ndarray
+    quality: np.ndarray
 
 
 @dataclass
@@ -67,6 +70,7 @@ class _Now:
     obs: torch.Tensor
     dist: np.ndarray
     alpha: np.ndarray
+    quality: np.ndarray  # the task's goal quality q (the shaping potential's)
     pending_restart: _Restart | None = None
 
 
@@ -100,12 +104,19 @@ class BoxPushEnv(EnvBase):
         # so R replicas evaluated side by side meet the same (jittered) test starts
         self.pose_repeat = pose_repeat
         self.reward_cfg = reward_preset(reward) if isinstance(reward, str) else reward
+        if self.reward_cfg.shaped and self.reward_cfg.shaping_gamma is None:
+            raise ValueError(
+                "a shaped reward needs reward.shaping_gamma, the learner's γ (train.py sets it from algo.gamma; "
+                "in Python: reward_preset('potential').with_gamma(0.99))"
+            )
         self.task = task_preset(task) if isinstance(task, str) else task
         check_in_arena(self.task, cfg.arena_size)
         super().__init__(device="cpu", batch_size=torch.Size([batch_size]))
         B, n = batch_size, cfg.n_agents
         self.n_agents = n
         self.physics = PhysicsWorlds(cfg, self.task, B)
+        # the worlds in which one agent held back, for difference rewards (env/credit.py)
+        self.counterfactuals = Counterfactuals(cfg, self.task, B, n) if self.reward_cfg.credit == "difference" else None
         self.sensor = Sensor(cfg, self.task)
         box = self.task.box
         self._dv_table, self._dw_table = geometry.push_effect_tables(*box.size, cfg.impulse, box.mass)
@@ -146,21 +157,27 @@ class BoxPushEnv(EnvBase):
         self.done_spec = Composite(**flags((B, 1)), agents=Composite(flags((B, n, 1)), shape=(B, n)), shape=(B,))
 
     # ---------------------------------------------------------------- state
-    def _state(self, pos: np.ndarray, ang: np.ndarray, w: np.ndarray, vx: np.ndarray, targets=None):
-        """State vector (tensor ``[k, obs]``), distance to the target, α and β (numpy ``[k]``) of k poses;
-        ``targets``: the k target poses ``([k, 2], [k])`` of a moving target (None: the task's one)."""
+    def _pose_terms(self, pos: np.ndarray, ang: np.ndarray, targets=None):
+        """Distance to the target, α, β and the goal quality q (numpy ``[..., k]``) of poses ``[..., k, 2]``,
+        ``[..., k]``; ``targets``: the k target poses ``([k, 2], [k])`` of a moving target (None: the task's)."""
         target_pos, target_angle = (self.target_pos, self.target_angle) if targets is None else targets
         a = geometry.alpha(pos, ang, target_pos)
         b = geometry.beta(pos, target_pos, target_angle)
-        dist = np.hypot(target_pos[..., 0] - pos[:, 0], target_pos[..., 1] - pos[:, 1])
-        corners = None if targets is None else rect_corners_batch(target_pos, target_angle, self.task.target.size)
-        return state_vector(self.cfg, self.sensor.read(pos, ang, corners), a, b, w, vx), dist, a, b
+        dist = np.hypot(target_pos[..., 0] - pos[..., 0], target_pos[..., 1] - pos[..., 1])
+        return dist, a, b, goal_quality(a, b, self._goal_directions)
+
+    def _state(self, pos: np.ndarray, ang: np.ndarray, w: np.ndarray, vx: np.ndarray, targets=None):
+        """State vector (tensor ``[k, obs]``), distance to the target, α, β and q (numpy ``[k]``) of k poses;
+        ``targets``: the k target poses ``([k, 2], [k])`` of a moving target (None: the task's one)."""
+        dist, a, b, q = self._pose_terms(pos, ang, targets)
+        corners = None if targets is None else rect_corners_batch(targets[0], targets[1], self.task.target.size)
+        return state_vector(self.cfg, self.sensor.read(pos, ang, corners), a, b, w, vx), dist, a, b, q
 
     def _observe(self):
         """Recompute the cached state of every world from the physics (after placing boxes by hand)."""
         ph = self.physics
-        obs, dist, a, b = self._state(ph.position, ph.angle, ph.angular_velocity, ph.velocity[:, 0], self.targets)
-        self._now = _Now(obs, dist, a)
+        obs, dist, a, b, q = self._state(ph.position, ph.angle, ph.angular_velocity, ph.velocity[:, 0], self.targets)
+        self._now = _Now(obs, dist, a, q)
         return obs, dist, a, b
 
     def _pack(
@@ -180,8 +197,9 @@ class BoxPushEnv(EnvBase):
             "terminated": per_agent(terminated),
             "truncated": per_agent(truncated),
         }
-        if reward is not None:
-            agents["reward"] = per_agent(reward.to(torch.float32))
+        if reward is not None:  # [B]: the team's, shared; [B, n]: each agent's own
+            reward = reward.to(torch.float32)
+            agents["reward"] = per_agent(reward) if reward.ndim == 1 else reward.view(B, n, 1)
         return TensorDict(
             {
                 "agents": TensorDict(agents, batch_size=(B, n), device=self.device),
@@ -244,6 +262,8 @@ class BoxPushEnv(EnvBase):
     def _place_targets(self, index: np.ndarray, targets) -> None:
         if targets is not None:
             self.physics.set_target(index, *targets)
+            if self.counterfactuals is not None:
+                self.counterfactuals.set_target(index, *targets)
             self.targets[0][index], self.targets[1][index] = targets
 
     def _restart(self, index: np.ndarray) -> None:
@@ -258,22 +278,28 @@ class BoxPushEnv(EnvBase):
             return
         if pending is not None and np.array_equal(pending.index, index):
             pos, ang, targets = pending.position, pending.angle, pending.target
-            obs, dist, alpha = pending.obs, pending.dist, pending.alpha
+            obs, dist, alpha, quality = pending.obs, pending.dist, pending.alpha, pending.quality
         else:
             pos, ang, targets = self._draw_starts(index)
             at_rest = np.zeros(index.size)
-            obs, dist, alpha, _ = self._state(self.physics.as_placed(index, pos), ang, at_rest, at_rest, targets)
+            obs, dist, alpha, _, quality = self._state(
+                self.physics.as_placed(index, pos), ang, at_rest, at_rest, targets
+            )
         self._place_targets(index, targets)
         self.physics.set_pose(index, pos, ang)
         self._steps[index] = 0
         if index.size == self.batch_size[0]:
-            now.obs, now.dist, now.alpha = obs, dist, alpha
+            now.obs, now.dist, now.alpha, now.quality = obs, dist, alpha, quality
         else:
             # Out of place: the step that ended these episodes handed the cached tensor out as its "next"
             # observation, and the transition stored after this reset must keep its true final state (a
             # truncated episode bootstraps on it). Writing in place here once replaced it by the new start.
             now.obs = now.obs.index_put((torch.from_numpy(index),), obs)
-            now.dist[index], now.alpha[index] = dist, alpha  # numpy, never handed out: in place is safe
+            now.dist[index], now.alpha[index], now.quality[index] = (
+                dist,
+                alpha,
+                quality,
+            )  # numpy, never handed out: in place is safe
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDict:
         B = self.batch_size[0]
@@ -326,8 +352,11 @@ class BoxPushEnv(EnvBase):
             raise ValueError(f"actions must be integers in 0..{geometry.N_ACTIONS - 1}, got {bad or action.dtype}")
         now = self._now
         now.pending_restart = None  # a restart belongs to the step right before it
-        alpha_old, dist_old = now.alpha, now.dist  # of the current state
+        alpha_old, dist_old, quality_old = now.alpha, now.dist, now.quality  # of the current state
         ph = self.physics
+        held_back = (  # the same step without each agent's push, from the same state (before the real step)
+            None if self.counterfactuals is None else self.counterfactuals.step(ph, a, self._dv_np, self._dw_np)
+        )
         ph.step(self._dv_np[a].sum(1), self._dw_np[a].sum(1))
         wall, goal = ph.wall_contact.copy(), ph.target_contact.copy()
         self._steps += 1
@@ -343,24 +372,36 @@ class BoxPushEnv(EnvBase):
             ang, w, vx = np.concatenate([ang, start_ang]), np.concatenate([w, at_rest]), np.concatenate([vx, at_rest])
             if targets is not None:
                 targets = tuple(np.concatenate([now_, new]) for now_, new in zip(targets, new_targets))
-        obs, dist, alpha, beta = self._state(pos, ang, w, vx, targets)
+        obs, dist, alpha, _, quality = self._state(pos, ang, w, vx, targets)
         if finished.size:
-            now.pending_restart = _Restart(finished, start_pos, start_ang, new_targets, obs[B:], dist[B:], alpha[B:])
-            obs, dist, alpha, beta = obs[:B], dist[:B], alpha[:B], beta[:B]
-        now.obs, now.dist, now.alpha = obs, dist, alpha
+            now.pending_restart = _Restart(
+                finished, start_pos, start_ang, new_targets, obs[B:], dist[B:], alpha[B:], quality[B:]
+            )
+            obs, dist, alpha, quality = obs[:B], dist[:B], alpha[:B], quality[:B]
+        now.obs, now.dist, now.alpha, now.quality = obs, dist, alpha, quality
         terms = reward_terms(
-            self.reward_cfg,
-            dist_old,
-            dist,
-            alpha_old,
-            alpha,
-            goal_quality(alpha, beta, self._goal_directions),
-            wall,
-            goal,
+            self.reward_cfg, dist_old, dist, alpha_old, alpha, quality, wall, goal, quality_old, terminated
         )
         info = {k: torch.from_numpy(terms[k].astype(np.float32)) for k in INFO_KEYS}
         info.update(success=torch.from_numpy(goal), wall=torch.from_numpy(wall))
-        return self._pack(obs, torch.from_numpy(terminated), torch.from_numpy(truncated), info, reward=info["total"])
+        reward = info["total"]
+        if held_back is not None:
+            reward = torch.from_numpy(
+                self._difference_rewards(terms["total"], held_back, dist_old, alpha_old, quality_old)
+            )
+        return self._pack(obs, torch.from_numpy(terminated), torch.from_numpy(truncated), info, reward=reward)
+
+    def _difference_rewards(self, total, held_back, dist_old, alpha_old, quality_old) -> np.ndarray:
+        """D_i = R − R₋ᵢ ``[B, n]`` (float32) from the team reward ``total [B]`` and the worlds in which one
+        agent held back (``Counterfactuals.step``'s poses and contacts ``[n, B]``), scored like the real step
+        against this step's targets (a moving target's restart poses come after)."""
+        pos, ang, wall, goal = held_back
+        dist, alpha, _, quality = self._pose_terms(pos, ang, self.targets)
+        terminated = goal | (wall & (self.cfg.on_wall == "end"))
+        r_without = reward_terms(
+            self.reward_cfg, dist_old, dist, alpha_old, alpha, quality, wall, goal, quality_old, terminated
+        )["total"]
+        return (total - r_without).T.astype(np.float32)
 
     # ---------------------------------------------------------------- exact save/restore, rendering
     def world_state(self) -> dict:

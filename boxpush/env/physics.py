@@ -105,6 +105,7 @@ class PhysicsWorlds:
         self.angle = np.zeros(batch)
         self.velocity = np.zeros((batch, 2))
         self.angular_velocity = np.zeros(batch)
+        self._raw = np.zeros((batch, 6))  # the last read, in the shared space's coordinates
         self._read_state()
 
     @staticmethod
@@ -129,10 +130,15 @@ class PhysicsWorlds:
             p, v = get_p(ptr), get_v(ptr)
             flat += (p.x, p.y, get_a(ptr), v.x, v.y, get_w(ptr))
         state = np.array(flat, dtype=np.float64).reshape(-1, 6)
+        self._raw[rows] = state
         self.position[rows] = state[:, :2] - self.offsets[rows]
         self.angle[rows] = state[:, 2]
         self.velocity[rows] = state[:, 3:5]
         self.angular_velocity[rows] = state[:, 5]
+
+    def raw_state(self) -> np.ndarray:
+        """The box states as pymunk holds them, ``[B, 6]``: x, y in the shared space, angle, vx, vy, ω."""
+        return self._raw
 
     def set_pose(
         self,

@@ -8,9 +8,14 @@ leaves open are explained in docs/choices.md.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass
+from pathlib import Path
 
-from ..errors import require
+from ..errors import ConfigError, require
+
+REWARDS_DIR = Path(__file__).resolve().parents[2] / "conf" / "reward"  # the presets: one YAML file each
 
 OBS_LAYOUT_KEYS = (
     "obs_size",
@@ -68,6 +73,9 @@ class EnvConfig:
         return {k: getattr(self, k) for k in OBS_LAYOUT_KEYS}
 
 
+CREDITS = ("shared", "difference")  # how the team reward is turned into each agent's reward (env/credit.py)
+
+
 @dataclass
 class RewardConfig:
     distance: float = 0.02
@@ -75,8 +83,15 @@ class RewardConfig:
     rotation_offset: float = 0.98
     collision: float = -10.0
     goal: float = 100.0
+    potential_distance: float = 0.0
+    potential_orientation: float = 0.0
+    shaping_gamma: float | None = None
+    credit: str = "shared"
 
     def __post_init__(self) -> None:
+        for key, value in vars(self).items():  # (a config file's values are checked by the run schema too)
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ConfigError(f"reward.{key} must be finite, got {value}")
         require(self.distance >= 0, f"reward.distance must be >= 0, got {self.distance}")
         require(self.rotation >= 0, f"reward.rotation must be >= 0, got {self.rotation}")
         require(
@@ -84,18 +99,57 @@ class RewardConfig:
         )
         require(self.collision <= 0, f"reward.collision is a penalty and must be <= 0, got {self.collision}")
         require(self.goal >= 0, f"reward.goal must be >= 0, got {self.goal}")
+        require(self.potential_distance >= 0, f"reward.potential_distance must be >= 0, got {self.potential_distance}")
+        require(
+            self.potential_orientation >= 0,
+            f"reward.potential_orientation must be >= 0, got {self.potential_orientation}",
+        )
+        require(
+            self.shaping_gamma is None or 0 < self.shaping_gamma <= 1,
+            f"reward.shaping_gamma must be in (0, 1] or null (the learner's algo.gamma), got {self.shaping_gamma}",
+        )
+        require(self.credit in CREDITS, f"reward.credit must be one of {', '.join(CREDITS)}, got {self.credit!r}")
 
+    @property
+    def shaped(self) -> bool:
+        """Whether a potential-based shaping term is on (then ``shaping_gamma`` must be known)."""
+        return self.potential_distance > 0 or self.potential_orientation > 0
 
-# Named reward presets for the Python API: the YAML files in conf/reward/ (tests/test_config.py checks them equal).
-REWARD_PRESETS = {
-    "full": RewardConfig(),
-    "no_rotation": RewardConfig(rotation=0.0),
-    "rotation_0.05": RewardConfig(rotation=0.05),
-    "rotation_0.2": RewardConfig(rotation=0.2),
-}
+    def with_gamma(self, gamma: float) -> RewardConfig:
+        """This reward with ``shaping_gamma`` set to the learner's γ where it is left null (what a run uses)."""
+        if self.shaping_gamma is not None:
+            return self
+        return dataclasses.replace(self, shaping_gamma=float(gamma))
 
 
 def reward_preset(name: str) -> RewardConfig:
-    require(name in REWARD_PRESETS, f"unknown reward preset {name!r}; known: {', '.join(REWARD_PRESETS)}")
-    p = REWARD_PRESETS[name]
-    return RewardConfig(**vars(p))
+    """The reward ``conf/reward/<name>.yaml`` (or a YAML file's path) as a validated :class:`RewardConfig`:
+    the one definition of each preset, read as Hydra composes it (a ``defaults`` list of presets of the
+    same group first, then the file's own keys)."""
+    from omegaconf import OmegaConf  # the config layer's dependency anyway; only the Python API comes here
+
+    require(
+        str(name).endswith((".yaml", ".yml")) or name in reward_names(),
+        f"unknown reward preset {name!r}; known: {', '.join(reward_names())} (or a .yaml file's path)",
+    )
+    return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(RewardConfig), _reward_yaml(name)))
+
+
+def _reward_yaml(name: str, seen: tuple = ()):
+    from omegaconf import OmegaConf
+
+    path = Path(name) if str(name).endswith((".yaml", ".yml")) else REWARDS_DIR / f"{name}.yaml"
+    require(path.is_file(), f"no reward preset file {path}")
+    require(str(path) not in seen, f"reward presets include each other in a loop: {path}")
+    node = OmegaConf.load(path)
+    order = list(node.pop("defaults")) if "defaults" in node else []
+    if "_self_" not in order:  # Hydra's rule: without _self_, a file's own keys come after its defaults
+        order.append("_self_")
+    merged = OmegaConf.create()
+    for entry in order:
+        merged = OmegaConf.merge(merged, node if entry == "_self_" else _reward_yaml(entry, (*seen, str(path))))
+    return merged
+
+
+def reward_names() -> list[str]:
+    return sorted(p.stem for p in REWARDS_DIR.glob("*.yaml"))
