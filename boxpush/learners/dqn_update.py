@@ -112,7 +112,8 @@ class FusedDQNUpdate:
         self, next_obs: torch.Tensor, reward: torch.Tensor, terminated: torch.Tensor, chunk: int = 128
     ) -> torch.Tensor:
         """DQN targets ``[m, S, n]`` of ``m`` stored steps of every replica (``next_obs`` ``[m, S, obs]``, shared
-        by the replica's agents; ``reward``, ``terminated`` ``[m, S]``), under every agent's target network.
+        by the replica's agents; ``reward`` ``[m, S, n]``, ``terminated`` ``[m, S]``), under every agent's target
+        network.
 
         A DQN target depends only on the step and the target network, and the target network changes only
         every ``target_update_steps`` env steps; so the learners compute each stored step's targets when it is
@@ -126,9 +127,10 @@ class FusedDQNUpdate:
         for lo in range(0, m, chunk):  # chunks bound the [G, chunk, 128] activations for large groups
             hi = min(lo + chunk, m)
             x = next_obs[lo:hi].transpose(0, 1).unsqueeze(1).expand(S, n, hi - lo, next_obs.shape[-1])
-            per_agent = lambda v: v[lo:hi].T.repeat_interleave(n, 0)  # noqa: B023 (called in this iteration)  [m, S] -> [S·n, m]
+            done = terminated[lo:hi].T.repeat_interleave(n, 0)  # [m, S] -> [S·n, m]
+            r = reward[lo:hi].permute(1, 2, 0).reshape(G, hi - lo)  # [m, S, n] -> [S·n, m]
             # one step at a time (every env step) keeps its buffers; the chunks after a target copy do not
-            y = self.targets(x.reshape(G, hi - lo, -1), per_agent(reward), per_agent(terminated), keep=hi - lo == 1)
+            y = self.targets(x.reshape(G, hi - lo, -1), r, done, keep=hi - lo == 1)
             out[lo:hi] = y.view(S, n, hi - lo).permute(2, 0, 1)
         return out
 

@@ -233,9 +233,7 @@ class IQLearners:
             )
             q = native.dueling_q(self._target_params(), self.qnet.architecture(), next_obs.contiguous(), rows)
             v_next = q.amax(-1).view(S, n, m).permute(2, 0, 1)  # [m, S, n]
-            y = torch.addcmul(
-                reward.unsqueeze(-1), (~terminated).to(reward.dtype).unsqueeze(-1), v_next, value=self.cfg.gamma
-            )
+            y = torch.addcmul(reward, (~terminated).to(reward.dtype).unsqueeze(-1), v_next, value=self.cfg.gamma)
         store.get("target")[slots] = y
 
     def ready(self) -> bool:
@@ -328,7 +326,7 @@ class IQLearners:
                     "obs": nxt.get("observation"),
                     "row": new_row,
                     "cell": t * S * n + torch.arange(S * n),
-                    "reward": nxt.get("reward")[t].repeat_interleave(n),
+                    "reward": nxt.get("reward")[t].reshape(-1),  # [S, n]: network (r, k)'s own
                     "discount": self.cfg.gamma * not_done,
                 }
         act_q = None if newest is None else torch.empty(G, N_ACTIONS, dtype=torch.float32)
@@ -402,6 +400,10 @@ class IQLearners:
         if self.fused is not None:
             self.fused.target_changed()
         storage = state["memory"]["_storage"]
+        if storage["initialized"] and storage["_storage"]["next.reward"].ndim == 2:
+            # a checkpoint from before per-agent rewards: the team reward [steps, S], every agent's
+            storage = _team_reward_per_agent(storage, self.group_shape[1])
+            state = {**state, "memory": {**state["memory"], "_storage": storage}}
         per_agent = storage["initialized"] and storage["_storage"]["observation"].ndim == 4
         if per_agent:  # a checkpoint from before the memory stored one copy per replica
             state = {
@@ -419,9 +421,10 @@ def _per_replica(per_agent_storage: dict) -> dict:
     the TD targets are left NaN for the learners to compute."""
     old = TensorDict().load_state_dict(per_agent_storage, strict=False)
     first = lambda key: old.get(key)[:, :, 0]
-    nxt = {key: first(("next", key)) for key in ("observation", "reward", "done", "terminated")}
-    for key in ("reward", "done", "terminated"):
+    nxt = {key: first(("next", key)) for key in ("observation", "done", "terminated")}
+    for key in ("done", "terminated"):
         nxt[key] = nxt[key].squeeze(-1)
+    nxt["reward"] = old.get(("next", "reward")).squeeze(-1)  # [steps, S, n]: each agent's
     action = old.get("action")
     new = TensorDict(
         {
@@ -435,3 +438,12 @@ def _per_replica(per_agent_storage: dict) -> dict:
     if "index" in old.keys():
         new.set("index", first("index"))
     return new.state_dict()
+
+
+def _team_reward_per_agent(storage: dict, n: int) -> dict:
+    """A replay storage's state whose reward ``[steps, S]`` is the team's (written before the memory kept a
+    reward per agent) with that reward repeated for the ``n`` agents, ``[steps, S, n]``."""
+    inner = copy(storage["_storage"])  # (a state dict: flat keys, and metadata to keep)
+    reward = inner["next.reward"]
+    inner["next.reward"] = reward.unsqueeze(-1).expand(*reward.shape, n).clone()
+    return {**storage, "_storage": inner}

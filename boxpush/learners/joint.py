@@ -157,7 +157,8 @@ class JointQLearners(IQLearners):
                 "next": {
                     "agents": TensorDict({"observation": per_agent(next_obs)}, [B, S, n]),
                     "state": next_obs,
-                    "reward": flag("reward"),
+                    # the team reward: every agent's under reward.credit=shared, the only credit joint values take
+                    "reward": nxt.get("reward")[..., 0].transpose(0, 1).unsqueeze(-1),
                     "done": flag("done"),
                     "terminated": flag("terminated"),
                 },

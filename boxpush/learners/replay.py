@@ -1,10 +1,11 @@
 """Replay memory of S replicas × n agents, stored once per replica and sampled independently per agent.
 
-Every agent of a replica sees the same observation and receives the same reward (the env's contract), so
-one env step of a replica is stored once: its observation and next observation ``[obs]``, reward,
-terminated and done flags, and the n agents' actions ``[n]``. That is n times less memory and memory
-traffic than one copy per agent (at S = 32, n = 8: about 23 MB instead of 160 MB), and nothing is lost: what
-agent k replays at time t is exactly the transition it experienced.
+Every agent of a replica sees the same observation (the env's contract), so one env step of a replica is
+stored once: its observation and next observation ``[obs]``, terminated and done flags, and per agent its
+action and reward ``[n]`` (the reward is the team's, repeated, unless ``reward.credit`` gives each agent its
+own). That is n times less memory and memory traffic than one copy per agent (at S = 32, n = 8: about 23 MB
+instead of 160 MB), and nothing is lost: what agent k replays at time t is exactly the transition it
+experienced.
 
 Sampling: :class:`PerAgentSampler` draws the ``batch`` time indices of every ``[replica, agent]`` cell
 independently and uniformly (TorchRL's ``RandomSampler`` would draw one index shared by all cells), so each
@@ -24,8 +25,8 @@ from torchrl.data import LazyTensorStorage, RandomSampler
 def transition(step: TensorDictBase) -> TensorDict:
     """The replay item of one env step (``env.step`` output with ``next``): one entry per world ``[B]``.
 
-    The observation, reward and flags are those of agent 0, which every agent shares. ``target`` holds
-    each agent's TD target once the learners have computed it (NaN until then).
+    The observation and flags are those of agent 0, which every agent shares; the reward is each agent's
+    ``[B, n]``. ``target`` holds each agent's TD target once the learners have computed it (NaN until then).
     """
     nxt = step.get("next")
     agents, next_agents = step.get("agents"), nxt.get("agents")
@@ -38,7 +39,7 @@ def transition(step: TensorDictBase) -> TensorDict:
             "target": torch.full(action.shape, float("nan")),
             "next": {
                 "observation": next_agents.get("observation")[:, 0],
-                "reward": next_agents.get("reward")[:, 0, 0],
+                "reward": next_agents.get("reward")[..., 0],
                 "done": next_agents.get("done")[:, 0, 0],
                 "terminated": next_agents.get("terminated")[:, 0, 0],
             },
@@ -96,7 +97,7 @@ class SharedObservationStorage(LazyTensorStorage):
         ("next", "done"),
         ("next", "terminated"),
     )
-    PER_AGENT = ("action", "target")  # stored [steps, S, n]; the other keys once per replica, [steps, S, ...]
+    PER_AGENT = ("action", "target", ("next", "reward"))  # stored [steps, S, n]; the others once per replica
 
     def set(self, cursor, data, *, set_cursor: bool = True):
         """``LazyTensorStorage.set``, with the write of an initialised storage done leaf by leaf. The replay
@@ -141,7 +142,7 @@ class SharedObservationStorage(LazyTensorStorage):
 
     def gather_steps(self, index: torch.Tensor, keys=KEYS) -> TensorDict:
         """The stored steps of :class:`JointSampler`'s index ``[S, batch]`` as a tensordict ``[S, batch]``
-        holding ``keys`` (observations ``[S, batch, obs]``, actions ``[S, batch, n]``)."""
+        holding ``keys`` (observations ``[S, batch, obs]``, actions and rewards ``[S, batch, n]``)."""
         store = self._storage  # [steps, S]
         steps, S = store.batch_size
         rows = (index * S + torch.arange(S).view(S, 1)).reshape(-1)  # into [steps · S]
