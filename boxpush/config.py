@@ -80,6 +80,22 @@ class RunConfig:
         bad = _non_finite(asdict(self))  # an infinite learning rate or weight only shows as NaN losses later
         require(not bad, f"every number must be finite: {', '.join(bad)}")
         check_in_arena(self.task, self.env.arena_size)
+        require(
+            self.reward.credit == "shared" or self.algo.name == "iql",
+            f"reward.credit={self.reward.credit} gives each agent its own reward, which only independent learners "
+            f"(algo=iql) learn from; algo={self.algo.name} learns a joint value from the team reward",
+        )
+        gamma = self.reward.shaping_gamma
+        require(
+            gamma is None or not self.reward.shaped or gamma == self.algo.gamma,
+            f"reward.shaping_gamma ({gamma}) differs from algo.gamma ({self.algo.gamma}): potential-based "
+            "shaping leaves the optimal policy unchanged only under the learner's discount; leave it null",
+        )
+
+    @property
+    def run_reward(self) -> RewardConfig:
+        """The reward the run's envs compute: ``reward`` with a null ``shaping_gamma`` set to ``algo.gamma``."""
+        return self.reward.with_gamma(self.algo.gamma)
 
 
 def register() -> None:

@@ -4,7 +4,7 @@ defaults:
   - run_schema        # typed schema (boxpush/config.py): an unknown key or a wrong type fails at start-up
   - env: default      # the world's physics, sensor and episodes (conf/env/default.yaml)
   - task: t           # what is assembled where: t (the paper's T) | l | line | t_obstacles | t_passage | t_moving_target (conf/task/)
-  - reward: full      # reward weights: full | no_rotation | rotation_0.05 | rotation_0.2
+  - reward: full      # the reward design: full | no_rotation | rotation_0.05 | rotation_0.2 | difference | potential | goal_only
   - algo: iql         # the learner: iql (independent dueling DQNs, paper Table 2) | vdn | qmix (a joint team value)
   - train: default    # run length, replicas, logging, checkpoints
   - experiment: quick # a named protocol that overrides the above: quick | paper | paper_small | study | study_sizes

@@ -28,7 +28,7 @@ from ..training.layout import RESULT_FILE  # noqa: E402
 
 def read_records(run_dir: Path) -> dict[str, np.ndarray]:
     """Per-replica arrays ``[R, E]`` of every column of ``episodes.csv`` (E = the shortest replica's count)."""
-    from ..training.logging import COLUMNS
+    from ..training.logging import ADDED_LATER, COLUMNS
 
     path = Path(run_dir) / "episodes.csv"
     if not path.exists():
@@ -36,9 +36,14 @@ def read_records(run_dir: Path) -> dict[str, np.ndarray]:
     try:
         with open(path, newline="") as f:
             reader = csv.DictReader(f)
-            if tuple(reader.fieldnames or ()) != COLUMNS:
+            header = tuple(reader.fieldnames or ())
+            missing = [c for c in COLUMNS if c not in header]
+            if header != tuple(c for c in COLUMNS if c in header) or not set(missing) <= set(ADDED_LATER):
                 raise ValueError("its header is not that of boxpush episode records")
             rows = list(reader)
+            for r in rows:  # an older run's file: the columns added since, as that run would have had them
+                for c in missing:
+                    r[c] = r[ADDED_LATER[c]] if ADDED_LATER[c] else "0"
         if not rows:
             raise ValueError(f"{path} holds no episodes yet")
         replicas = sorted({int(r["replica"]) for r in rows})

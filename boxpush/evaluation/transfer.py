@@ -30,7 +30,7 @@ pymunk space (``PhysicsWorlds``), so worlds shared with other cells would tie th
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -136,6 +136,17 @@ def load_pools(sources: list, rotation_weight: float | None = None) -> tuple[dic
         raise EvaluationError(
             f"the sources mix runs trained with different rotation weights C_r {weights}; "
             "choose one with rotation_weight=<C_r>"
+        )
+    # one reward design per matrix (a file from before a reward key existed had that key's default)
+    designs = {}
+    for f, d in loaded:
+        designs.setdefault(tuple(sorted(asdict(RewardConfig(**d["reward"])).items())), f)
+    if len(designs) > 1:
+        first, *others = [dict(k) for k in designs]
+        keys = sorted({k for o in others for k in o if o[k] != first[k]})
+        raise EvaluationError(
+            f"the sources mix runs trained with different rewards (they differ in {', '.join('reward.' + k for k in keys)}: "
+            f"{', '.join(str(f) for f in list(designs.values())[:2])}); evaluate each reward design on its own"
         )
     files = [f for f, _ in loaded]
     by_size: dict[int, list] = {}

@@ -1,7 +1,8 @@
 """What a run writes as it goes: per-episode records, TensorBoard scalars, the progress bar.
 
 * ``episodes.csv``: one row per finished training episode of every replica (replica, episode, step, length,
-  each reward term, return, return minus R_rot, score, success, wall). Figures are drawn from it.
+  each reward term, the team's return, return minus R_rot, the least and greatest of the agents' own returns,
+  score, success, wall). Figures are drawn from it.
 * TensorBoard (``tb/``): ``train/*`` episode statistics, ``eval/*`` periodic greedy scores, ``time/*``
   throughput, against env steps. Each ``X`` is the mean over replicas and ``X_se`` its standard error
   (each replica first averages its own episodes of the logging window), so one curve summarises S runs;
@@ -26,7 +27,30 @@ import torch
 from ..env.rewards import TERMS
 from ..stats import mean_and_se
 
-COLUMNS = ("replica", "episode", "step", "length", *TERMS, "total", "total_minus_rotation", "score", "success", "wall")
+# total is the team reward's return; agent_return_min/max the smallest and largest of the agents' own returns
+# (each agent's reward summed: the team's under reward.credit=shared, when all three are equal)
+COLUMNS = (
+    "replica",
+    "episode",
+    "step",
+    "length",
+    *TERMS,
+    "total",
+    "total_minus_rotation",
+    "agent_return_min",
+    "agent_return_max",
+    "score",
+    "success",
+    "wall",
+)
+# columns added after runs already wrote records, and how a reader fills them in an older file (an older run
+# had no shaping terms, and every agent's return was the team's)
+ADDED_LATER = {
+    "potential_distance": None,
+    "potential_orientation": None,
+    "agent_return_min": "total",
+    "agent_return_max": "total",
+}
 # written as integers: indices, counts, and the per-episode sums of the flags success and wall (steps touching
 # a wall); every other column is a sum of rewards, written with 6 significant digits
 INTEGER_COLUMNS = frozenset({"replica", "episode", "step", "length", "success", "wall"})
@@ -35,6 +59,8 @@ SCALARS = {
     "return": "total",
     **{k: k for k in TERMS},
     "return_minus_rotation": "total_minus_rotation",
+    "agent_return_min": "agent_return_min",
+    "agent_return_max": "agent_return_max",
     "score": "score",
     "success": "success",
     "length": "length",

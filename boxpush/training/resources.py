@@ -55,15 +55,17 @@ def training_memory(cfg) -> dict[str, int]:
     S, n, obs = cfg.train.n_seeds, cfg.env.n_agents, cfg.env.obs_size
     agents = S * n
     # per stored step of a replica (the learners store it once per replica): observation and next observation
-    # (float32), reward, done and terminated; per agent its action (int64) and TD target (float32). Measured:
-    # 638 bytes at 76 inputs and 2 agents; this bound says 664
-    replay = cfg.algo.buffer_size * S * (2 * obs * 4 + 16 + 20 * n)
+    # (float32), done and terminated; per agent its action (int64), reward and TD target (float32). Measured:
+    # 638 bytes at 76 inputs and 2 agents before the reward was stored per agent (+4 per agent since); this
+    # bound says 668
+    replay = cfg.algo.buffer_size * S * (2 * obs * 4 + 12 + 24 * n)
     # online, target, gradient, Adam's two moments, the frozen final snapshot; plus a minibatch (observation
     # and next observation) and its activations (online forward and backward, target forward)
     nets = agents * qnet_params(obs, cfg.algo.hidden) * 4 * 6
     nets += agents * cfg.algo.batch_size * (2 * obs + 3 * sum(int(h) for h in cfg.algo.hidden)) * 4
     test_worlds = S * max(cfg.train.eval_episodes, cfg.train.final_eval_episodes)
-    worlds = (S + test_worlds) * WORLD_BYTES + test_worlds * n * obs * 4 * 4
+    held_back = S * n if cfg.reward.credit == "difference" else 0  # the counterfactual worlds (env/credit.py)
+    worlds = (S + held_back + test_worlds) * WORLD_BYTES + test_worlds * n * obs * 4 * 4
     # allocator slack, episode buffers of the evaluations, TensorBoard: measured at S = 24, n = 4, the peak
     # resident growth of a run was 1.29x the three parts above
     working = (replay + nets + worlds) * 3 // 10

@@ -50,9 +50,11 @@ from .layout import RESULT_FILE, RUN_FILE
 from .logging import EpisodeRecords, Scalars, command, flatten_config, mean_and_se
 from .resources import require_memory, training_memory
 
-# the env's per-step info summed over each episode, in the order of the accumulator's columns (``acc``,
-# which checkpoints store by position)
+# the env's per-step info summed over each episode, in the order of the accumulator's columns (``acc``;
+# checkpoints store them with these names, ``acc_keys``)
 SUMMED = INFO_KEYS + INFO_FLAGS
+# the columns of checkpoints written before ``acc_keys`` (and before the shaping terms, which were 0 then)
+SUMMED_BEFORE_SHAPING = tuple(k for k in SUMMED if k not in ("potential_distance", "potential_orientation"))
 
 
 # Keys added after checkpoints already existed, with the behaviour those checkpoints ran with: resuming one
@@ -63,6 +65,10 @@ KEYS_ADDED_LATER = {
     ("algo", "update"): "autograd",
     ("train", "flush_denormal"): False,
     ("algo", "name"): "iql",
+    ("reward", "potential_distance"): 0.0,
+    ("reward", "potential_orientation"): 0.0,
+    ("reward", "shaping_gamma"): None,
+    ("reward", "credit"): "shared",
 }
 
 # Keys that may change between a run's sessions: they change neither its numbers nor its records.
@@ -126,6 +132,8 @@ def evaluate_greedy(
     per-replica ``score``, ``success`` and ``length`` means ``[R]``.
     """
     R = qnet.group_shape[0]
+    # the team reward's return and the score do not depend on the credit: no counterfactual worlds needed
+    reward = replace(reward, credit="shared")
     env = BoxPushEnv(env_cfg, reward, batch_size=R * episodes, seed=seed, pose_repeat=R, task=task)
     gen = torch.Generator().manual_seed(seed)
     res = run_episodes(env, lambda td: greedy_actions(qnet, td["agents", "observation"]), 1, noise, gen)
@@ -194,13 +202,14 @@ class Trainer:
         S, n = cfg.train.n_seeds, cfg.env.n_agents
         self.S, self.n = S, n
         torch.manual_seed(cfg.seed)  # networks' init, exploration coins and replay sampling
-        self.env = BoxPushEnv(cfg.env, cfg.reward, batch_size=S, seed=cfg.seed, task=cfg.task)
+        self.env = BoxPushEnv(cfg.env, cfg.run_reward, batch_size=S, seed=cfg.seed, task=cfg.task)
         self.learners = make_learners(cfg.algo, (S, n), cfg.env.obs_size)
         self.live = torch.arange(S)  # the replica number of each env world / learner replica
         self.step = 0
         self.updates = 0
         self.episodes = torch.zeros(S, dtype=torch.int64)
         self.acc = torch.zeros(S, len(SUMMED), dtype=torch.float64)
+        self.agent_acc = torch.zeros(S, n, dtype=torch.float64)  # each agent's own return (its reward's sum)
         self.final = {k: torch.zeros_like(getattr(self.learners.qnet, k)) for k in PARAM_NAMES}
         self.final_step = torch.zeros(S, dtype=torch.int64)
         from torch.utils.tensorboard import SummaryWriter
@@ -305,6 +314,8 @@ class Trainer:
             "updates": self.updates,
             "episodes": self.episodes.clone(),
             "acc": self.acc.clone(),
+            "acc_keys": SUMMED,
+            "agent_acc": self.agent_acc.clone(),
             "final": {k: v.clone() for k, v in self.final.items()},
             "final_step": self.final_step.clone(),
             "live": self.live.clone(),
@@ -323,14 +334,19 @@ class Trainer:
             )
         self.step, self.updates = state["step"], state["updates"]
         self.episodes.copy_(state["episodes"])
-        self.acc.copy_(state["acc"])
+        keys = tuple(state.get("acc_keys", SUMMED_BEFORE_SHAPING))
+        self.acc.zero_()
+        for j, key in enumerate(keys):  # by name: a term added since the checkpoint was 0 in its episodes
+            self.acc[:, SUMMED.index(key)] = state["acc"][:, j]
+        # saved before per-agent rewards: every agent's return was the team's
+        self.agent_acc.copy_(state.get("agent_acc", self.acc[:, SUMMED.index("total"), None].expand(-1, self.n)))
         for k in PARAM_NAMES:
             self.final[k].copy_(state["final"][k])
         self.final_step.copy_(state["final_step"])
         self.live = state.get("live", torch.arange(self.S)).clone()
         if len(self.live) < self.S:  # saved after replicas retired: rebuild at the live size, then load
             cfg = self.cfg
-            self.env = BoxPushEnv(cfg.env, cfg.reward, batch_size=len(self.live), task=cfg.task)
+            self.env = BoxPushEnv(cfg.env, cfg.run_reward, batch_size=len(self.live), task=cfg.task)
             # a private generator: initialising parameters that the checkpoint overwrites must not touch the RNG
             self.learners = make_learners(
                 cfg.algo, (len(self.live), self.n), cfg.env.obs_size, generator=torch.Generator()
@@ -371,6 +387,8 @@ class Trainer:
                 "step": torch.full_like(ended, self.step),
                 "length": lengths[rows],
                 **{k: acc[:, j] for j, k in enumerate(SUMMED)},
+                "agent_return_min": self.agent_acc[ended].amin(-1),
+                "agent_return_max": self.agent_acc[ended].amax(-1),
             }
             episode["total_minus_rotation"] = episode["total"] - episode["rotation"]
             self.scalars.add(ended, episode)
@@ -383,6 +401,7 @@ class Trainer:
                 self.final[k][newly] = getattr(self.learners.qnet, k).detach()[newly_rows]
             self.final_step[newly] = self.step
         self.acc[live[done]] = 0
+        self.agent_acc[live[done]] = 0
         return int(ended.numel())
 
     def _retire_finished(self) -> TensorDictBase:
@@ -459,7 +478,13 @@ class Trainer:
         update = getattr(self.learners, "update_kind", None)
         self.log(
             f"task: {cfg.task.name}, team size n={n}, replicas S={S}, seed={cfg.seed}, reward: "
-            f"C_d={cfg.reward.distance} C_r={cfg.reward.rotation}, episodes per replica: {tc.episodes:,}"
+            f"C_d={cfg.reward.distance} C_r={cfg.reward.rotation}"
+            + (
+                f" w_d={cfg.reward.potential_distance} w_q={cfg.reward.potential_orientation}"
+                if cfg.reward.shaped
+                else ""
+            )
+            + f" credit={cfg.reward.credit}, episodes per replica: {tc.episodes:,}"
             + (f", update: {update}" if update else "")
         )
         td = self.env.observe() if self.resumed else self.env.reset()
@@ -518,6 +543,7 @@ class Trainer:
         returns how many were recorded."""
         info = out["next", "info"]
         self.acc.index_add_(0, self.live, torch.cat([info[k].double() for k in SUMMED], -1))
+        self.agent_acc.index_add_(0, self.live, out["next", "agents", "reward"][..., 0].double())
         done = out["next", "done"].squeeze(-1)
         return self._finish_episodes(done, lengths) if bool(done.any()) else 0
 
@@ -529,7 +555,12 @@ class Trainer:
             self._log_scalars(bar)
         if tc.eval_every_steps and self.step % tc.eval_every_steps == 0:
             ev = evaluate_greedy(
-                self.learners.qnet, cfg.env, cfg.reward, tc.eval_episodes, cfg.seed + EVAL_SEED_OFFSET, task=cfg.task
+                self.learners.qnet,
+                cfg.env,
+                cfg.run_reward,
+                tc.eval_episodes,
+                cfg.seed + EVAL_SEED_OFFSET,
+                task=cfg.task,
             )
             training = ~self.frozen[self.live]
             for key in ("score", "success", "length"):
@@ -573,7 +604,7 @@ class Trainer:
         cfg, tc = self.cfg, self.cfg.train
         net = self.final_qnet()
         ev = evaluate_greedy(
-            net, cfg.env, cfg.reward, tc.final_eval_episodes, cfg.seed + EVAL_SEED_OFFSET, task=cfg.task
+            net, cfg.env, cfg.run_reward, tc.final_eval_episodes, cfg.seed + EVAL_SEED_OFFSET, task=cfg.task
         )
         final = {
             "format": ckpt.FINAL_FORMAT,
@@ -605,6 +636,7 @@ class Trainer:
             "seed": cfg.seed,
             "task": cfg.task.name,
             "reward_rotation": cfg.reward.rotation,
+            "reward_credit": cfg.reward.credit,
             "episodes": tc.episodes,
             "final_score_mean": score_m,
             "final_score_se": score_se if math.isfinite(score_se) else None,  # one replica: none
