@@ -14,6 +14,7 @@ from boxpush.adapters.pettingzoo_env import env as aec_env
 from boxpush.adapters.pettingzoo_env import parallel_env
 from boxpush.env import BoxPushEnv, ConfigError
 from boxpush.env.boxpush_env import INFO_FLAGS, INFO_KEYS
+from boxpush.env.schema import reward_preset
 from boxpush.env.scripted import ScriptedTeam
 
 # jitter on, so that seeds matter and a wrong seeding shows up as different starts
@@ -136,6 +137,31 @@ def test_parallel_env_equals_torchrl_env_for_200_steps(world, policy, ends):
                 team.episode_done(torch.ones(1, dtype=torch.bool))
             obs, _ = pz.reset()
     assert seen["episodes"] >= 2 and seen[ends] >= 1, seen  # resets and the intended kind of episode end were met
+
+
+@pytest.mark.parametrize("reward", ["difference", "potential"])
+def test_per_agent_and_shaped_rewards_reach_each_agent_as_the_torchrl_env_gives_them(reward):
+    # potential shaping needs the learner's discount (the invariance holds only under it): here the paper's
+    design = reward_preset(reward).with_gamma(0.99) if reward == "potential" else reward
+    n, seed = 4, 3
+    ref = BoxPushEnv(batch_size=1, n_agents=n, seed=seed, reward=design, **JITTER)
+    pz = parallel_env(n_agents=n, reward=design, **JITTER)
+    act = random_policy(ref, torch.Generator().manual_seed(2))
+    td = ref.reset()
+    pz.reset(seed=seed)
+    spread = 0.0
+    for _ in range(80):
+        actions = act()
+        td["agents", "action"] = actions
+        out, td = ref.step_and_maybe_reset(td)
+        _, rewards, _, _, infos = pz.step({agent: int(actions[0, i]) for i, agent in enumerate(pz.possible_agents)})
+        mine = [rewards[agent] for agent in pz.possible_agents]
+        assert mine == out["next", "agents", "reward"][0, :, 0].tolist()
+        spread = max(spread, max(mine) - min(mine))
+        if bool(out["next", "done"]):
+            pz.reset()
+    # difference rewards differ between agents; shaping gives every agent the team reward
+    assert (spread > 0) == (reward == "difference"), spread
 
 
 def test_gymnasium_env_equals_torchrl_env_for_200_steps():

@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 from omegaconf import OmegaConf
 
-from boxpush.config import TrainConfig
+from boxpush.config import ConfigError, TrainConfig
 from boxpush.env import EnvConfig, RewardConfig
-from boxpush.env.schema import REWARD_PRESETS
+from boxpush.env.schema import reward_names, reward_preset
 from boxpush.learners.schema import IQLConfig, QMIXConfig, VDNConfig
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
@@ -37,9 +37,14 @@ def test_yaml_defaults_equal_the_dataclass_defaults(schema, file):
 
 
 def test_reward_presets_of_the_python_api_are_the_yaml_presets():
+    """reward_preset reads the YAML files as Hydra composes them: each preset is full.yaml with its own keys on top."""
     files = {p.stem: p for p in (CONF / "reward").glob("*.yaml")}
-    assert set(files) == set(REWARD_PRESETS)
+    assert set(files) == set(reward_names()) >= {"full", "no_rotation", "difference", "potential", "goal_only"}
     full = OmegaConf.load(files["full"])
     for name, path in files.items():
         preset = OmegaConf.merge(full, {k: v for k, v in OmegaConf.load(path).items() if k != "defaults"})
-        assert OmegaConf.to_container(preset) == dataclasses.asdict(REWARD_PRESETS[name]), name
+        assert OmegaConf.to_container(preset) == dataclasses.asdict(reward_preset(name)), name
+    assert reward_preset("difference").credit == "difference" and reward_preset("potential").shaped
+    assert reward_preset(str(files["no_rotation"])).rotation == 0.0  # a file's path works too
+    with pytest.raises(ConfigError, match="unknown reward preset 'nope'; known: difference, full"):
+        reward_preset("nope")

@@ -409,7 +409,7 @@ def test_a_memory_from_before_the_per_replica_layout_loads_as_the_same_transitio
     for k in range(2):
         assert torch.equal(new["observation"], old["observation"][:, :, k])
         assert torch.equal(new["next", "observation"], old["next", "observation"][:, :, k])
-        assert torch.equal(new["next", "reward"], old["next", "reward"][:, :, k, 0])
+        assert torch.equal(new["next", "reward"][:, :, k], old["next", "reward"][:, :, k, 0])  # each agent's own
         assert torch.equal(new["next", "terminated"], old["next", "terminated"][:, :, k, 0])
     assert torch.equal(new["action"], old["action"])
     assert new["target"].isnan().any() == (update == "autograd")  # the fused update computes them on loading

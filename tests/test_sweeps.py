@@ -14,7 +14,7 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf, open_dict
 
 from boxpush.config import TrainConfig, register, to_run_config
-from boxpush.env.schema import EnvConfig, RewardConfig
+from boxpush.env.schema import EnvConfig, RewardConfig, reward_preset
 from boxpush.evaluation.schema import TransferConfig
 from boxpush.learners.schema import AlgoConfig, IQLConfig, QMIXConfig, VDNConfig
 
@@ -39,7 +39,9 @@ def test_every_preset_composes_and_validates(experiment, reward):
             del cfg["hydra"]
         run = to_run_config(cfg)
     assert run.name == experiment
-    assert run.reward.rotation == {"full": 0.1, "no_rotation": 0.0, "rotation_0.05": 0.05, "rotation_0.2": 0.2}[reward]
+    assert run.reward == reward_preset(reward)  # Hydra's composition is the Python API's preset
+    expected = {"full": 0.1, "no_rotation": 0.0, "rotation_0.05": 0.05, "rotation_0.2": 0.2, "difference": 0.1}
+    assert run.reward.rotation == expected.get(reward, 0.0)
 
 
 def test_paper_experiment_is_table_2():

@@ -20,9 +20,9 @@ from boxpush.training import checkpoint as ckpt
 ROOT = helpers.ROOT
 
 
-def fake_run(path: Path, n_agents: int, scores, seed=0, rotation=0.1, task=None, **env_overrides) -> Path:
+def fake_run(path: Path, n_agents: int, scores, seed=0, rotation=0.1, task=None, reward=None, **env_overrides) -> Path:
     """A final_networks.pt of untrained networks with the given per-replica scores (trained on ``task``, a
-    name; None: a file from before the task layer, which records no task: the T)."""
+    name; None: a file from before the task layer, which records no task: the T); ``reward``: further reward keys."""
     torch.manual_seed(seed)
     env = EnvConfig(n_agents=n_agents, **env_overrides)
     net = StackedDuelingQNet((len(scores), n_agents), env.obs_size)
@@ -39,7 +39,7 @@ def fake_run(path: Path, n_agents: int, scores, seed=0, rotation=0.1, task=None,
             "seed": seed,
             "obs_layout": env.obs_layout(),
             "env": asdict(env),
-            "reward": {"rotation": rotation},
+            "reward": {"rotation": rotation, **(reward or {})},
             **({} if task is None else {"task": asdict(task_preset(task))}),
             "name": "fake",
             "final_score": torch.tensor(scores, dtype=torch.float64),
@@ -97,6 +97,11 @@ def test_bad_sources_fail_clearly(tmp_path):
         log=lambda *_: None,
     )
     assert res["protocol"]["train_sizes"] == [3]
+    fake_run(tmp_path / "d", 3, [50.0, 60.0], reward={"credit": "difference"})
+    with pytest.raises(
+        EvaluationError, match=r"mix runs trained with different rewards \(they differ in reward.credit"
+    ):
+        evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a"), str(tmp_path / "d")], test_sizes=[1]))
     with pytest.raises(EvaluationError, match="top_k=5"):
         evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a")], top_k=5, test_sizes=[1]))
 
