@@ -8,11 +8,12 @@ Both columns are measured in the same run, so read the ratio, not the absolute n
 * naive pymunk: the obvious physics: one space per world and one ``apply_impulse_at_local_point`` per agent
                (boxes put back at the start each step, so no contacts: a lower bound on its cost).
 * BoxPushEnv:  ``env.step_and_maybe_reset`` with uniformly random actions (partial resets included), one
-               column per task (``--tasks``; the pymunk columns use the first); ``÷ first`` is each later
-               task's rate over the first one's.
+               column per task and reward preset (``--tasks``, ``--rewards``; the pymunk columns use the first
+               task); ``÷ first`` is each later column's rate over the first one's (``--rewards full
+               difference``: the cost of the counterfactual worlds of difference rewards).
 
 Usage: ``python benchmarks/env_throughput.py [--batches 1 16 64 256] [--agents 8] [--seconds 2]
-[--tasks t t_obstacles]``
+[--tasks t t_obstacles] [--rewards full difference]``
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import numpy as np
 import pymunk
 import torch
 
-from boxpush.env import BoxPushEnv, EnvConfig
+from boxpush.env import BoxPushEnv, EnvConfig, reward_preset
 from boxpush.env.geometry import push_effect_tables, push_regions
 from boxpush.env.physics import PhysicsWorlds
 from boxpush.env.task import task_preset
@@ -65,24 +66,31 @@ def main() -> None:
     ap.add_argument("--agents", type=int, default=8)
     ap.add_argument("--seconds", type=float, default=2.0)
     ap.add_argument("--tasks", nargs="+", default=["t", "t_obstacles"], help="tasks (conf/task/), one column each")
+    ap.add_argument("--rewards", nargs="+", default=["full"], help="reward presets (conf/reward/), one column each")
     args = ap.parse_args()
     torch.set_num_threads(1)
     cfg = EnvConfig(n_agents=args.agents)
     tasks = [task_preset(name) for name in args.tasks]
+    rewards = [reward_preset(name).with_gamma(0.99) for name in args.rewards]  # (a shaped preset needs a γ)
+    combos = [(t, name, r) for t in tasks for name, r in zip(args.rewards, rewards)]
     task = tasks[0]
     box = task.box
     points, dirs = push_regions(*box.size)
     rng = np.random.default_rng(0)
     print(machine_summary())
     print(f"n_agents={args.agents}, substeps={cfg.substeps}, torch threads=1; pymunk columns: task {task.name}")
-    env_columns = [f"BoxPushEnv {t.name} env-steps/s" for t in tasks]
-    env_columns += [f"{t.name} ÷ {task.name}" for t in tasks[1:]]
+    label = lambda t, r: t.name if len(rewards) == 1 else f"{t.name}, {r}"
+    first = label(combos[0][0], combos[0][1])
+    env_columns = [f"BoxPushEnv {label(t, r)} env-steps/s" for t, r, _ in combos]
+    env_columns += [f"{label(t, r)} ÷ {first}" for t, r, _ in combos[1:]]
     print(
         f"| B | {' | '.join(env_columns)} | raw pymunk env-steps/s | env / raw | naive per-agent pymunk env-steps/s |"
     )
     print("|---:" * (len(env_columns) + 4) + "|")
     for B in args.batches:
-        env_steps = [env_stepper(BoxPushEnv(cfg, batch_size=B, seed=0, task=t), args.agents) for t in tasks]
+        env_steps = [
+            env_stepper(BoxPushEnv(cfg, reward, batch_size=B, seed=0, task=t), args.agents) for t, _, reward in combos
+        ]
 
         worlds = PhysicsWorlds(cfg, task, B)
 

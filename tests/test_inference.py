@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from boxpush.analysis.inference import bootstrap_ci, difference, min_detectable_effect
+from boxpush.analysis.inference import bootstrap_ci, difference, holm, min_detectable_effect
 
 
 @pytest.mark.parametrize("n, d", [(10, 1.3249), (64, 0.4991), (8, 1.5066)])
@@ -44,3 +44,10 @@ def test_difference_numbers_against_hand_computation():
     assert out["min_detectable_difference"] == pytest.approx(min_detectable_effect(8, 8) * sd)
     same = difference(a, a)
     assert same["ci95"][0] < 0 < same["ci95"][1] and same["difference"] == 0
+
+
+def test_holm_adjustment_against_hand_computation():
+    # sorted 0.005, 0.01, 0.03, 0.04 times 4, 3, 2, 1 = 0.02, 0.03, 0.06, 0.04 -> monotone: 0.02, 0.03, 0.06, 0.06
+    assert holm([0.01, 0.04, 0.03, 0.005]) == pytest.approx([0.03, 0.06, 0.06, 0.02])
+    assert holm([0.5, 0.9]) == [1.0, 1.0]  # capped at 1
+    assert holm([0.2]) == [0.2]

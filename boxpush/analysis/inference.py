@@ -79,3 +79,17 @@ def min_detectable_effect(n1: int, n2: int, alpha: float = 0.05, power: float = 
         return stats.nct.sf(crit, df, nc) + (0.0 if math.isnan(wrong_side) else wrong_side) - power
 
     return float(optimize.brentq(shortfall, 1e-6, 10.0))  # d = 10 has power ~1 for any n1, n2 >= 2
+
+
+def holm(p_values) -> list[float]:
+    """Holm's step-down adjustment of a family of p-values (controls the family-wise error rate), in the
+    input's order. Written here because scipy offers only the false-discovery-rate adjustments
+    (``scipy.stats.false_discovery_control``) and statsmodels is not a dependency."""
+    p = np.asarray(p_values, dtype=float)
+    order = np.argsort(p)
+    adjusted = np.empty_like(p)
+    running = 0.0
+    for rank, k in enumerate(order):
+        running = max(running, min(1.0, (len(p) - rank) * p[k]))
+        adjusted[k] = running
+    return adjusted.tolist()
