@@ -8,6 +8,7 @@ records and a resumed run, and bad input at start-up.
 
 import copy
 import math
+from pathlib import Path
 
 import helpers
 import numpy as np
@@ -258,16 +259,7 @@ def test_a_run_with_a_new_reward_resumes_bit_for_bit_and_records_the_agents_spre
     Trainer(cfg, whole, log=lambda *_: None).run()
     broken = tmp_path / "broken"
     trainer = Trainer(cfg, broken, log=lambda *_: None)
-    real_save, saves = trainer.save, []
-
-    def save():
-        path = real_save()
-        saves.append(trainer.step)
-        if len(saves) == 3:
-            raise Killed()
-        return path
-
-    trainer.save = save
+    kill_after_saves(trainer, 3)
     with pytest.raises(Killed):
         trainer.run()
     Trainer(cfg, broken, log=lambda *_: None).run()
@@ -290,6 +282,77 @@ def test_a_run_with_a_new_reward_resumes_bit_for_bit_and_records_the_agents_spre
         assert np.allclose(lo, total, rtol=1e-5, atol=1e-4) and np.array_equal(lo, hi)
         assert any(float(r["potential_distance"]) != 0 for r in rows)
     assert a["reward"]["credit"] == cfg.reward.credit
+
+
+def kill_after_saves(trainer, count: int) -> None:
+    real_save, saves = trainer.save, []
+
+    def save():
+        path = real_save()
+        saves.append(trainer.step)
+        if len(saves) == count:
+            raise Killed()
+        return path
+
+    trainer.save = save
+
+
+def as_written_before_per_agent_rewards(run: Path) -> None:
+    """Rewrite ``run``'s checkpoint and episode records as the code before per-agent rewards and shaping
+    wrote them (c52cbdc): no ``acc_keys``/``agent_acc``, no shaping columns, the reward config without the
+    four new keys, the team reward [steps, S] in the memory, and episodes.csv without the four new columns."""
+    import csv
+    import hashlib
+    import io
+
+    from boxpush.training.logging import ADDED_LATER
+    from boxpush.training.trainer import SUMMED, SUMMED_BEFORE_SHAPING
+
+    state = ckpt.load_checkpoint(run)
+    state["acc"] = state["acc"][:, [SUMMED.index(k) for k in SUMMED_BEFORE_SHAPING]]
+    del state["acc_keys"], state["agent_acc"]
+    for key in ("potential_distance", "potential_orientation", "shaping_gamma", "credit"):
+        del state["config"]["reward"][key]
+    inner = state["learners"]["memory"]["_storage"]["_storage"]
+    inner["next.reward"] = inner["next.reward"][..., 0].clone()
+    head = (run / "episodes.csv").read_bytes()[: state["records"]["size"]].decode()
+    rows = list(csv.DictReader(io.StringIO(head, newline="")))
+    buf = io.StringIO()
+    old_columns = [c for c in rows[0] if c not in ADDED_LATER]
+    writer = csv.DictWriter(buf, fieldnames=old_columns, extrasaction="ignore", lineterminator="\r\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    data = buf.getvalue().encode()
+    (run / "episodes.csv").write_bytes(data)
+    state["records"] = {**state["records"], "size": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+    ckpt.save_checkpoint(state, run)
+
+
+def test_a_run_checkpointed_before_per_agent_rewards_resumes_as_it_would_have(tmp_path):
+    import csv
+    import shutil
+
+    from boxpush.training.logging import ADDED_LATER
+
+    cfg = small_config(reward_preset("full"))
+    new = tmp_path / "new"
+    trainer = Trainer(cfg, new, log=lambda *_: None)
+    kill_after_saves(trainer, 3)
+    with pytest.raises(Killed):
+        trainer.run()
+    old = tmp_path / "old"
+    shutil.copytree(new, old)
+    as_written_before_per_agent_rewards(old)
+    for run in (new, old):
+        Trainer(cfg, run, log=lambda *_: None).run()
+    a, b = torch.load(new / ckpt.FINAL, weights_only=True), torch.load(old / ckpt.FINAL, weights_only=True)
+    for k in a["params"]:
+        assert torch.equal(a["params"][k], b["params"][k]), k
+    # the old run keeps writing its own layout, row for row the new run's in those columns
+    new_rows = list(csv.DictReader((new / "episodes.csv").read_text().splitlines()))
+    old_rows = list(csv.DictReader((old / "episodes.csv").read_text().splitlines()))
+    assert len(old_rows) == len(new_rows) == 20 and not set(ADDED_LATER) & set(old_rows[0])
+    assert old_rows == [{k: r[k] for k in old_rows[0]} for r in new_rows]
 
 
 @pytest.mark.parametrize(

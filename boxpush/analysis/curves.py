@@ -28,7 +28,7 @@ from ..training.layout import RESULT_FILE  # noqa: E402
 
 def read_records(run_dir: Path) -> dict[str, np.ndarray]:
     """Per-replica arrays ``[R, E]`` of every column of ``episodes.csv`` (E = the shortest replica's count)."""
-    from ..training.logging import ADDED_LATER, COLUMNS
+    from ..training.logging import ADDED_LATER, COLUMNS, known_layout
 
     path = Path(run_dir) / "episodes.csv"
     if not path.exists():
@@ -38,7 +38,7 @@ def read_records(run_dir: Path) -> dict[str, np.ndarray]:
             reader = csv.DictReader(f)
             header = tuple(reader.fieldnames or ())
             missing = [c for c in COLUMNS if c not in header]
-            if header != tuple(c for c in COLUMNS if c in header) or not set(missing) <= set(ADDED_LATER):
+            if not known_layout(header):
                 raise ValueError("its header is not that of boxpush episode records")
             rows = list(reader)
             for r in rows:  # an older run's file: the columns added since, as that run would have had them

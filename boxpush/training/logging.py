@@ -71,6 +71,12 @@ class RecordsError(RuntimeError):
     pass
 
 
+def known_layout(header: tuple) -> bool:
+    """Whether ``header`` is that of episode records: ``COLUMNS``, or an older file's (``COLUMNS`` in order,
+    without some of ``ADDED_LATER``)."""
+    return header == tuple(c for c in COLUMNS if c in header) and set(COLUMNS) - set(header) <= set(ADDED_LATER)
+
+
 class EpisodeRecords:
     """Append-only CSV of finished episodes.
 
@@ -85,6 +91,8 @@ class EpisodeRecords:
         self._file = open(self.path, "r+" if not fresh and self.path.exists() else "w", newline="")
         self._hash = hashlib.sha256()
         self.rows, self.last = 0, None
+        # the file's columns: COLUMNS, or an older run's header (resume keeps writing that layout)
+        self.columns = COLUMNS
         if fresh:
             self._emit([COLUMNS])
             self.rows = 0
@@ -98,12 +106,13 @@ class EpisodeRecords:
         self._hash.update(text.encode())
 
     def write(self, episodes: dict[str, torch.Tensor]) -> None:
-        """One row per finished episode: ``episodes`` maps every name of ``COLUMNS`` to its values ``[k]``."""
+        """One row per finished episode: ``episodes`` maps every name of ``COLUMNS`` to its values ``[k]``
+        (a file resumed from an older run gets the columns of its own header)."""
         columns = [
             [int(x) for x in episodes[c].tolist()]
             if c in INTEGER_COLUMNS
             else [f"{x:.6g}" for x in episodes[c].double().tolist()]
-            for c in COLUMNS
+            for c in self.columns
         ]
         rows = list(zip(*columns))
         if rows:
@@ -133,9 +142,8 @@ class EpisodeRecords:
                 rows = list(csv.reader(io.StringIO(head.decode(), newline="")))
             except (UnicodeDecodeError, csv.Error) as exc:
                 rows, problem = [], f"it is not readable CSV ({exc})"
-            if problem is None and (
-                not rows or tuple(rows[0]) != COLUMNS or any(len(r) != len(COLUMNS) for r in rows[1:])
-            ):
+            header = tuple(rows[0]) if rows else ()
+            if problem is None and (not known_layout(header) or any(len(r) != len(header) for r in rows[1:])):
                 problem = "its header or rows are not those of boxpush episode records"
             elif problem is None and len(rows) - 1 != saved["rows"]:
                 problem = f"it holds {len(rows) - 1:,} episodes, the checkpoint recorded {saved['rows']:,}"
@@ -155,6 +163,7 @@ class EpisodeRecords:
         self._file.seek(size)
         self._hash = hashlib.sha256(head)
         self.rows, self.last = int(saved["rows"]), saved.get("last")
+        self.columns = header
 
     def close(self) -> None:
         self._file.close()
