@@ -87,7 +87,7 @@ class RunConfig:
         )
         gamma = self.reward.shaping_gamma
         require(
-            gamma is None or not self.reward.shaped or gamma == self.algo.gamma,
+            gamma is None or gamma == self.algo.gamma,  # (also unshaped: a set key must mean what it says)
             f"reward.shaping_gamma ({gamma}) differs from algo.gamma ({self.algo.gamma}): potential-based "
             "shaping leaves the optimal policy unchanged only under the learner's discount; leave it null",
         )

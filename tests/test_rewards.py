@@ -7,6 +7,7 @@ records and a resumed run, and bad input at start-up.
 """
 
 import copy
+import csv
 import math
 from pathlib import Path
 
@@ -269,8 +270,6 @@ def test_a_run_with_a_new_reward_resumes_bit_for_bit_and_records_the_agents_spre
     records = (whole / "episodes.csv").read_text()
     assert records == (broken / "episodes.csv").read_text()
 
-    import csv
-
     rows = list(csv.DictReader(records.splitlines()))
     assert len(rows) == 20
     lo, hi, total = (np.array([float(r[c]) for r in rows]) for c in ("agent_return_min", "agent_return_max", "total"))
@@ -282,6 +281,12 @@ def test_a_run_with_a_new_reward_resumes_bit_for_bit_and_records_the_agents_spre
         assert np.allclose(lo, total, rtol=1e-5, atol=1e-4) and np.array_equal(lo, hi)
         assert any(float(r["potential_distance"]) != 0 for r in rows)
     assert a["reward"]["credit"] == cfg.reward.credit
+    # the final networks' file rebuilds the env that trained them (the trajectory figure and videos do)
+    from boxpush.analysis.episode import greedy_episode, replica_team
+
+    env_cfg, task, reward, net, _, _ = replica_team(whole)
+    assert reward == cfg.run_reward
+    assert len(greedy_episode(env_cfg, task, reward, net)["actions"]) > 0
 
 
 def kill_after_saves(trainer, count: int) -> None:
@@ -301,7 +306,6 @@ def as_written_before_per_agent_rewards(run: Path) -> None:
     """Rewrite ``run``'s checkpoint and episode records as the code before per-agent rewards and shaping
     wrote them (c52cbdc): no ``acc_keys``/``agent_acc``, no shaping columns, the reward config without the
     four new keys, the team reward [steps, S] in the memory, and episodes.csv without the four new columns."""
-    import csv
     import hashlib
     import io
 
@@ -329,7 +333,6 @@ def as_written_before_per_agent_rewards(run: Path) -> None:
 
 
 def test_a_run_checkpointed_before_per_agent_rewards_resumes_as_it_would_have(tmp_path):
-    import csv
     import shutil
 
     from boxpush.training.logging import ADDED_LATER
@@ -377,6 +380,8 @@ def test_difference_credit_is_refused_for_joint_learners_and_a_foreign_shaping_g
     shaped = RewardConfig(potential_distance=0.02, shaping_gamma=0.9)
     with pytest.raises(ConfigError, match=r"reward.shaping_gamma \(0.9\) differs from algo.gamma \(0.99\)"):
         RunConfig(base.env, base.task, shaped, IQLConfig(), base.train)
+    with pytest.raises(ConfigError, match=r"reward.shaping_gamma \(0.9\) differs"):  # unshaped: not silently unused
+        RunConfig(base.env, base.task, RewardConfig(shaping_gamma=0.9), IQLConfig(), base.train)
     with pytest.raises(ValueError, match="a shaped reward needs reward.shaping_gamma"):
         BoxPushEnv(reward=RewardConfig(potential_distance=0.02))
     assert (
@@ -440,9 +445,24 @@ def test_new_reward_designs_sweep_and_evaluate_from_the_command_line(tmp_path):
     )
     assert out.returncode == 0, out.stderr[-3000:]
     assert json.loads((tmp_path / "m" / "transfer.json").read_text())["mean"]
+    report = tmp_path / "report"
+    out = helpers.run_script("-m", "boxpush.analysis.rewards", str(sweep), "--out", str(report), "--transfer-size", "0")
+    assert out.returncode == 0, out.stderr[-3000:]
+    study = list(csv.DictReader((report / "study.csv").read_text().splitlines()))
+    assert sorted((r["reward"], r["replicas"]) for r in study) == [("difference", "2"), ("potential", "2")]
+    assert (report / "study.png").exists() and (report / "leaders.csv").exists()
     mixed = helpers.run_script(
         "evaluate.py", f"sources=[{sweep}]", "test_sizes=[2]", "episodes=4", f"output_dir={tmp_path / 'x'}"
     )
     # potential (C_r = 0) beside difference (C_r = 0.1): refused with one line, before anything is evaluated
     assert mixed.returncode == 2 and "the sources mix runs trained with different" in mixed.stderr, mixed.stderr[-2000:]
     assert len(mixed.stderr.strip().splitlines()) == 1
+
+
+def test_the_study_verdicts_follow_the_pre_stated_rule():
+    from boxpush.analysis.rewards import MARGIN, verdict
+
+    assert MARGIN == 10.0
+    assert verdict(0.5, 20.0) == "better" and verdict(-20.0, -0.5) == "worse"
+    assert verdict(-9.0, 9.5) == "equivalent"  # inside ±10
+    assert verdict(-12.0, 3.0) == "inconclusive" and verdict(-3.0, 10.0) == "inconclusive"

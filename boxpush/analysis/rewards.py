@@ -6,7 +6,8 @@ and the transfer row (networks trained at one size tested on other team sizes) o
 
 SWEEP folders hold train.py jobs (one per reward preset and team size). Writes into --out: ``study.csv``
 (one row per design and size), ``replicas.csv`` (every replica's final score and greedy episode length),
-``tests.csv`` (each design minus ``full`` at each size: difference, bootstrap 95 % CI, Welch's p, Holm-adjusted),
+``tests.csv`` (each design minus ``full`` at each size: difference, bootstrap 95 % CI, the pre-stated verdict,
+Welch's p, Holm-adjusted), ``leaders.csv`` (at each size, the best design's lead over each other design),
 ``curves.csv`` / ``curves.png`` (training score per 100-episode bin, mean and 95 % CI over replicas),
 ``study.png``, and ``transfer_n<size>.csv`` / ``.png``.
 """
@@ -51,6 +52,43 @@ def ci_of_mean(x: np.ndarray) -> tuple[float, float]:
     return bootstrap_ci(x) if len(x) > 1 else (float("nan"), float("nan"))
 
 
+MARGIN = 10.0  # points: "equivalent" when the whole interval lies inside ±MARGIN (docs/rewards.md)
+
+
+def verdict(low: float, high: float, margin: float = MARGIN) -> str:
+    """The pre-stated rule of docs/rewards.md on a difference's 95 % interval [low, high]."""
+    if low > 0:
+        return "better"
+    if high < 0:
+        return "worse"
+    if -margin < low and high < margin:
+        return "equivalent"
+    return "inconclusive"
+
+
+def leaders(rows: list[dict]) -> list[dict]:
+    """At each size, the design with the highest mean and its lead over each other design, with the
+    verdict of the same rule ("better": the lead is resolved)."""
+    out = []
+    for n in sorted({r["n_agents"] for r in rows}):
+        at = [r for r in rows if r["n_agents"] == n]
+        best = max(at, key=lambda r: r["final_score_mean"])
+        for other in (r for r in at if r is not best):
+            d = difference(best["scores"], other["scores"])
+            out.append(
+                {
+                    "n_agents": n,
+                    "leader": best["reward"],
+                    "over": other["reward"],
+                    "lead": d["difference"],
+                    "ci95_low": d["ci95"][0],
+                    "ci95_high": d["ci95"][1],
+                    "verdict": verdict(*d["ci95"]),
+                }
+            )
+    return out
+
+
 def tests(rows: list[dict]) -> list[dict]:
     """Each design minus the baseline at each size, on the replicas' final greedy scores."""
     out = []
@@ -67,6 +105,7 @@ def tests(rows: list[dict]) -> list[dict]:
                 "difference": d["difference"],
                 "ci95_low": d["ci95"][0],
                 "ci95_high": d["ci95"][1],
+                "verdict": verdict(*d["ci95"]),
                 "welch_p": d["welch_p"],
                 "hedges_g": d["hedges_g"],
                 "min_detectable_difference": d["min_detectable_difference"],
@@ -113,7 +152,7 @@ def figures(rows: list[dict], curves: dict, out: Path) -> None:
     for ax, n in zip(axes[0], sizes):
         for k, design in enumerate(designs):
             c = curves.get((design, n))
-            if c is None:
+            if c is None or c.shape[1] == 0:  # (a run shorter than one bin)
                 continue
             x = (np.arange(c.shape[1]) + 0.5) * BIN
             m = c.mean(0)
@@ -192,6 +231,8 @@ def transfer_figure(cells: list[dict], n: int, path: Path) -> None:
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:
+    if not rows:  # (nothing of this kind yet, e.g. curves of runs shorter than one bin)
+        return
     with open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
@@ -235,8 +276,9 @@ def main(argv: list[str] | None = None) -> int:
         ],  # fmt: skip
     )
     comparisons = tests(rows)
-    if comparisons:
-        write_csv(args.out / "tests.csv", comparisons)
+    write_csv(args.out / "tests.csv", comparisons)
+    leads = leaders(rows)
+    write_csv(args.out / "leaders.csv", leads)
     curves = {(r["reward"], r["n_agents"]): curve(Path(r["job"])) for r in rows}
     write_csv(
         args.out / "curves.csv",
@@ -262,7 +304,12 @@ def main(argv: list[str] | None = None) -> int:
     for t in comparisons:
         print(
             f"{t['reward']:>10} - {BASELINE} at n={t['n_agents']:>2}: {t['difference']:+6.1f} "
-            f"[{t['ci95_low']:+6.1f}, {t['ci95_high']:+6.1f}], Welch p = {t['welch_p']:.3f} (Holm {t['welch_p_holm']:.3f})"
+            f"[{t['ci95_low']:+6.1f}, {t['ci95_high']:+6.1f}], Welch p = {t['welch_p']:.3f} (Holm {t['welch_p_holm']:.3f}): {t['verdict']}"
+        )
+    for t in leads:
+        print(
+            f"n={t['n_agents']:>2}: {t['leader']} leads {t['over']} by {t['lead']:+5.1f} "
+            f"[{t['ci95_low']:+5.1f}, {t['ci95_high']:+5.1f}]: {t['verdict']}"
         )
     if args.transfer_size and any(r["n_agents"] == args.transfer_size for r in rows):
         print(f"transfer rows of the size-{args.transfer_size} networks ({args.transfer_episodes} episodes per cell):")

@@ -616,7 +616,7 @@ class Trainer:
             "obs_layout": cfg.env.obs_layout(),
             "env": asdict(cfg.env),
             "task": asdict(cfg.task),  # the task the networks were trained on
-            "reward": asdict(cfg.reward),
+            "reward": asdict(cfg.run_reward),  # with the γ that shaped it: an env rebuilt from it rewards alike
             "name": cfg.name,
             "algo": cfg.algo.name,
             "final_score": ev["score"],
