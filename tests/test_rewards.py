@@ -410,14 +410,14 @@ def test_train_py_refuses_bad_reward_input_with_one_line_and_exit_2(override, fr
 
 
 def test_new_reward_designs_sweep_and_evaluate_from_the_command_line(tmp_path):
-    """``train.py -m reward=difference,potential`` trains both; evaluate.py tests each design's networks and
-    refuses a pool that mixes the two designs."""
+    """``train.py -m reward=difference,potential,goal_only`` trains each; evaluate.py tests a design's
+    networks and refuses a pool that mixes designs; the study's report reads the sweep."""
     sweep = tmp_path / "sweep"
     proc = helpers.run_script(
         "train.py",
         "-m",
         "hydra/launcher=local",
-        "reward=difference,potential",
+        "reward=difference,potential,goal_only",
         "env.n_agents=2",
         "train.n_seeds=2",
         "train.episodes=4",
@@ -433,7 +433,11 @@ def test_new_reward_designs_sweep_and_evaluate_from_the_command_line(tmp_path):
     import json
 
     rows = json.loads((sweep / "summary.json").read_text())["jobs"]
-    assert sorted((r["reward"], r["status"]) for r in rows) == [("difference", "finished"), ("potential", "finished")]
+    assert sorted((r["reward"], r["status"]) for r in rows) == [
+        ("difference", "finished"),
+        ("goal_only", "finished"),
+        ("potential", "finished"),
+    ]
     result = json.loads((sweep / "difference" / "result.json").read_text())
     assert result["reward_credit"] == "difference"
     out = helpers.run_script(
@@ -449,7 +453,11 @@ def test_new_reward_designs_sweep_and_evaluate_from_the_command_line(tmp_path):
     out = helpers.run_script("-m", "boxpush.analysis.rewards", str(sweep), "--out", str(report), "--transfer-size", "0")
     assert out.returncode == 0, out.stderr[-3000:]
     study = list(csv.DictReader((report / "study.csv").read_text().splitlines()))
-    assert sorted((r["reward"], r["replicas"]) for r in study) == [("difference", "2"), ("potential", "2")]
+    assert sorted((r["reward"], r["replicas"]) for r in study) == [
+        ("difference", "2"),
+        ("goal_only", "2"),
+        ("potential", "2"),
+    ]
     assert (report / "study.png").exists() and (report / "leaders.csv").exists()
     mixed = helpers.run_script(
         "evaluate.py", f"sources=[{sweep}]", "test_sizes=[2]", "episodes=4", f"output_dir={tmp_path / 'x'}"
