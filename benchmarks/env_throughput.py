@@ -12,7 +12,7 @@ Both columns are measured in the same run, so read the ratio, not the absolute n
                task); ``÷ first`` is each later column's rate over the first one's (``--rewards full
                difference``: the cost of the counterfactual worlds of difference rewards).
 
-Usage: ``python benchmarks/env_throughput.py [--batches 1 16 64 256] [--agents 8] [--seconds 2]
+Usage: ``python benchmarks/env_throughput.py [--batches 1 16 64 256] [--agents 4 8] [--seconds 2]
 [--tasks t t_obstacles] [--rewards full difference]``
 """
 
@@ -63,13 +63,12 @@ def env_stepper(env: BoxPushEnv, n_agents: int):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--batches", type=int, nargs="+", default=[1, 16, 64, 256])
-    ap.add_argument("--agents", type=int, default=8)
+    ap.add_argument("--agents", type=int, nargs="+", default=[8], help="team sizes, one row each per batch size")
     ap.add_argument("--seconds", type=float, default=2.0)
     ap.add_argument("--tasks", nargs="+", default=["t", "t_obstacles"], help="tasks (conf/task/), one column each")
     ap.add_argument("--rewards", nargs="+", default=["full"], help="reward presets (conf/reward/), one column each")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    cfg = EnvConfig(n_agents=args.agents)
     tasks = [task_preset(name) for name in args.tasks]
     rewards = [reward_preset(name).with_gamma(0.99) for name in args.rewards]  # (a shaped preset needs a γ)
     combos = [(t, name, r) for t in tasks for name, r in zip(args.rewards, rewards)]
@@ -78,18 +77,20 @@ def main() -> None:
     points, dirs = push_regions(*box.size)
     rng = np.random.default_rng(0)
     print(machine_summary())
-    print(f"n_agents={args.agents}, substeps={cfg.substeps}, torch threads=1; pymunk columns: task {task.name}")
+    substeps = EnvConfig().substeps
+    print(f"n_agents={args.agents}, substeps={substeps}, torch threads=1; pymunk columns: task {task.name}")
     label = lambda t, r: t.name if len(rewards) == 1 else f"{t.name}, {r}"
     first = label(combos[0][0], combos[0][1])
     env_columns = [f"BoxPushEnv {label(t, r)} env-steps/s" for t, r, _ in combos]
     env_columns += [f"{label(t, r)} ÷ {first}" for t, r, _ in combos[1:]]
     print(
-        f"| B | {' | '.join(env_columns)} | raw pymunk env-steps/s | env / raw | naive per-agent pymunk env-steps/s |"
+        f"| n | B | {' | '.join(env_columns)} | raw pymunk env-steps/s | env / raw | naive per-agent pymunk env-steps/s |"
     )
-    print("|---:" * (len(env_columns) + 4) + "|")
-    for B in args.batches:
+    print("|---:" * (len(env_columns) + 5) + "|")
+    for n_agents, B in ((n, B) for n in args.agents for B in args.batches):
+        cfg = EnvConfig(n_agents=n_agents)
         env_steps = [
-            env_stepper(BoxPushEnv(cfg, reward, batch_size=B, seed=0, task=t), args.agents) for t, _, reward in combos
+            env_stepper(BoxPushEnv(cfg, reward, batch_size=B, seed=0, task=t), n_agents) for t, _, reward in combos
         ]
 
         worlds = PhysicsWorlds(cfg, task, B)
@@ -100,7 +101,7 @@ def main() -> None:
 
         def raw_step():
             # The same workload as the env: random team pushes, contacts, and a reset of each finished world.
-            acts = rng.integers(0, 6, (B, args.agents))
+            acts = rng.integers(0, 6, (B, n_agents))
             worlds.step(dv_table[acts].sum(1), dw_table[acts].sum(1))
             steps[:] += 1
             done = np.flatnonzero(worlds.wall_contact | worlds.target_contact | (steps >= cfg.max_steps))
@@ -121,7 +122,7 @@ def main() -> None:
         imp = [tuple(map(float, d)) for d in dirs]
 
         def naive_step():
-            acts = rng.integers(0, 6, (B, args.agents))
+            acts = rng.integers(0, 6, (B, n_agents))
             for (s, body), row in zip(spaces, acts):
                 for a in row:
                     body.apply_impulse_at_local_point(imp[a], pts[a])
@@ -132,7 +133,7 @@ def main() -> None:
 
         *es, r, nv = (B * x for x in interleaved((*env_steps, raw_step, naive_step), args.seconds))
         cells = [f"{e:,.0f}" for e in es] + [f"{e / es[0]:.2f}" for e in es[1:]]
-        print(f"| {B} | {' | '.join(cells)} | {r:,.0f} | {es[0] / r:.0%} | {nv:,.0f} |", flush=True)
+        print(f"| {n_agents} | {B} | {' | '.join(cells)} | {r:,.0f} | {es[0] / r:.0%} | {nv:,.0f} |", flush=True)
 
 
 if __name__ == "__main__":

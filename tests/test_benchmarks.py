@@ -23,6 +23,31 @@ def test_train_throughput_prints_every_column_for_each_config():
     assert all(r > 0 for r in rates), row
 
 
+def test_env_throughput_prints_a_row_per_team_size_with_the_rewards_ratio():
+    out = run(
+        "benchmarks/env_throughput.py",
+        *(
+            "--batches",
+            "2",
+            "--agents",
+            "2",
+            "3",
+            "--seconds",
+            "0.1",
+            "--tasks",
+            "t",
+            "--rewards",
+            "full",
+            "difference",
+        ),
+    )
+    rows = [line for line in out.splitlines() if re.match(r"\| [23] \| 2 \|", line)]
+    assert len(rows) == 2, out[-1500:]
+    for row in rows:  # n, B, full, difference, difference / full, raw, env / raw, naive
+        cells = [float(re.sub(r"[,%]", "", c)) for c in row.strip("|").split("|")]
+        assert len(cells) == 8 and all(c > 0 for c in cells), row
+
+
 def test_update_profile_accounts_for_the_update():
     out = run("benchmarks/update_profile.py", "--config", "2x3", "--updates", "3", "--rows", "4")
     assert "| _fused_adam_ |" in out or "| bmm |" in out
