@@ -450,7 +450,9 @@ def test_new_reward_designs_sweep_and_evaluate_from_the_command_line(tmp_path):
     assert out.returncode == 0, out.stderr[-3000:]
     assert json.loads((tmp_path / "m" / "transfer.json").read_text())["mean"]
     report = tmp_path / "report"
-    out = helpers.run_script("-m", "boxpush.analysis.rewards", str(sweep), "--out", str(report), "--transfer-size", "0")
+    out = helpers.run_script(
+        "-m", "boxpush.analysis.rewards", str(sweep), "--out", str(report), "--transfer-size", "0", "--pivotal", "3"
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     study = list(csv.DictReader((report / "study.csv").read_text().splitlines()))
     assert sorted((r["reward"], r["replicas"]) for r in study) == [
@@ -459,6 +461,8 @@ def test_new_reward_designs_sweep_and_evaluate_from_the_command_line(tmp_path):
         ("potential", "2"),
     ]
     assert (report / "study.png").exists() and (report / "leaders.csv").exists()
+    (pivotal,) = csv.DictReader((report / "pivotal.csv").read_text().splitlines())
+    assert int(pivotal["wall_events"]) > 0 and 0 <= float(pivotal["wall_also_without_agent"]) <= 1
     mixed = helpers.run_script(
         "evaluate.py", f"sources=[{sweep}]", "test_sizes=[2]", "episodes=4", f"output_dir={tmp_path / 'x'}"
     )

@@ -230,6 +230,42 @@ def transfer_figure(cells: list[dict], n: int, path: Path) -> None:
     plt.close(fig)
 
 
+def pivotal_events(n_agents: int, steps: int = 400, batch: int = 64, seed: int = 0) -> dict:
+    """How often one agent's push decides a step's episode end, for a team acting at random (as in the first
+    episodes of training): among the real steps that touch the target (or a wall), the share of agents
+    whose counterfactual world (the same step without that agent's push) touches it too. An agent that is
+    not pivotal gets a difference reward of about 0 from that event, whatever the team's reward for it."""
+    from ..env import BoxPushEnv
+
+    env = BoxPushEnv(n_agents=n_agents, reward="difference", batch_size=batch, seed=seed)
+    seen = {}
+    real_step = env.counterfactuals.step
+
+    def observed(*args):  # the counterfactuals' contacts of this step, kept for the count below
+        seen["held_back"] = real_step(*args)
+        return seen["held_back"]
+
+    env.counterfactuals.step = observed
+    gen = torch.Generator().manual_seed(seed)
+    td = env.reset()
+    same = {"target": [0, 0], "wall": [0, 0]}  # [agents whose world without them touches it too, agents]
+    events = {"target": 0, "wall": 0}
+    for _ in range(steps):
+        td["agents", "action"] = torch.randint(0, 6, (batch, n_agents), generator=gen)
+        out, td = env.step_and_maybe_reset(td)
+        _, _, wall, target = seen["held_back"]  # [n, B]
+        for name, real, without in (("target", out["next", "info", "success"], target), ("wall", out["next", "info", "wall"], wall)):  # fmt: skip
+            hit = real.numpy().reshape(-1).astype(bool)
+            same[name][0] += int(without[:, hit].sum())
+            same[name][1] += int(hit.sum()) * n_agents
+            events[name] += int(hit.sum())
+    row = {"n_agents": n_agents, "random_steps": steps * batch}
+    for name in ("target", "wall"):
+        row[f"{name}_events"] = events[name]
+        row[f"{name}_also_without_agent"] = same[name][0] / max(same[name][1], 1)
+    return row
+
+
 def write_csv(path: Path, rows: list[dict]) -> None:
     if not rows:  # (nothing of this kind yet, e.g. curves of runs shorter than one bin)
         return
@@ -248,6 +284,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--transfer-sizes", type=int, nargs="+", default=[2, 4, 6, 8, 10], help="the test team sizes")
     ap.add_argument("--transfer-episodes", type=int, default=40, help="test episodes per transfer cell")
+    ap.add_argument(
+        "--pivotal",
+        type=int,
+        nargs="*",
+        default=[],
+        help="team sizes whose pivotal episode ends to count (random teams)",
+    )
     args = ap.parse_args(argv)
     jobs = [j for s in args.sweeps for j in job_dirs(s) if (j / RESULT_FILE).exists()]
     if not jobs:
@@ -311,6 +354,15 @@ def main(argv: list[str] | None = None) -> int:
             f"n={t['n_agents']:>2}: {t['leader']} leads {t['over']} by {t['lead']:+5.1f} "
             f"[{t['ci95_low']:+5.1f}, {t['ci95_high']:+5.1f}]: {t['verdict']}"
         )
+    if args.pivotal:
+        rows_p = [pivotal_events(n) for n in args.pivotal]
+        write_csv(args.out / "pivotal.csv", rows_p)
+        for r in rows_p:
+            print(
+                f"n={r['n_agents']:>2}, random team: the world without one agent touches the target too in "
+                f"{r['target_also_without_agent']:.0%} of {r['target_events']} target contacts, a wall too in "
+                f"{r['wall_also_without_agent']:.0%} of {r['wall_events']} wall contacts"
+            )
     if args.transfer_size and any(r["n_agents"] == args.transfer_size for r in rows):
         print(f"transfer rows of the size-{args.transfer_size} networks ({args.transfer_episodes} episodes per cell):")
         transfer_rows(rows, args.transfer_size, args.transfer_sizes, args.transfer_episodes, args.out)
