@@ -5,10 +5,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import torch
 
-from boxpush.env import BoxPushEnv
+from boxpush.config import RunConfig, TrainConfig
+from boxpush.env import BoxPushEnv, EnvConfig, RewardConfig, task_preset
 from boxpush.learners.registry import make_learners
+from boxpush.learners.schema import IQLConfig
 
 ROOT = Path(__file__).resolve().parents[1]  # the repository: where train.py, evaluate.py, plot.py and conf/ are
 
@@ -42,3 +45,61 @@ def filled_learners(cfg, group_shape, obs_size, steps=60, seed=0):
         out, td = env.step_and_maybe_reset(td)
         learners.observe(out)
     return learners
+
+
+# the overrides of a sweep's jobs that train for seconds: a few episodes, no periodic evaluation
+TINY_SWEEP = [
+    "train.n_seeds=2",
+    "train.episodes=4",
+    "algo.eps_steps=100",
+    "train.eval_every_steps=0",
+    "train.final_eval_episodes=2",
+    "train.progress=false",
+]
+
+
+def short_run_config(
+    n_agents=2, max_steps=20, reward: RewardConfig | None = None, episodes=12, checkpoint_every=20, seeds=3, **train
+) -> RunConfig:
+    """A run of short episodes near a wall, so that replicas finish (and retire) at different steps within
+    a few hundred env steps, with frequent checkpoints."""
+    return RunConfig(
+        EnvConfig(n_agents=n_agents, max_steps=max_steps),
+        task_preset("t").updated({"start.position": [110.0, 400.0]}),
+        reward or RewardConfig(),
+        IQLConfig(eps_steps=200, target_update_steps=20),
+        TrainConfig(
+            n_seeds=seeds,
+            episodes=episodes,
+            eval_every_steps=0,
+            final_eval_episodes=2,
+            log_every_steps=50,
+            checkpoint_every_steps=checkpoint_every,
+            progress=False,
+            **train,
+        ),
+    )
+
+
+class Killed(Exception):
+    pass
+
+
+def run_until_checkpoints(run_dir: Path, k: int, cfg: RunConfig):
+    """A run that dies (as by SIGKILL: nothing after it runs) right after its k-th checkpoint; its trainer."""
+    from boxpush.training.trainer import Trainer
+
+    trainer = Trainer(cfg, run_dir, log=lambda *_: None)
+    real_save, saves = trainer.save, []
+
+    def save():
+        path = real_save()
+        saves.append(trainer.step)
+        if len(saves) == k:
+            raise Killed()
+        return path
+
+    trainer.save = save
+    with pytest.raises(Killed):
+        trainer.run()
+    return trainer

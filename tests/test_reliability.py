@@ -19,11 +19,9 @@ import numpy as np
 import pytest
 import torch
 
-from boxpush.config import EVAL_SEED_OFFSET, RunConfig, TrainConfig
-from boxpush.env import EnvConfig, RewardConfig, task_preset
+from boxpush.config import EVAL_SEED_OFFSET, RunConfig
 from boxpush.errors import ConfigError
 from boxpush.learners.iql import NumericalError
-from boxpush.learners.schema import IQLConfig
 from boxpush.training import checkpoint as ckpt
 from boxpush.training.logging import RecordsError
 from boxpush.training.resources import ResourceError, training_memory
@@ -43,46 +41,14 @@ TINY = [
 
 
 def config(episodes=12, checkpoint_every=20, seeds=3, **train) -> RunConfig:
-    # short episodes near a wall, so replicas finish (and retire) at different steps within ~200 env steps
-    env = EnvConfig(n_agents=2, max_steps=20)
-    return RunConfig(
-        env,
-        task_preset("t").updated({"start.position": [110.0, 400.0]}),
-        RewardConfig(),
-        IQLConfig(eps_steps=200, target_update_steps=20),
-        TrainConfig(
-            n_seeds=seeds,
-            episodes=episodes,
-            eval_every_steps=0,
-            final_eval_episodes=2,
-            log_every_steps=50,
-            checkpoint_every_steps=checkpoint_every,
-            progress=False,
-            **train,
-        ),
-    )
+    return helpers.short_run_config(episodes=episodes, checkpoint_every=checkpoint_every, seeds=seeds, **train)
 
 
-class Killed(Exception):
-    pass
+Killed = helpers.Killed
 
 
 def run_until_checkpoints(run_dir: Path, k: int, cfg: RunConfig | None = None) -> Trainer:
-    """A run that dies (as by SIGKILL: nothing after it runs) right after its k-th checkpoint."""
-    trainer = Trainer(cfg or config(), run_dir, log=lambda *_: None)
-    real_save, saves = trainer.save, []
-
-    def save():
-        path = real_save()
-        saves.append(trainer.step)
-        if len(saves) == k:
-            raise Killed()
-        return path
-
-    trainer.save = save
-    with pytest.raises(Killed):
-        trainer.run()
-    return trainer
+    return helpers.run_until_checkpoints(run_dir, k, cfg or config())
 
 
 def outcome(run_dir: Path):

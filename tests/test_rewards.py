@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import torch
 
-from boxpush.config import RunConfig, TrainConfig
+from boxpush.config import RunConfig
 from boxpush.env import BoxPushEnv, ConfigError, EnvConfig, RewardConfig, geometry, reward_preset, task_preset
 from boxpush.env.rewards import POTENTIALS, TERMS, shaping
 from boxpush.learners.iql import IQLearners
@@ -231,26 +231,8 @@ def test_an_old_memory_with_the_team_reward_loads_as_every_agents_reward():
     assert torch.equal(loaded[:20], learners.memory.storage._storage["next", "reward"][:20])  # (the rows written)
 
 
-def small_config(reward: RewardConfig, seeds=2, episodes=10, checkpoint_every=25) -> RunConfig:
-    return RunConfig(
-        EnvConfig(n_agents=3, max_steps=25),
-        task_preset("t").updated({"start.position": [110.0, 400.0]}),
-        reward,
-        IQLConfig(eps_steps=200, target_update_steps=20),
-        TrainConfig(
-            n_seeds=seeds,
-            episodes=episodes,
-            eval_every_steps=0,
-            final_eval_episodes=2,
-            log_every_steps=50,
-            checkpoint_every_steps=checkpoint_every,
-            progress=False,
-        ),
-    )
-
-
-class Killed(Exception):
-    pass
+def small_config(reward: RewardConfig) -> RunConfig:
+    return helpers.short_run_config(n_agents=3, max_steps=25, reward=reward, seeds=2, episodes=10, checkpoint_every=25)
 
 
 @pytest.mark.parametrize("preset", ["difference", "potential"])
@@ -259,10 +241,7 @@ def test_a_run_with_a_new_reward_resumes_bit_for_bit_and_records_the_agents_spre
     whole = tmp_path / "whole"
     Trainer(cfg, whole, log=lambda *_: None).run()
     broken = tmp_path / "broken"
-    trainer = Trainer(cfg, broken, log=lambda *_: None)
-    kill_after_saves(trainer, 3)
-    with pytest.raises(Killed):
-        trainer.run()
+    helpers.run_until_checkpoints(broken, 3, cfg)
     Trainer(cfg, broken, log=lambda *_: None).run()
     a, b = torch.load(whole / ckpt.FINAL, weights_only=True), torch.load(broken / ckpt.FINAL, weights_only=True)
     for k in a["params"]:
@@ -287,19 +266,6 @@ def test_a_run_with_a_new_reward_resumes_bit_for_bit_and_records_the_agents_spre
     env_cfg, task, reward, net, _, _ = replica_team(whole)
     assert reward == cfg.run_reward
     assert len(greedy_episode(env_cfg, task, reward, net)["actions"]) > 0
-
-
-def kill_after_saves(trainer, count: int) -> None:
-    real_save, saves = trainer.save, []
-
-    def save():
-        path = real_save()
-        saves.append(trainer.step)
-        if len(saves) == count:
-            raise Killed()
-        return path
-
-    trainer.save = save
 
 
 def as_written_before_per_agent_rewards(run: Path) -> None:
@@ -339,10 +305,7 @@ def test_a_run_checkpointed_before_per_agent_rewards_resumes_as_it_would_have(tm
 
     cfg = small_config(reward_preset("full"))
     new = tmp_path / "new"
-    trainer = Trainer(cfg, new, log=lambda *_: None)
-    kill_after_saves(trainer, 3)
-    with pytest.raises(Killed):
-        trainer.run()
+    helpers.run_until_checkpoints(new, 3, cfg)
     old = tmp_path / "old"
     shutil.copytree(new, old)
     as_written_before_per_agent_rewards(old)
@@ -419,12 +382,7 @@ def test_new_reward_designs_sweep_and_evaluate_from_the_command_line(tmp_path):
         "hydra/launcher=local",
         "reward=difference,potential,goal_only",
         "env.n_agents=2",
-        "train.n_seeds=2",
-        "train.episodes=4",
-        "algo.eps_steps=100",
-        "train.eval_every_steps=0",
-        "train.final_eval_episodes=2",
-        "train.progress=false",
+        *helpers.TINY_SWEEP,
         f"hydra.sweep.dir={sweep}",
         "hydra.sweep.subdir=${hydra:runtime.choices.reward}",
         timeout=300,

@@ -139,12 +139,7 @@ def test_four_job_multirun_through_joblib_writes_the_summary(tmp_path):
         "hydra/launcher=local",
         "env.n_agents=1,2",
         "reward=full,no_rotation",
-        "train.n_seeds=2",
-        "train.episodes=4",
-        "algo.eps_steps=100",
-        "train.eval_every_steps=0",
-        "train.final_eval_episodes=2",
-        "train.progress=false",
+        *helpers.TINY_SWEEP,
         f"hydra.sweep.dir={sweep}",
     )
     assert proc.returncode == 0, proc.stderr[-3000:]

@@ -22,11 +22,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..training.layout import RESULT_FILE
-from ..training.sweep import job_config, job_dirs
+from ..training.sweep import job_config
 from .curves import read_records
 from .inference import bootstrap_ci, difference, holm
-from .tasks import job_summary
+from .tasks import job_summary, study_jobs
 
 BASELINE = "full"  # the paper's reward, which every other design is compared with
 BIN = 100  # training episodes per point of the learning curves
@@ -292,12 +291,9 @@ def main(argv: list[str] | None = None) -> int:
         help="team sizes whose pivotal episode ends to count (random teams)",
     )
     args = ap.parse_args(argv)
-    jobs = [j for s in args.sweeps for j in job_dirs(s) if (j / RESULT_FILE).exists()]
-    if not jobs:
-        print(f"boxpush: error: no finished jobs under {', '.join(map(str, args.sweeps))}", file=sys.stderr)
+    jobs = study_jobs(args.sweeps, args.out)
+    if jobs is None:
         return 2
-    torch.set_num_threads(1)
-    args.out.mkdir(parents=True, exist_ok=True)
     order = {name: k for k, name in enumerate((BASELINE, "difference", "potential"))}
     rows = sorted(
         (design_summary(j) for j in jobs), key=lambda r: (r["n_agents"], order.get(r["reward"], 9), r["reward"])

@@ -22,7 +22,7 @@ import torch
 from ..stats import cluster_bootstrap_ci
 from ..training.checkpoint import load_final
 from ..training.layout import RESULT_FILE, RUN_FILE
-from ..training.sweep import job_dirs
+from ..training.sweep import finished_jobs
 
 LATE = 0.2  # the share of each replica's training episodes, at its end, whose outcomes the table reports
 
@@ -33,6 +33,18 @@ def interval(values) -> tuple[float, float]:
     values = np.asarray(values, dtype=np.float64)
     low, high = cluster_bootstrap_ci(values, np.arange(len(values)))
     return max(low, 0.0), min(high, 100.0)
+
+
+def study_jobs(sweeps: list[Path], out: Path) -> list[Path] | None:
+    """A study report's start: the finished jobs of ``sweeps``, the output folder made, torch on one thread
+    (the reports' evaluations are many small forwards); None, after one error line, when none finished."""
+    jobs = finished_jobs(sweeps)
+    if not jobs:
+        print(f"boxpush: error: no finished jobs under {', '.join(map(str, sweeps))}", file=sys.stderr)
+        return None
+    torch.set_num_threads(1)
+    out.mkdir(parents=True, exist_ok=True)
+    return jobs
 
 
 def job_summary(job: Path) -> dict:
@@ -173,12 +185,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--transfer-episodes", type=int, default=40, help="test episodes per transfer cell (0: none)")
     ap.add_argument("--no-videos", action="store_true")
     args = ap.parse_args(argv)
-    jobs = [j for s in args.sweeps for j in job_dirs(s) if (j / RESULT_FILE).exists()]
-    if not jobs:
-        print(f"boxpush: error: no finished jobs under {', '.join(map(str, args.sweeps))}", file=sys.stderr)
+    jobs = study_jobs(args.sweeps, args.out)
+    if jobs is None:
         return 2
-    torch.set_num_threads(1)
-    args.out.mkdir(parents=True, exist_ok=True)
     rows = sorted((job_summary(j) for j in jobs), key=lambda r: (r["n_agents"], r["task"]))
     columns = [k for k in rows[0] if k not in ("job", "scores")]
     with open(args.out / "study.csv", "w", newline="") as f:

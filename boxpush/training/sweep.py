@@ -49,6 +49,11 @@ def job_dirs(sweep_dir: Path) -> list[Path]:
     return sorted(found)
 
 
+def finished_jobs(sweeps) -> list[Path]:
+    """Every job below the folders ``sweeps`` that finished (wrote its result file), in order."""
+    return [j for s in sweeps for j in job_dirs(s) if (j / RESULT_FILE).exists()]
+
+
 def job_config(job: Path) -> tuple[dict, str]:
     """(configuration, reward preset) of a job: from the run's own ``run.json`` where it has one, since
     Hydra rewrites ``.hydra/`` at every start, also a refused one."""
