@@ -420,7 +420,7 @@ def test_new_reward_designs_sweep_and_evaluate_from_the_command_line(tmp_path):
     ]
     assert (report / "study.png").exists() and (report / "leaders.csv").exists()
     (pivotal,) = csv.DictReader((report / "pivotal.csv").read_text().splitlines())
-    assert int(pivotal["wall_events"]) > 0 and 0 <= float(pivotal["wall_also_without_agent"]) <= 1
+    assert int(pivotal["wall_contacts"]) > 0 and 0 <= float(pivotal["wall_also_without_agent"]) <= 1
     mixed = helpers.run_script(
         "evaluate.py", f"sources=[{sweep}]", "test_sizes=[2]", "episodes=4", f"output_dir={tmp_path / 'x'}"
     )

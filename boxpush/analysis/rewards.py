@@ -260,7 +260,7 @@ def pivotal_events(n_agents: int, steps: int = 400, batch: int = 64, seed: int =
             events[name] += int(hit.sum())
     row = {"n_agents": n_agents, "random_steps": steps * batch}
     for name in ("target", "wall"):
-        row[f"{name}_events"] = events[name]
+        row[f"{name}_contacts"] = events[name]
         row[f"{name}_also_without_agent"] = same[name][0] / max(same[name][1], 1)
     return row
 
@@ -356,8 +356,8 @@ def main(argv: list[str] | None = None) -> int:
         for r in rows_p:
             print(
                 f"n={r['n_agents']:>2}, random team: the world without one agent touches the target too in "
-                f"{r['target_also_without_agent']:.0%} of {r['target_events']} target contacts, a wall too in "
-                f"{r['wall_also_without_agent']:.0%} of {r['wall_events']} wall contacts"
+                f"{r['target_also_without_agent']:.0%} of {r['target_contacts']} target contacts, a wall too in "
+                f"{r['wall_also_without_agent']:.0%} of {r['wall_contacts']} wall contacts"
             )
     if args.transfer_size and any(r["n_agents"] == args.transfer_size for r in rows):
         print(f"transfer rows of the size-{args.transfer_size} networks ({args.transfer_episodes} episodes per cell):")

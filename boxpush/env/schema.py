@@ -136,6 +136,8 @@ def reward_preset(name: str) -> RewardConfig:
 
 
 def _reward_yaml(name: str, seen: tuple = ()):
+    # Hydra's compose API would need a global initialize_config_dir (and cannot run inside a Hydra app,
+    # where train.py's runs call this), so the group's defaults rule is applied here, for this one group.
     from omegaconf import OmegaConf
 
     path = Path(name) if str(name).endswith((".yaml", ".yml")) else REWARDS_DIR / f"{name}.yaml"
