@@ -21,6 +21,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from .design.schema import DesignSearchConfig
 from .env.schema import EnvConfig, RewardConfig
 from .env.task import TaskConfig, check_in_arena
 from .errors import ConfigError, require
@@ -85,6 +86,12 @@ class RunConfig:
             f"reward.credit={self.reward.credit} gives each agent its own reward, which only independent learners "
             f"(algo=iql) learn from; algo={self.algo.name} learns a joint value from the team reward",
         )
+        budget, eps_steps = self.train.env_steps, getattr(self.algo, "eps_steps", 0)
+        require(
+            not budget or budget >= eps_steps,
+            f"train.env_steps ({budget:,}) ends before ε is annealed (algo.eps_steps={eps_steps:,}): the run "
+            "would stop while still exploring; give a larger budget or a shorter algo.eps_steps",
+        )
         gamma = self.reward.shaping_gamma
         require(
             gamma is None or gamma == self.algo.gamma,  # (also unshaped: a set key must mean what it says)
@@ -102,6 +109,7 @@ def register() -> None:
     cs = ConfigStore.instance()
     cs.store(name="run_schema", node=RunConfig)
     cs.store(name="transfer_schema", node=TransferConfig)
+    cs.store(name="design_search_schema", node=DesignSearchConfig)
     for name, schema in SCHEMAS.items():  # conf/algo/<name>.yaml lists <name>_schema in its defaults
         cs.store(group="algo", name=f"{name}_schema", node=schema)
     # A short random token for folder names, drawn once per launch: cached resolvers are copied from the

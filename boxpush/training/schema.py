@@ -12,6 +12,7 @@ from ..errors import require
 class TrainConfig:
     n_seeds: int = 1
     episodes: int = 16_000
+    env_steps: int = 0
     eval_every_steps: int = 10_000
     eval_episodes: int = 10
     final_eval_episodes: int = 20
@@ -25,6 +26,7 @@ class TrainConfig:
     def __post_init__(self) -> None:
         require(self.n_seeds >= 1, f"train.n_seeds must be >= 1, got {self.n_seeds}")
         require(self.episodes >= 1, f"train.episodes must be >= 1, got {self.episodes}")
+        require(self.env_steps >= 0, f"train.env_steps must be >= 0 (0: no step budget), got {self.env_steps}")
         require(
             self.eval_every_steps >= 0, f"train.eval_every_steps must be >= 0 (0: off), got {self.eval_every_steps}"
         )

@@ -29,6 +29,7 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import asdict, replace
 from pathlib import Path
 
@@ -69,6 +70,7 @@ KEYS_ADDED_LATER = {
     ("reward", "potential_orientation"): 0.0,
     ("reward", "shaping_gamma"): None,
     ("reward", "credit"): "shared",
+    ("train", "env_steps"): 0,
 }
 
 # Keys that may change between a run's sessions: they change neither its numbers nor its records.
@@ -168,8 +170,18 @@ def flushing_denormals() -> bool:
 
 
 class Trainer:
-    def __init__(self, cfg: RunConfig, run_dir: Path, log=print, meta: dict | None = None):
+    def __init__(
+        self,
+        cfg: RunConfig,
+        run_dir: Path,
+        log=print,
+        meta: dict | None = None,
+        on_evaluation: Callable[[int, float], None] | None = None,
+    ):
+        """``on_evaluation(step, score)`` is called after each periodic greedy evaluation with the mean score
+        of the replicas still training; an exception it raises stops the run there (the design search's pruner)."""
         self.cfg, self.run_dir, self.log = cfg, Path(run_dir), log
+        self.on_evaluation = on_evaluation
         # before anything is allocated or written: a run too large for this machine stops here
         require_memory(
             training_memory(cfg),
@@ -206,6 +218,7 @@ class Trainer:
         self.learners = make_learners(cfg.algo, (S, n), cfg.env.obs_size)
         self.live = torch.arange(S)  # the replica number of each env world / learner replica
         self.step = 0
+        self.steps_spent = False  # the env-step budget (train.env_steps) is used up: every replica is frozen
         self.updates = 0
         self.episodes = torch.zeros(S, dtype=torch.int64)
         self.acc = torch.zeros(S, len(SUMMED), dtype=torch.float64)
@@ -305,7 +318,18 @@ class Trainer:
     # ------------------------------------------------------------------ state
     @property
     def frozen(self) -> torch.Tensor:
-        return self.episodes >= self.cfg.train.episodes
+        done = self.episodes >= self.cfg.train.episodes
+        return torch.ones_like(done) if self.steps_spent else done
+
+    def _freeze_at_step_budget(self) -> None:
+        """At the last step of ``train.env_steps``: snapshot every replica still training (as a replica's last
+        episode does, at the step it ends); every replica is frozen from now on."""
+        live = self.live
+        rows = (self.episodes[live] < self.cfg.train.episodes).nonzero().squeeze(-1)
+        for k in PARAM_NAMES:
+            self.final[k][live[rows]] = getattr(self.learners.qnet, k).detach()[rows]
+        self.final_step[live[rows]] = self.step
+        self.steps_spent = True
 
     def _state(self) -> dict:
         return {
@@ -333,6 +357,7 @@ class Trainer:
                 "resume with the original settings or choose a new run folder"
             )
         self.step, self.updates = state["step"], state["updates"]
+        self.steps_spent = bool(self.cfg.train.env_steps) and self.step >= self.cfg.train.env_steps
         self.episodes.copy_(state["episodes"])
         keys = tuple(state.get("acc_keys", SUMMED_BEFORE_SHAPING))
         self.acc.zero_()
@@ -485,14 +510,15 @@ class Trainer:
                 else ""
             )
             + f" credit={cfg.reward.credit}, episodes per replica: {tc.episodes:,}"
+            + (f", env-step budget: {tc.env_steps:,}" if tc.env_steps else "")
             + (f", update: {update}" if update else "")
         )
         td = self.env.observe() if self.resumed else self.env.reset()
         self._recent, self._recent_score = [], []
-        bar = tqdm(
-            total=S * tc.episodes,
-            initial=int(self.episodes.clamp(max=tc.episodes).sum()),
-            unit="ep",
+        bar = tqdm(  # episodes of all replicas, or env steps where the run has a step budget
+            total=tc.env_steps or S * tc.episodes,
+            initial=self.step if tc.env_steps else int(self.episodes.clamp(max=tc.episodes).sum()),
+            unit="step" if tc.env_steps else "ep",
             disable=None if tc.progress else True,
             dynamic_ncols=True,
             file=sys.stderr,
@@ -509,7 +535,10 @@ class Trainer:
             self.learners.observe(out)  # into the replay memory; ε and target counter
             if self.learners.ready():
                 self._learn()  # one update of every agent, NaN guard
-            bar.update(self._record(out, lengths))  # reward sums, finished episodes
+            recorded = self._record(out, lengths)  # reward sums, finished episodes
+            if tc.env_steps and self.step == tc.env_steps:  # (after the record: an episode ending now counts)
+                self._freeze_at_step_budget()
+            bar.update(1 if tc.env_steps else recorded)
             if tc.retire_finished and bool(self.frozen[self.live].any()) and not bool(self.frozen.all()):
                 td = self._retire_finished()  # finished replicas leave the batch
             self._periodic(bar)  # TensorBoard, greedy evaluation, checkpoint
@@ -563,11 +592,14 @@ class Trainer:
                 task=cfg.task,
             )
             training = ~self.frozen[self.live]
+            means = {}
             for key in ("score", "success", "length"):
-                m, se = mean_and_se(ev[key][training] if bool(training.any()) else ev[key])
-                self.writer.add_scalar(f"eval/{key}", m, self.step)
+                means[key], se = mean_and_se(ev[key][training] if bool(training.any()) else ev[key])
+                self.writer.add_scalar(f"eval/{key}", means[key], self.step)
                 if math.isfinite(se):  # (one replica left: no spread, and no NaN in TensorBoard)
                     self.writer.add_scalar(f"eval/{key}_se", se, self.step)
+            if self.on_evaluation is not None:
+                self.on_evaluation(self.step, means["score"])
         if tc.checkpoint_every_steps and self.step % tc.checkpoint_every_steps == 0:
             self.save()
 
@@ -638,6 +670,7 @@ class Trainer:
             "reward_rotation": cfg.reward.rotation,
             "reward_credit": cfg.reward.credit,
             "episodes": tc.episodes,
+            "env_steps_budget": tc.env_steps,
             "final_score_mean": score_m,
             "final_score_se": score_se if math.isfinite(score_se) else None,  # one replica: none
             "final_scores": [round(x, 4) for x in ev["score"].tolist()],

@@ -1,6 +1,8 @@
 # Run length, replicas and bookkeeping.
 n_seeds: 1                   # S independent replicas trained side by side in one process (own worlds, networks, memories)
 episodes: 16000              # [paper] training episodes per replica; a replica that finishes first is frozen
+env_steps: 0                 # a budget in env steps instead (0: none): at this step every replica still training is
+                             # frozen and the run ends, whatever episode it is in; with both, the first reached ends it
 eval_every_steps: 10000      # greedy evaluation every this many env steps (0: never)
 eval_episodes: 10            # greedy test episodes per replica in each periodic evaluation
 final_eval_episodes: 20      # greedy test episodes per replica for the final score

@@ -1,0 +1,34 @@
+# QMIX with its own learner settings at n = 8 on the T: does it still spin the box when tuned? (docs/baselines.md
+# ran it at IQL's Table 2 settings.) For VDN: design=joint design.study=joint_vdn and algo=vdn in train_overrides,
+# without algo.mixing_embed_dim (VDN has no mixer).
+study: joint_qmix_n8      # the study's name: its storage outputs/design/<study>.db, its trials outputs/design/<study>/
+storage: sqlite           # sqlite | journal | journal:<file> | a database URL (see conf/design/reward.yaml)
+trials: 32                # finished trials the study aims for, over all workers
+objective: score          # score | score_and_steps (see conf/design/reward.yaml)
+target_score: 80.0        # for score_and_steps
+train_overrides:          # train.py overrides every trial shares
+  - experiment=study
+  - algo=qmix
+  - env.n_agents=8
+  - train.n_seeds=4
+  - train.env_steps=20000
+  - train.episodes=100000
+  - train.eval_every_steps=4000
+  - train.checkpoint_every_steps=4000
+params:
+  algo.lr: {low: 0.00005, high: 0.003, log: true}           # Adam's learning rate (Table 2: 0.001)
+  algo.target_update_steps: {type: int, low: 50, high: 2000, log: true}  # hard target copy period (Table 2: 200)
+  algo.eps_steps: {type: int, low: 2000, high: 16000}       # ε annealing length within the 20,000-step budget
+  algo.eps_end: {low: 0.01, high: 0.1}                      # ε's floor (Table 2: 0.01)
+  algo.batch_size: {type: categorical, choices: [32, 64, 128]}  # team transitions per update (Table 2: 32)
+  algo.mixing_embed_dim: {type: categorical, choices: [8, 16, 32, 64]}  # QMIX's mixing width (Rashid et al.: 32)
+seed: 0                   # trial k trains with seed + k
+sampler: tpe              # tpe | random
+startup_trials: 8         # random trials before TPE models the results
+pruner: median            # median | none
+pruner_startup_trials: 6  # trials that finish before any is pruned
+pruner_warmup_steps: 8000 # no pruning while ε may still be annealing
+max_retries: 2            # re-queues of a trial whose worker died or was stopped
+heartbeat_s: 30           # a running trial records that it is alive this often
+stale_after_s: 300        # a running trial silent this long is marked failed and queued again
+keep_checkpoints: false   # a finished or pruned trial's checkpoints are deleted
