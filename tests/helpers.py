@@ -58,6 +58,27 @@ TINY_SWEEP = [
 ]
 
 
+# a design search whose trials take seconds: 2 agents, 2 replicas, a 300-step budget, evaluations and
+# checkpoints every 100 steps (tests/test_design.py, tests/test_slurm.py)
+DESIGN = ROOT / "design.py"
+TINY_TRIAL = [
+    "env.n_agents=2",
+    "train.n_seeds=2",
+    "train.env_steps=300",
+    "train.episodes=100000",
+    "algo.eps_steps=100",
+    "train.eval_every_steps=100",
+    "train.checkpoint_every_steps=100",
+    "train.final_eval_episodes=2",
+]
+
+
+def design_args(study: str, trials: int, train=TINY_TRIAL, *extra: str) -> list[str]:
+    """design.py overrides of a study of ``trials`` trials, each a train.py run with ``train``'s overrides."""
+    quoted = ",".join(f"'{o}'" for o in train)
+    return [f"design.study={study}", f"design.trials={trials}", f"design.train_overrides=[{quoted}]", *extra]
+
+
 def short_run_config(
     n_agents=2, max_steps=20, reward: RewardConfig | None = None, episodes=12, checkpoint_every=20, seeds=3, **train
 ) -> RunConfig:

@@ -236,16 +236,18 @@ def train(*overrides, timeout=400):
     return proc
 
 
-@pytest.mark.parametrize("algo", ["vdn", "qmix"])
-def test_killed_joint_run_resumes_bit_identically(algo, tmp_path):
+@pytest.mark.parametrize("algo, optimizer", [("vdn", "rmsprop"), ("qmix", "adam")])
+def test_killed_joint_run_resumes_bit_identically(algo, optimizer, tmp_path):
     """SIGKILL after the first checkpoint, resume: the same final networks (and, for QMIX, mixers: they
-    shape every later update) and episode records as an uninterrupted run; replicas retire on the way."""
+    shape every later update) and episode records as an uninterrupted run; replicas retire on the way (so
+    the optimiser's state, RMSprop's too, is cut to the live replicas and restored)."""
     whole, broken = tmp_path / "whole", tmp_path / "broken"
-    train(f"algo={algo}", *TINY, f"hydra.run.dir={whole}")
+    tiny = [*TINY, f"algo.optimizer={optimizer}"]
+    train(f"algo={algo}", *tiny, f"hydra.run.dir={whole}")
     result = json.loads((whole / "result.json").read_text())
     assert result["algo"] == algo and result["env_steps"] > 300
     proc = subprocess.Popen(
-        [sys.executable, "train.py", f"algo={algo}", *TINY, f"hydra.run.dir={broken}"],
+        [sys.executable, "train.py", f"algo={algo}", *tiny, f"hydra.run.dir={broken}"],
         cwd=ROOT,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -258,10 +260,11 @@ def test_killed_joint_run_resumes_bit_identically(algo, tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert not (broken / "result.json").exists()
-    assert "resumed from" in train(f"algo={algo}", *TINY, f"hydra.run.dir={broken}").stdout
+    assert "resumed from" in train(f"algo={algo}", *tiny, f"hydra.run.dir={broken}").stdout
     a = torch.load(whole / "final_networks.pt", weights_only=True)
     b = torch.load(broken / "final_networks.pt", weights_only=True)
     assert a["algo"] == algo
+    assert json.loads((broken / "run.json").read_text())["config"]["algo"]["optimizer"] == optimizer
     for k in PARAM_NAMES:
         assert torch.equal(a["params"][k], b["params"][k]), k
     assert (whole / "episodes.csv").read_text() == (broken / "episodes.csv").read_text()

@@ -80,12 +80,15 @@ class Cluster:
         out = self.run("squeue", "-h", "-t", "all", "-o", "%i|%T|%r")
         return [tuple(line.split("|")) for line in out.splitlines() if line.strip()]
 
-    def train(self, *args: str, sweep: Path | None = None, wait: bool = True, timeout: float = HANG_S):
-        cmd = ["nice", "-n", "5", sys.executable, "train.py", *args]
+    def train(self, *args: str, sweep: Path | None = None, wait: bool = True, timeout: float = HANG_S, **kw):
+        return self.launch("train.py", *args, sweep=sweep, wait=wait, timeout=timeout, **kw)
+
+    def launch(self, script, *args: str, sweep=None, wait=True, timeout=HANG_S, cwd=ROOT):
+        cmd = ["nice", "-n", "5", sys.executable, str(script), *args]
         if sweep is not None:
             cmd.append(f"hydra.sweep.dir={sweep}")
         log = open(sweep.parent / f"{sweep.name}.launcher.log" if sweep else self.folder / "launcher.log", "w")
-        proc = subprocess.Popen(cmd, cwd=ROOT, env=self.env, stdout=log, stderr=subprocess.STDOUT, text=True)
+        proc = subprocess.Popen(cmd, cwd=cwd, env=self.env, stdout=log, stderr=subprocess.STDOUT, text=True)
         proc.log_path = log.name
         if wait:
             finish(proc, timeout)
@@ -389,3 +392,25 @@ def test_the_sweep_summary_names_the_bad_job_and_its_reason(sweep_with_a_bad_job
     reason = rows["n2_s0_full_j1"]["reason"]
     assert "algo.batch_size (5000) must not exceed algo.buffer_size (1000)" in reason
     assert "\n" not in reason
+
+
+def test_two_design_workers_share_one_journal_study_on_slurm(cluster, tmp_path):
+    """design.py -m worker=0,1 with the Slurm launcher: two array tasks, one journal file (the storage for a
+    shared file system), six trials between them, each run once, in its own folder."""
+    import optuna
+    from optuna.storages.journal import JournalFileBackend
+
+    work = tmp_path / "work"
+    work.mkdir()
+    args = helpers.design_args("slurm", 6, helpers.TINY_TRIAL, "design.storage=journal", "design.baseline={}")
+    proc = cluster.launch(
+        helpers.DESIGN, "-m", "worker=0,1", *SLURM, NO_LIMIT, *args, sweep=tmp_path / "sweep", cwd=work
+    )
+    assert proc.returncode == 0, tail(proc)
+    storage = optuna.storages.JournalStorage(JournalFileBackend(str(work / "outputs/design/slurm.journal")))
+    trials = optuna.load_study(study_name="slurm", storage=storage).get_trials()
+    assert [t.state for t in trials] == [optuna.trial.TrialState.COMPLETE] * 6, tail(proc)
+    logs = job_logs(tmp_path / "sweep")
+    assert "worker 0 (" in logs and "worker 1 (" in logs, "both array tasks joined the study"
+    folders = [work / t.user_attrs["run_dir"] for t in trials]
+    assert len(set(folders)) == 6 and all((f / "result.json").exists() for f in folders)

@@ -42,13 +42,13 @@ def validate(cfg: DictConfig) -> DesignSearchConfig:
 
 
 def search_from_hydra(cfg: DictConfig) -> dict:
-    from ..training.trainer import Trainer  # noqa: F401  (imports torchrl, which sets its logger's level)
-    from .search import Worker
-
-    # torchrl logs each replay storage's shape at INFO, with raw colour codes
-    logging.getLogger("torchrl").setLevel(logging.WARNING)
     try:
-        search = validate(cfg)
+        search = validate(cfg)  # (before torch is imported: a refused search answers at once)
+        from ..training.trainer import Trainer  # noqa: F401  (imports torchrl, which sets its logger's level)
+        from .search import Worker
+
+        # torchrl logs each replay storage's shape at INFO, with raw colour codes
+        logging.getLogger("torchrl").setLevel(logging.WARNING)
         return Worker(search.design, search.worker).run()
     except ConfigError as exc:
         print(error(str(exc)), file=sys.stderr)

@@ -54,6 +54,14 @@ class ParamSpec:
             require(self.step > 0, f"{where}.step must be > 0, got {self.step}")
             require(self.type != "int" or float(self.step).is_integer(), f"{where}.step must be whole on an int axis")
 
+    def admits(self, value) -> bool:
+        """Whether ``value`` lies on this axis (a baseline trial's value)."""
+        if self.type == "categorical":
+            return value in self.choices
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return False
+        return self.low <= value <= self.high and (self.type != "int" or float(value).is_integer())
+
     def ends(self) -> list[Any]:
         """The values at the range's ends (every choice of a categorical axis): validated before the first trial."""
         if self.type == "categorical":
@@ -73,6 +81,7 @@ class DesignConfig:
     target_score: float = 80.0
     train_overrides: list[str] = field(default_factory=list)
     params: dict[str, ParamSpec] = field(default_factory=dict)
+    baseline: dict[str, Any] = field(default_factory=dict)
     seed: int = 0
     sampler: str = "tpe"
     startup_trials: int = 10
@@ -99,6 +108,9 @@ class DesignConfig:
         require(bool(self.params), "design.params is empty: a search needs at least one axis")
         for key, spec in self.params.items():
             spec.check(key)
+        for key, value in self.baseline.items():
+            require(key in self.params, f"design.baseline sets {key}, which design.params does not search")
+            require(self.params[key].admits(value), f"design.baseline: {key}={value!r} is outside its axis")
         for o in self.train_overrides:
             require("=" in o, f"design.train_overrides: {o!r} is not a key=value override")
             key = o.split("=", 1)[0].lstrip("+~")

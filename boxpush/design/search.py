@@ -6,11 +6,8 @@ from __future__ import annotations
 
 import math
 import time
-import warnings
 from dataclasses import asdict
 from pathlib import Path
-
-from optuna.exceptions import ExperimentalWarning
 
 from ..errors import ConfigError
 from .schema import DesignConfig
@@ -26,10 +23,6 @@ from .trial import (
     trial_name,
     write_hydra_files,
 )
-
-# retry_history and RetryHeartbeatStaleTrialCallback are marked experimental since Optuna 3.0; their warning would
-# repeat at every trial
-warnings.filterwarnings("ignore", category=ExperimentalWarning)
 
 # what makes two searches the same study: a worker with another of these is refused (trials may change)
 IDENTITY = ("objective", "target_score", "train_overrides", "params", "seed")
@@ -91,6 +84,8 @@ def open_study(design: DesignConfig, worker: int, create: bool = True):
     mine, saved = identity(design), study.user_attrs.get("design")
     if saved is None:
         study.set_user_attr("design", mine)
+        if design.baseline:  # the reference design as the study's first trial (a new study only)
+            study.enqueue_trial(dict(design.baseline), user_attrs={"note": "baseline"})
     elif saved != mine:
         diffs = [k for k in IDENTITY if saved.get(k) != mine.get(k)]
         raise ConfigError(
@@ -149,6 +144,8 @@ class Worker:
 
     def run(self) -> dict:
         """Validate everything, then run trials until the study is complete; returns the final tally."""
+        import optuna
+
         design = self.design
         check_space(design)  # before anything is written: keys, ranges, the budget
         study = open_study(design, self.worker)
@@ -163,7 +160,11 @@ class Worker:
             c = tally(study)
             if c["waiting"] == 0 and c["done"] + c["running"] >= design.trials:
                 break
-            self.run_trial(study, study.ask(), folder)
+            trial = study.ask()
+            try:
+                self.run_trial(study, trial, folder)
+            except optuna.exceptions.UpdateFinishedTrialError:  # (before its training started)
+                self.log(f"design: trial {trial.number} was failed by another worker meanwhile; this one goes on")
         c = tally(study)
         self.log(
             f"design: worker {self.worker} done: {c['complete']} complete, {c['pruned']} pruned, {c['failed']} failed, "
@@ -220,11 +221,13 @@ class Worker:
         trial.set_user_attr("overrides", overrides)
         evals = None  # the trial folder's evaluations, read once the trainer has found its checkpoint
 
+        last = run_cfg.train.env_steps  # the evaluation at the budget's last step: the trial is done, never pruned
+
         def on_evaluation(step: int, score: float) -> None:
             evals.add(step, score)
             if single:
                 trial.report(score, step)
-                if trial.should_prune():
+                if step != last and trial.should_prune():
                     trial.set_user_attr("pruned_at_step", step)
                     raise optuna.TrialPruned(f"score {score:.1f} at env step {step:,}")
 
@@ -253,6 +256,10 @@ class Worker:
                 return
             except (ConfigError, NumericalError, CheckpointError, RecordsError, ResourceError) as exc:
                 fail(str(exc), retry=False)
+                return
+            except optuna.exceptions.UpdateFinishedTrialError:
+                # another worker took this trial for stale (no heartbeat for design.stale_after_s) and failed it
+                self.log(f"design: trial {trial.number} was failed by another worker meanwhile; this one goes on")
                 return
             except (SystemExit, KeyboardInterrupt) as exc:  # a stop signal: the trainer wrote a checkpoint
                 code = exc.code if isinstance(exc, SystemExit) else 130

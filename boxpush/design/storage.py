@@ -145,12 +145,32 @@ class Heartbeat:
         self._thread.join()
 
 
+# a trial's own liveness and failure: not carried over to its retry, which another worker runs
+NOT_INHERITED = ("worker", "heartbeat", "reason")
+
+
 def requeue(study, frozen, max_retries: int) -> None:
     """Queue a failed trial again with its parameters and reports (its retry resumes its run folder, so the
-    reports before the checkpoint stay true), unless it was retried ``max_retries`` times."""
-    from optuna.storages import RetryHeartbeatStaleTrialCallback
+    reports before the checkpoint stay true), unless it was retried ``max_retries`` times. The retry is
+    recorded as Optuna's ``RetryHeartbeatStaleTrialCallback`` records it (``failed_trial``, ``retry_history``,
+    read by its ``retry_history``), but written here: that callback copies every user attribute, and a copied
+    ``worker`` would make the retry look like the dead worker's trial the moment another worker takes it."""
+    import optuna
 
-    RetryHeartbeatStaleTrialCallback(max_retry=max_retries, inherit_intermediate_values=True)(study, frozen)
+    history = [*frozen.system_attrs.get("retry_history", []), frozen.number]
+    if len(history) > max_retries:
+        return
+    system = {**frozen.system_attrs, "failed_trial": history[0], "retry_history": history}
+    study.add_trial(
+        optuna.create_trial(
+            state=optuna.trial.TrialState.WAITING,
+            params=frozen.params,
+            distributions=frozen.distributions,
+            user_attrs={k: v for k, v in frozen.user_attrs.items() if k not in NOT_INHERITED},
+            system_attrs=system,
+            intermediate_values=frozen.intermediate_values,
+        )
+    )
 
 
 def fail_stale_trials(study, stale_after_s: float, max_retries: int, log=print) -> list[int]:

@@ -54,8 +54,9 @@ def override(key: str, value) -> str:
     return f"{key}={value!r}" if isinstance(value, float) else f"{key}={value}"
 
 
-def run_config(design: DesignConfig, values: dict, seed: int, name: str):
-    """(validated RunConfig, composed DictConfig, overrides, choices) of one trial."""
+def run_config(design: DesignConfig, values: dict, seed: int, name: str, explain: bool = True):
+    """(validated RunConfig, composed DictConfig, overrides, choices) of one trial; a refused config's message
+    ends with the trial's overrides where ``explain``."""
     overrides = [
         *design.train_overrides,
         *(override(k, v) for k, v in values.items()),
@@ -67,6 +68,8 @@ def run_config(design: DesignConfig, values: dict, seed: int, name: str):
     try:
         return to_run_config(cfg), cfg, overrides, choices
     except ConfigError as exc:
+        if not explain:
+            raise
         raise ConfigError(f"{exc} (with {' '.join(overrides)})") from None
 
 
@@ -75,11 +78,14 @@ def check_space(design: DesignConfig) -> RunConfig:
     their low end), so that an unknown key or a value outside a key's range fails before the first trial;
     returns the config at all low ends."""
     low = {k: spec.ends()[0] for k, spec in design.params.items()}
-    base = run_config(design, low, 0, "check")[0]
+    base = run_config(design, low, 0, "check", explain=False)[0]
+    check_budget(design, base)
     for key, spec in design.params.items():
         for value in spec.ends()[1:]:
-            run_config(design, {**low, key: value}, 0, "check")
-    check_budget(design, base)
+            try:
+                run_config(design, {**low, key: value}, 0, "check", explain=False)
+            except ConfigError as exc:
+                raise ConfigError(f"design.params.{key} reaches a value no run accepts: {exc}") from None
     return base
 
 

@@ -61,7 +61,7 @@ class IQLearners:
         # HardUpdate copies when its counter passes the interval, i.e. on every (interval + 1)-th step():
         # interval = K - 1 makes it copy on every K-th env step (tests/test_learners.py checks the cadence).
         self.target_sync = HardUpdate(self.loss, value_network_update_interval=cfg.target_update_steps - 1)
-        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=cfg.lr, fused=True)
+        self.optimizer = self._build_optimizer()
         self.memory = TensorDictReplayBuffer(
             storage=SharedObservationStorage(cfg.buffer_size),
             sampler=self._sampler(),
@@ -82,6 +82,10 @@ class IQLearners:
         self._pending_target = None  # the slot whose targets the next native update computes first
         self._act_q = None  # (next observations [S, obs], their Q-values [S, n, actions]) from the last native update
         self.env_steps = 0
+
+    def _build_optimizer(self) -> torch.optim.Optimizer:
+        """Adam (fused: one kernel over all parameters; the native update steps its state in place)."""
+        return torch.optim.Adam(self.loss.parameters(), lr=self.cfg.lr, fused=True)
 
     def _build_acting(self) -> None:
         """Greedy and ε-greedy acting of every agent on its own network (shared by every algorithm here:

@@ -95,6 +95,12 @@ class JointQLearners(IQLearners):
     """VDN or QMIX learners of all agents of all replicas, ``group_shape = (S, n)``: acting, memory, ε,
     target copies and checkpoints as :class:`IQLearners`; the update through a team value."""
 
+    def _build_optimizer(self) -> torch.optim.Optimizer:
+        """``algo.optimizer``: Adam (as IQL) or RMSprop (PyMARL's optimiser for QMIX, Rashid et al. 2018)."""
+        if self.cfg.optimizer == "rmsprop":
+            return torch.optim.RMSprop(self.loss.parameters(), lr=self.cfg.lr)
+        return super()._build_optimizer()
+
     def _build_loss(self) -> QMixerLoss:
         cfg = self.cfg
         S, n = self.group_shape

@@ -87,6 +87,7 @@ class IQLConfig(AlgoConfig):
 # QMixerLoss, the reference it is tested against (the same numbers; its per-call bookkeeping made a whole
 # update 2-3x slower at the sizes trained here)
 JOINT_UPDATES = ("direct", "torchrl")
+JOINT_OPTIMIZERS = ("adam", "rmsprop")
 
 
 @dataclass
@@ -94,11 +95,16 @@ class JointConfig(AlgoConfig):
     """What VDN and QMIX share beyond Table 2."""
 
     update: str = "direct"
+    optimizer: str = "adam"
 
     def __post_init__(self) -> None:
         super().__post_init__()
         require(
             self.update in JOINT_UPDATES, f"algo.update must be one of {', '.join(JOINT_UPDATES)}, got {self.update!r}"
+        )
+        require(
+            self.optimizer in JOINT_OPTIMIZERS,
+            f"algo.optimizer must be one of {', '.join(JOINT_OPTIMIZERS)}, got {self.optimizer!r}",
         )
 
 

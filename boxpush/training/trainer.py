@@ -71,6 +71,7 @@ KEYS_ADDED_LATER = {
     ("reward", "shaping_gamma"): None,
     ("reward", "credit"): "shared",
     ("train", "env_steps"): 0,
+    ("algo", "optimizer"): "adam",
 }
 
 # Keys that may change between a run's sessions: they change neither its numbers nor its records.

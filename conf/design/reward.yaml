@@ -24,6 +24,11 @@ params:                   # the space: <train.py key>: {type: float | int | cate
   reward.rotation: {low: 0.0, high: 0.5}                # C_r (paper: 0.1)
   reward.collision: {low: -50.0, high: 0.0}             # R_col per step touching a wall (paper: -10)
   reward.goal: {low: 10.0, high: 1000.0, log: true}     # R_goal scale (paper: 100)
+baseline:                 # enqueued as the first trial of a new study: the paper's weights, inside the search
+  reward.distance: 0.02
+  reward.rotation: 0.1
+  reward.collision: -10.0
+  reward.goal: 100.0
 seed: 0                   # trial k trains with seed + k (a retried trial keeps its seed); samplers draw from it too
 sampler: tpe              # tpe (multivariate, constant liar for parallel workers) | random
 startup_trials: 8         # random trials before TPE models the results
