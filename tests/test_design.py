@@ -108,6 +108,25 @@ def test_every_bad_search_is_named_in_one_line(tmp_path, changes, message):
     assert message in str(err.value) and "\n" not in str(err.value)
 
 
+@pytest.mark.parametrize("name", sorted(p.stem for p in (helpers.ROOT / "conf/design").glob("*.yaml")))
+def test_every_preset_sets_every_key_and_passes_its_own_validation(name):
+    """DesignConfig has no defaults: each preset is the one definition of its search, whole."""
+    from dataclasses import fields
+
+    from hydra import compose, initialize_config_dir
+
+    from boxpush.config import register
+    from boxpush.design.entry import validate
+    from boxpush.design.schema import DesignConfig
+
+    cfg = yaml.safe_load((helpers.ROOT / "conf/design" / f"{name}.yaml").read_text())
+    assert set(cfg) == {f.name for f in fields(DesignConfig)}
+    register()
+    with initialize_config_dir(config_dir=str(helpers.ROOT / "conf"), version_base="1.3"):
+        design = validate(compose("design_search", overrides=[f"design={name}"])).design
+    assert design.baseline and set(design.baseline) == set(design.params)
+
+
 def test_a_refused_multirun_starts_no_worker_and_writes_nothing(tmp_path):
     work = tmp_path / "work"
     work.mkdir()
@@ -132,6 +151,7 @@ def test_a_small_search_runs_its_trials_as_run_folders_and_reports_them(tmp_path
         "reward.goal": 100.0,
     }
     assert len({tuple(sorted(t.params.items())) for t in trials}) == 3
+    assert study.user_attrs["baseline"] == trials[0].params
     for t in trials:
         run = tmp_path / t.user_attrs["run_dir"]
         result = json.loads((run / "result.json").read_text())
@@ -163,6 +183,33 @@ def test_a_small_search_runs_its_trials_as_run_folders_and_reports_them(tmp_path
         assert (out / png).stat().st_size > 10_000, png
     summary = json.loads((out / "summary.json").read_text())
     assert summary["best"]["score"] == pytest.approx(study.best_value)
+    # confirm: the best new design (never the baseline itself) against the base design, on held-out seeds
+    confirm = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "boxpush.design",
+            "confirm",
+            "outputs/design/small.db",
+            "--replicas",
+            "2",
+            "--jobs",
+            "1",
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert confirm.returncode == 0, confirm.stderr[-3000:]
+    c = json.loads((tmp_path / "outputs/design/small/confirm/confirm.json").read_text())
+    best = max(trials[1:], key=lambda t: t.value)
+    assert set(c["designs"]) == {f"best_t{best.number:04d}", "base"} and c["seed"] == 1_000_000
+    assert c["designs"]["base"] == TINY and not any(o.startswith("reward.") for o in c["designs"]["base"])
+    assert c["best_minus_base"]["n"] == [2, 2]
+    assert c["best_minus_base"]["difference"] == pytest.approx(
+        sum(c["scores"][f"best_t{best.number:04d}"]) / 2 - sum(c["scores"]["base"]) / 2
+    )
 
 
 def wait_for(path: Path, proc: subprocess.Popen, timeout: float = 240) -> None:

@@ -94,3 +94,28 @@ def test_train_help_names_its_groups_with_their_options_and_keys_that_exist():
             assert OmegaConf.select(cfg, key) is not None, key
     assert "python train.py --cfg job" in text and "--hydra-help" in text
     assert "evaluate" not in text and "== Config ==" not in text
+
+
+def test_design_help_names_its_groups_and_keys_that_exist():
+    text = help_of("design.py")
+    assert text.startswith("design.py: search designs")
+    groups = {}
+    for line in section(text, "Config groups (group=option)"):
+        group, opts, _ = re.split(r"\s{2,}", line)
+        groups[group] = {o.replace("(default)", "").strip() for o in opts.split("|")}
+    assert set(groups) == {"design", "hydra/launcher"}
+    for group, opts in groups.items():
+        assert opts == options(group), f"conf/hydra/help/design.yaml lists other {group} options than conf/{group}/"
+
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from boxpush.config import register
+
+    register()
+    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("design_search")
+    for line in section(text, "Main keys (key=value)"):
+        key = line.split("=")[0]
+        assert OmegaConf.select(cfg, key) is not None, key
+    assert "study: reward_n8" in text and "python -m boxpush.design report" in text  # the composed default

@@ -24,8 +24,9 @@ ROOT = Path(__file__).resolve().parents[2]  # where train.py is (a clone or an e
 HELD_OUT_SEED = 1_000_000  # trials use design.seed + trial number; no search here reaches a million trials
 
 
-def designs(study, trial_number: int | None = None) -> dict[str, list[str]]:
-    """The overrides of the best (or the given) trial's design and of the base design."""
+def designs(study, trial_number: int | None = None, log=print) -> dict[str, list[str]]:
+    """The overrides of the best (or the given) trial's design and of the base design (where the best trial is
+    the baseline, the best other trial: the best design the search found)."""
     from optuna.trial import TrialState
 
     saved = study.user_attrs.get("design")
@@ -37,6 +38,14 @@ def designs(study, trial_number: int | None = None) -> dict[str, list[str]]:
         if not study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
             raise ConfigError(f"study {study.study_name!r} has no complete trial yet")
         trial = study.best_trial
+        baseline = study.user_attrs.get("baseline")
+        if baseline and trial.params == baseline:  # the base design won: confirm the best new design
+            done = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+            others = [t for t in done if t.params != baseline]
+            if not others:
+                raise ConfigError(f"study {study.study_name!r} has no complete trial besides its baseline")
+            trial = max(others, key=lambda t: t.value)
+            log(f"design: the best trial is the baseline itself; confirming the best other trial, {trial.number}")
     else:
         found = [t for t in study.get_trials(deepcopy=False) if t.number == trial_number]
         if not found or found[0].state != TrialState.COMPLETE:
@@ -67,7 +76,7 @@ def confirm(where: str, study_name=None, replicas=10, seed=HELD_OUT_SEED, trial=
     from .storage import study_dir
 
     study = load(where, study_name)
-    runs = designs(study, trial)
+    runs = designs(study, trial, log)
     folder = study_dir(study.study_name) / "confirm"
     common = [f"train.n_seeds={replicas}", f"seed={seed}", "train.progress=false"]
     with ThreadPoolExecutor(max_workers=jobs) as pool:

@@ -78,7 +78,7 @@ def trial_rows(study) -> list[dict]:
             "retry_of": history[0] if history else "",
             "duration_s": round(t.duration.total_seconds(), 1) if t.duration is not None else "",
             **{k: t.user_attrs.get(k, "") for k in ("seed", "budget", "env_steps", "pruned_at_step", "reason")},
-            "note": t.user_attrs.get("note", ""),
+            "note": t.user_attrs.get("note", ""),  # the baseline's "baseline"
             "final_scores": json.dumps(t.user_attrs["final_scores"]) if "final_scores" in t.user_attrs else "",
             "run_dir": t.user_attrs.get("run_dir", ""),
         }

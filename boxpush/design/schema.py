@@ -4,8 +4,10 @@ key is documented). No optuna or torch here, so that composing and ``design.py -
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
+
+from omegaconf import MISSING
 
 from ..errors import require
 
@@ -72,26 +74,28 @@ class ParamSpec:
 
 @dataclass
 class DesignConfig:
-    """A design search: which train.py runs its trials are, what it varies, what it optimises, where it is kept."""
+    """A design search: which train.py runs its trials are, what it varies, what it optimises, where it is kept.
+    No defaults here: each preset in ``conf/design/`` sets every key (the one place they are defined and
+    documented), and a preset that leaves one out fails at start-up naming it."""
 
-    study: str = "design"
-    storage: str = "sqlite"
-    trials: int = 40
-    objective: str = "score"
-    target_score: float = 80.0
-    train_overrides: list[str] = field(default_factory=list)
-    params: dict[str, ParamSpec] = field(default_factory=dict)
-    baseline: dict[str, Any] = field(default_factory=dict)
-    seed: int = 0
-    sampler: str = "tpe"
-    startup_trials: int = 10
-    pruner: str = "median"
-    pruner_startup_trials: int = 5
-    pruner_warmup_steps: int = 0
-    max_retries: int = 2
-    heartbeat_s: float = 30.0
-    stale_after_s: float = 300.0
-    keep_checkpoints: bool = False
+    study: str = MISSING
+    storage: str = MISSING
+    trials: int = MISSING
+    objective: str = MISSING
+    target_score: float = MISSING
+    train_overrides: list[str] = MISSING
+    params: dict[str, ParamSpec] = MISSING
+    baseline: dict[str, Any] = MISSING
+    seed: int = MISSING
+    sampler: str = MISSING
+    startup_trials: int = MISSING
+    pruner: str = MISSING
+    pruner_startup_trials: int = MISSING
+    pruner_warmup_steps: int = MISSING
+    max_retries: int = MISSING
+    heartbeat_s: float = MISSING
+    stale_after_s: float = MISSING
+    keep_checkpoints: bool = MISSING
 
     def __post_init__(self) -> None:
         require(

@@ -85,6 +85,7 @@ def open_study(design: DesignConfig, worker: int, create: bool = True):
     if saved is None:
         study.set_user_attr("design", mine)
         if design.baseline:  # the reference design as the study's first trial (a new study only)
+            study.set_user_attr("baseline", dict(design.baseline))
             study.enqueue_trial(dict(design.baseline), user_attrs={"note": "baseline"})
     elif saved != mine:
         diffs = [k for k in IDENTITY if saved.get(k) != mine.get(k)]

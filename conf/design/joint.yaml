@@ -37,7 +37,8 @@ sampler: tpe              # tpe | random
 startup_trials: 8         # random trials before TPE models the results
 pruner: median            # median | none
 pruner_startup_trials: 6  # trials that finish before any is pruned
-pruner_warmup_steps: 8000 # no pruning while ε may still be annealing
+pruner_warmup_steps: 16000 # prune at the last evaluation before the end only: in design=reward, scores at 8,000
+                          # and 12,000 steps hardly predicted the final one (Spearman 0.20, 0.01; 0.52 at 16,000)
 max_retries: 2            # re-queues of a trial whose worker died or was stopped
 heartbeat_s: 30           # a running trial records that it is alive this often
 stale_after_s: 300        # a running trial silent this long is marked failed and queued again

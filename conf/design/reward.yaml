@@ -35,7 +35,8 @@ startup_trials: 8         # random trials before TPE models the results
 pruner: median            # median: stop a trial whose periodic score is below the median of earlier trials at the same
                           # step | none
 pruner_startup_trials: 6  # trials that finish before any is pruned
-pruner_warmup_steps: 8000 # no pruning while ε is still annealing
+pruner_warmup_steps: 8000 # no pruning while ε is still annealing (as the study in docs/design_search.md ran; its
+                          # scores at 8,000 steps hardly predicted the final ones: 16000 prunes only where they did)
 max_retries: 2            # a trial whose worker died or was stopped is queued again (it resumes its checkpoint) this often
 heartbeat_s: 30           # a running trial records that it is alive this often
 stale_after_s: 300        # a running trial silent this long (its worker lost) is marked failed and queued again
