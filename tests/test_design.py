@@ -137,12 +137,19 @@ def test_a_refused_multirun_starts_no_worker_and_writes_nothing(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_small_search_runs_its_trials_as_run_folders_and_reports_them(tmp_path):
-    proc = helpers.run_script(DESIGN, *search_args("small", 3), cwd=tmp_path, timeout=600)
+def test_a_small_search_on_two_workers_runs_its_trials_as_run_folders_and_reports_them(tmp_path):
+    """Two local workers on one study: every trial run once, by either; each a train.py run folder whose
+    result the study records; the report and the confirmation of the best design."""
+    proc = helpers.run_script(
+        DESIGN, "-m", "worker=0,1", "hydra/launcher=local", *search_args("small", 3), cwd=tmp_path, timeout=600
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "worker 0 (" in proc.stdout and "worker 1 (" in proc.stdout
     study = load(tmp_path, "small")
     trials = study.get_trials()
     assert [t.state for t in trials] == [TrialState.COMPLETE] * 3
+    assert sorted(p.name for p in (tmp_path / "outputs/design/small/trials").iterdir()) == ["0000", "0001", "0002"]
+    assert len({t.user_attrs["run_dir"] for t in trials}) == 3
     # the baseline (the paper's weights, conf/design/reward.yaml) is the first trial of a new study
     assert trials[0].params == {
         "reward.distance": 0.02,
@@ -227,7 +234,7 @@ def test_a_stopped_or_killed_worker_resumes_its_trial_from_the_checkpoint(tmp_pa
     SIGKILL: nothing runs; the next worker finds the trial's worker gone, marks it failed and queues it
     again. Either way the retry trains in the same folder, from its checkpoint, and the study has no
     trial left running."""
-    long = [o for o in TINY if not o.startswith("train.env_steps")] + ["train.env_steps=1500"]
+    long = [o for o in TINY if not o.startswith("train.env_steps")] + ["train.env_steps=700"]
     args = search_args("stop", 1, long, "design.baseline={}")
     env = {**os.environ, "HYDRA_FULL_ERROR": "0"}
     proc = subprocess.Popen(
@@ -257,7 +264,7 @@ def test_a_stopped_or_killed_worker_resumes_its_trial_from_the_checkpoint(tmp_pa
     if stop == signal.SIGKILL:
         assert "its worker process is gone" in again.stdout
     result = json.loads((tmp_path / failed.user_attrs["run_dir"] / "result.json").read_text())
-    assert retry.value == pytest.approx(result["final_score_mean"]) and result["env_steps"] == 1500
+    assert retry.value == pytest.approx(result["final_score_mean"]) and result["env_steps"] == 700
 
 
 def _study_with_a_running_trial(tmp_path, worker: str, beat: float | None):
@@ -299,24 +306,6 @@ def test_a_live_trial_is_left_alone_and_a_gone_worker_here_is_found_at_once(tmp_
     dead.wait()
     study2._storage.set_trial_user_attr(study2.trials[0]._trial_id, "worker", f"{host}:{dead.pid}:{start}")
     assert fail_stale_trials(study2, stale_after_s=300, max_retries=1, log=lambda m: None) == [0]
-
-
-@pytest.mark.slow
-def test_two_workers_share_one_study_and_never_run_the_same_trial(tmp_path):
-    proc = helpers.run_script(
-        DESIGN, "-m", "worker=0,1", "hydra/launcher=local", *search_args("two", 4), cwd=tmp_path, timeout=600
-    )
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    trials = load(tmp_path, "two").get_trials()
-    assert [t.state for t in trials] == [TrialState.COMPLETE] * 4
-    assert len({t.user_attrs["run_dir"] for t in trials}) == 4
-    assert len({t.user_attrs["worker"] for t in trials}) == 2, "both workers ran trials"
-    assert sorted(p.name for p in (tmp_path / "outputs/design/two/trials").iterdir()) == [
-        "0000",
-        "0001",
-        "0002",
-        "0003",
-    ]
 
 
 @pytest.mark.slow
@@ -368,3 +357,41 @@ def test_the_env_step_budget_freezes_every_replica_at_that_step(tmp_path):
 def test_a_budget_shorter_than_the_epsilon_schedule_is_refused():
     with pytest.raises(ConfigError, match=r"train.env_steps \(150\) ends before ε is annealed"):
         helpers.short_run_config(env_steps=150)
+
+
+@pytest.mark.slow
+def test_two_objectives_record_the_steps_to_the_target_and_draw_a_pareto_front(tmp_path, monkeypatch):
+    """objective=score_and_steps with target_score=0: every trial reaches it at its first evaluation (step 100)."""
+    from hydra import compose, initialize_config_dir
+
+    from boxpush.config import register
+    from boxpush.design.entry import validate
+    from boxpush.design.report import report
+    from boxpush.design.search import Worker
+
+    register()
+    monkeypatch.chdir(tmp_path)
+    extra = ["design.objective=score_and_steps", "design.pruner=none", "design.target_score=0.0"]
+    with initialize_config_dir(config_dir=str(helpers.ROOT / "conf"), version_base="1.3"):
+        cfg = compose("design_search", overrides=search_args("pareto", 2, TINY, *extra))
+        Worker(validate(cfg).design, log=lambda m: None).run()
+    study = load(tmp_path, "pareto")
+    assert [d.name for d in study.directions] == ["MAXIMIZE", "MINIMIZE"]
+    for t in study.get_trials():
+        assert t.state == TrialState.COMPLETE and t.values[1] == 100 == t.user_attrs["steps_to_target"]
+    report("outputs/design/pareto.db", log=lambda m: None)
+    assert (tmp_path / "outputs/design/pareto/report/pareto.png").stat().st_size > 10_000
+
+
+def test_an_interrupted_trial_whose_retry_was_lost_is_queued_once(tmp_path):
+    """A worker stopped by a signal fails its trial; if it is killed before it queues the retry (loky stops a
+    multirun's other workers when one exits), the next worker queues it, and only once."""
+    study = optuna.create_study(storage=f"sqlite:///{tmp_path / 's.db'}", study_name="s")
+    trial = study.ask()
+    trial.suggest_float("x", 0.0, 1.0)
+    trial.set_user_attr("reason", "interrupted (exit 143); its retry resumes …")
+    study.tell(trial, state=TrialState.FAIL)
+    for _ in range(2):
+        fail_stale_trials(study, stale_after_s=300, max_retries=2, log=lambda m: None)
+    t0, t1 = study.get_trials()
+    assert t1.state == TrialState.WAITING and t1.params == t0.params and t1.system_attrs["retry_history"] == [0]

@@ -5,13 +5,16 @@ study through its storage; each trial number is run by one worker only (Optuna's
 from __future__ import annotations
 
 import math
+import signal
+import threading
 import time
+from contextlib import contextmanager
 from dataclasses import asdict
 from pathlib import Path
 
 from ..errors import ConfigError
 from .schema import DesignConfig
-from .storage import Heartbeat, fail_stale_trials, open_storage, requeue, study_dir, worker_id
+from .storage import INTERRUPTED, Heartbeat, fail_stale_trials, open_storage, requeue, study_dir, worker_id
 from .trial import (
     TRIAL_LOG,
     TRIALS,
@@ -134,6 +137,21 @@ def remove_checkpoints(run_dir: Path) -> None:
         (run_dir / name).unlink(missing_ok=True)
 
 
+@contextmanager
+def signals_held():
+    """SIGTERM, SIGINT and SIGUSR2 ignored for a few storage writes (in the main thread; elsewhere a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held = (signal.SIGTERM, signal.SIGINT, signal.SIGUSR2)
+    previous = {s: signal.signal(s, signal.SIG_IGN) for s in held}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h if h is not None else signal.SIG_DFL)
+
+
 def describe(values: dict) -> str:
     return " ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in values.items())
 
@@ -206,10 +224,11 @@ class Worker:
             trial.set_user_attr(key, value)
 
         def fail(reason: str, retry: bool) -> None:
-            trial.set_user_attr("reason", reason)
-            study.tell(trial, state=optuna.trial.TrialState.FAIL)
-            if retry:
-                requeue(study, study._storage.get_trial(trial._trial_id), design.max_retries)
+            with signals_held():  # a second signal here (loky stops a multirun's other workers) would lose the retry
+                trial.set_user_attr("reason", reason)
+                if retry:  # queued before the FAIL: killed in between, the trial stays RUNNING and is found stale
+                    requeue(study, study._storage.get_trial(trial._trial_id), design.max_retries)
+                study.tell(trial, state=optuna.trial.TrialState.FAIL)
             self.log(f"design: trial {trial.number} failed: {reason}")
 
         try:
@@ -264,7 +283,7 @@ class Worker:
                 return
             except (SystemExit, KeyboardInterrupt) as exc:  # a stop signal: the trainer wrote a checkpoint
                 code = exc.code if isinstance(exc, SystemExit) else 130
-                fail(f"interrupted (exit {code}); its retry resumes {run_dir} from the checkpoint", retry=True)
+                fail(f"{INTERRUPTED} (exit {code}); its retry resumes {run_dir} from the checkpoint", retry=True)
                 raise
             except BaseException as exc:  # a bug: the trial fails, the worker stops with the traceback
                 fail(f"{type(exc).__name__}: {exc}", retry=False)

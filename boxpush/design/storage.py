@@ -145,6 +145,7 @@ class Heartbeat:
         self._thread.join()
 
 
+INTERRUPTED = "interrupted"  # how a trial stopped by a signal is failed (its reason's first word): it is queued again
 # a trial's own liveness and failure: not carried over to its retry, which another worker runs
 NOT_INHERITED = ("worker", "heartbeat", "reason")
 
@@ -156,10 +157,14 @@ def requeue(study, frozen, max_retries: int) -> None:
     read by its ``retry_history``), but written here: that callback copies every user attribute, and a copied
     ``worker`` would make the retry look like the dead worker's trial the moment another worker takes it."""
     import optuna
+    from optuna.storages import RetryHeartbeatStaleTrialCallback
 
     history = [*frozen.system_attrs.get("retry_history", []), frozen.number]
     if len(history) > max_retries:
         return
+    trials = study.get_trials(deepcopy=False)
+    if any(frozen.number in RetryHeartbeatStaleTrialCallback.retry_history(t) for t in trials):
+        return  # queued already (by its own worker before it was killed, or by another worker)
     system = {**frozen.system_attrs, "failed_trial": history[0], "retry_history": history}
     study.add_trial(
         optuna.create_trial(
@@ -181,6 +186,11 @@ def fail_stale_trials(study, stale_after_s: float, max_retries: int, log=print) 
     from optuna.trial import TrialState
 
     now, failed = time.time(), []
+    for t in study.get_trials(deepcopy=False, states=(TrialState.FAIL,)):
+        # stopped by a signal and failed by its worker, which was killed before it queued the retry (e.g. loky
+        # terminates the other workers of a multirun when one exits): queue it now (requeue skips a queued one)
+        if str(t.user_attrs.get("reason") or "").startswith(INTERRUPTED):
+            requeue(study, t, max_retries)
     for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         beat = t.user_attrs.get("heartbeat")
         gone = worker_gone(t.user_attrs.get("worker"))

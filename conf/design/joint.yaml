@@ -3,7 +3,7 @@
 # without algo.mixing_embed_dim (VDN has no mixer).
 study: joint_qmix_n8      # the study's name: its storage outputs/design/<study>.db, its trials outputs/design/<study>/
 storage: sqlite           # sqlite | journal | journal:<file> | a database URL (see conf/design/reward.yaml)
-trials: 24                # finished trials the study aims for, over all workers
+trials: 16                # finished trials the study aims for, over all workers
 objective: score          # score | score_and_steps (see conf/design/reward.yaml)
 target_score: 80.0        # for score_and_steps
 train_overrides:          # train.py overrides every trial shares
