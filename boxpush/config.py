@@ -92,6 +92,11 @@ class RunConfig:
             f"train.env_steps ({budget:,}) ends before ε is annealed (algo.eps_steps={eps_steps:,}): the run "
             "would stop while still exploring; give a larger budget or a shorter algo.eps_steps",
         )
+        starts = getattr(self.algo, "learning_starts", 0)
+        require(
+            not budget or budget > starts,
+            f"train.env_steps ({budget:,}) ends before the first update (algo.learning_starts={starts:,})",
+        )
         gamma = self.reward.shaping_gamma
         require(
             gamma is None or gamma == self.algo.gamma,  # (also unshaped: a set key must mean what it says)

@@ -91,6 +91,12 @@ def test_a_bad_search_fails_before_the_first_trial_with_one_line_and_writes_noth
         ({"train_overrides": ["seed=3"]}, "the search sets each trial's seed, name and run folder itself"),
         ({"train_overrides": ["reward.goal=3"]}, "sets reward.goal, which design.params searches"),
         ({"train_overrides": ["env.n_agents=8", "train.env_steps=3000"]}, "train.env_steps (3,000) ends before ε"),
+        (
+            {"train_overrides": ["train.env_steps=20000", "train.eval_every_steps=0"]},
+            "the pruner reads the periodic greedy evaluations, but train.eval_every_steps=0 makes none",
+        ),
+        ({"pruner_warmup_steps": 20000}, "design.pruner_warmup_steps (20,000) is not below the budget"),
+        ({"params": {"algo.hidden": {"type": "categorical", "choices": [[64], [128]]}}}, "choices must be numbers"),
     ],
 )
 def test_every_bad_search_is_named_in_one_line(tmp_path, changes, message):
@@ -147,9 +153,11 @@ def test_a_small_search_on_two_workers_runs_its_trials_as_run_folders_and_report
     assert "worker 0 (" in proc.stdout and "worker 1 (" in proc.stdout
     study = load(tmp_path, "small")
     trials = study.get_trials()
-    assert [t.state for t in trials] == [TrialState.COMPLETE] * 3
-    assert sorted(p.name for p in (tmp_path / "outputs/design/small/trials").iterdir()) == ["0000", "0001", "0002"]
-    assert len({t.user_attrs["run_dir"] for t in trials}) == 3
+    # 3 trials, or one more where both workers found the study one short at the same moment (docs/design_search.md)
+    assert len(trials) in (3, 4) and all(t.state == TrialState.COMPLETE for t in trials)
+    names = [f"{t.number:04d}" for t in trials]
+    assert sorted(p.name for p in (tmp_path / "outputs/design/small/trials").iterdir()) == names
+    assert len({t.user_attrs["run_dir"] for t in trials}) == len(trials)
     # the baseline (the paper's weights, conf/design/reward.yaml) is the first trial of a new study
     assert trials[0].params == {
         "reward.distance": 0.02,
@@ -174,7 +182,7 @@ def test_a_small_search_on_two_workers_runs_its_trials_as_run_folders_and_report
         assert steps == [100, 200, 300] and sorted(t.intermediate_values) == steps
     # a finished study: running it again trains nothing
     again = helpers.run_script(DESIGN, *search_args("small", 3), cwd=tmp_path, timeout=300)
-    assert again.returncode == 0 and "3 complete" in again.stdout and "design: trial" not in again.stdout
+    assert again.returncode == 0 and f"{len(trials)} complete" in again.stdout and "design: trial" not in again.stdout
     report = subprocess.run(
         [sys.executable, "-m", "boxpush.design", "report", "outputs/design/small.db"],
         cwd=tmp_path,
@@ -185,7 +193,7 @@ def test_a_small_search_on_two_workers_runs_its_trials_as_run_folders_and_report
     assert report.returncode == 0, report.stderr
     out = tmp_path / "outputs/design/small/report"
     rows = (out / "trials.csv").read_text().splitlines()
-    assert len(rows) == 4 and rows[0].startswith("number,state,score")
+    assert len(rows) == len(trials) + 1 and rows[0].startswith("number,state,score")
     for png in ("history.png", "slice.png", "importances.png", "contour.png"):
         assert (out / png).stat().st_size > 10_000, png
     summary = json.loads((out / "summary.json").read_text())
@@ -299,8 +307,9 @@ def test_a_live_trial_is_left_alone_and_a_gone_worker_here_is_found_at_once(tmp_
     assert fail_stale_trials(study, stale_after_s=300, max_retries=1) == []
     mine = worker_id()
     (tmp_path / "b").mkdir()
-    study2 = _study_with_a_running_trial(tmp_path / "b", mine, time.time())
-    assert fail_stale_trials(study2, stale_after_s=300, max_retries=1) == []  # this process is alive
+    study2 = _study_with_a_running_trial(tmp_path / "b", mine, time.time() - 400)
+    # its heartbeat is old, but its worker (this process) runs here and is alive: slow writes, not a lost worker
+    assert fail_stale_trials(study2, stale_after_s=300, max_retries=1) == []
     host, _, start = mine.split(":")
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
@@ -342,16 +351,27 @@ def test_a_pruned_trial_stops_at_its_evaluation_and_keeps_no_checkpoint(tmp_path
 
 
 def test_the_env_step_budget_freezes_every_replica_at_that_step(tmp_path):
+    """A run with a longer budget finds a step where an episode ends; a run whose budget is that step records
+    exactly the first run's episodes up to it (that episode included: it ends at the budget's last step),
+    and every replica's final networks are taken there."""
+    import csv
+
     from boxpush.training.trainer import Trainer
 
-    cfg = helpers.short_run_config(episodes=1000, env_steps=250, checkpoint_every=100)
-    trainer = Trainer(cfg, tmp_path / "run", log=lambda m: None)
-    result = trainer.run()
-    assert result["env_steps"] == 250 and result["env_steps_budget"] == 250
-    assert trainer.final_step.tolist() == [250, 250, 250]
-    last = (tmp_path / "run" / "episodes.csv").read_text().splitlines()[-1]
-    header = (tmp_path / "run" / "episodes.csv").read_text().splitlines()[0].split(",")
-    assert int(last.split(",")[header.index("step")]) <= 250
+    def run(budget: int, name: str):
+        cfg = helpers.short_run_config(episodes=1000, env_steps=budget, checkpoint_every=100)
+        trainer = Trainer(cfg, tmp_path / name, log=lambda m: None)
+        result = trainer.run()
+        with open(tmp_path / name / "episodes.csv") as f:
+            return trainer, result, list(csv.DictReader(f))
+
+    _, long_result, long_rows = run(300, "long")
+    assert long_result["env_steps"] == 300
+    budget = max(int(r["step"]) for r in long_rows if int(r["step"]) <= 290)  # an episode ended at this step
+    trainer, result, rows = run(budget, "short")
+    assert result["env_steps"] == budget == result["env_steps_budget"]
+    assert trainer.final_step.tolist() == [budget] * 3
+    assert rows == [r for r in long_rows if int(r["step"]) <= budget] and int(rows[-1]["step"]) == budget
 
 
 def test_a_budget_shorter_than_the_epsilon_schedule_is_refused():

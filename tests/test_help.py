@@ -25,6 +25,15 @@ def section(text: str, title: str) -> list[str]:
     return [line.strip() for line in lines[start:end]]
 
 
+def groups_of(text: str) -> dict[str, set[str]]:
+    """{group: its options} of a help text's "Config groups" section."""
+    groups = {}
+    for line in section(text, "Config groups (group=option)"):
+        group, opts, _ = re.split(r"\s{2,}", line)
+        groups[group] = {o.replace("(default)", "").strip() for o in opts.split("|")}
+    return groups
+
+
 def options(group: str) -> set[str]:
     return {p.stem for p in (ROOT / "conf" / group).glob("*.yaml")}
 
@@ -63,10 +72,7 @@ def test_evaluate_help_names_its_keys_and_no_training_group():
 def test_train_help_names_its_groups_with_their_options_and_keys_that_exist():
     text = help_of("train.py")
     assert text.startswith("train.py: train a team of dueling-DQN agents")
-    groups = {}
-    for line in section(text, "Config groups (group=option)"):
-        group, opts, _ = re.split(r"\s{2,}", line)
-        groups[group] = {o.replace("(default)", "").strip() for o in opts.split("|")}
+    groups = groups_of(text)
     assert set(groups) == {"experiment", "task", "reward", "env", "algo", "train", "hydra/launcher"}  # not evaluate/
     for group, opts in groups.items():
         assert opts == options(group), f"conf/hydra/help/train.yaml lists other {group} options than conf/{group}/"
@@ -99,10 +105,7 @@ def test_train_help_names_its_groups_with_their_options_and_keys_that_exist():
 def test_design_help_names_its_groups_and_keys_that_exist():
     text = help_of("design.py")
     assert text.startswith("design.py: search designs")
-    groups = {}
-    for line in section(text, "Config groups (group=option)"):
-        group, opts, _ = re.split(r"\s{2,}", line)
-        groups[group] = {o.replace("(default)", "").strip() for o in opts.split("|")}
+    groups = groups_of(text)
     assert set(groups) == {"design", "hydra/launcher"}
     for group, opts in groups.items():
         assert opts == options(group), f"conf/hydra/help/design.yaml lists other {group} options than conf/{group}/"

@@ -5,10 +5,3 @@
 of a study; ``confirm`` the best design against the base design on fresh replicas; ``entry`` what design.py
 does once Hydra has composed its config.
 """
-
-import warnings
-
-# Optuna marks RetryHeartbeatStaleTrialCallback.retry_history (since 3.0) and its matplotlib figures experimental;
-# the warning would repeat at every trial and every figure
-warnings.filterwarnings("ignore", message=r".*is experimental.*", module=r"optuna\..*")
-warnings.filterwarnings("ignore", message=r".*is experimental.*")

@@ -2,7 +2,7 @@
 
 A search's best trial is optimistic: it is the maximum of many noisy scores. ``python -m boxpush.design
 confirm <storage>`` trains the best trial's design and the base design (the study's ``train_overrides`` alone:
-every searched key at its config default, e.g. the paper's weights) as two train.py runs of ``--replicas``
+its baseline where it has one, else every searched key at its config default: the paper's weights) as two train.py runs of ``--replicas``
 replicas each, from a seed no trial used, and reports best − base with its bootstrap interval and Welch's
 test (boxpush.analysis.inference.difference). The runs are ordinary run folders under
 ``outputs/design/<study>/confirm/``; run the command again to resume them.
@@ -51,8 +51,11 @@ def designs(study, trial_number: int | None = None, log=print) -> dict[str, list
         if not found or found[0].state != TrialState.COMPLETE:
             raise ConfigError(f"study {study.study_name!r} has no complete trial {trial_number}")
         trial = found[0]
-    base = list(saved["train_overrides"])
-    best = [*base, *(override(k, v) for k, v in trial.params.items())]
+    shared = list(saved["train_overrides"])
+    best = [*shared, *(override(k, v) for k, v in trial.params.items())]
+    # the base design: the study's baseline where it has one (e.g. the ε schedule the search's budget fits),
+    # else every searched key at its config default
+    base = [*shared, *(override(k, v) for k, v in (study.user_attrs.get("baseline") or {}).items())]
     return {f"best_t{trial.number:04d}": best, "base": base}
 
 

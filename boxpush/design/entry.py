@@ -13,6 +13,7 @@ from ..cli import USAGE_ERROR, error
 from ..config import _unknown_keys
 from ..errors import ConfigError
 from .schema import DesignSearchConfig
+from .search import WorkerStopped
 
 
 def to_search_config(cfg: DictConfig) -> DesignSearchConfig:
@@ -53,6 +54,9 @@ def search_from_hydra(cfg: DictConfig) -> dict:
     except ConfigError as exc:
         print(error(str(exc)), file=sys.stderr)
         sys.exit(USAGE_ERROR)
+    except WorkerStopped as exc:
+        print(error(f"this worker stopped: {exc}"), file=sys.stderr)
+        sys.exit(1)
 
 
 class ValidateSearch(Callback):

@@ -15,7 +15,11 @@ import json
 import warnings
 from pathlib import Path
 
+from optuna.exceptions import ExperimentalWarning
+
 from ..errors import ConfigError
+
+warnings.filterwarnings("ignore", category=ExperimentalWarning)  # retry_history and the matplotlib figures
 
 TRIAL_FIELDS = (
     "number",

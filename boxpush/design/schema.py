@@ -38,6 +38,10 @@ class ParamSpec:
                 f"{where}: a categorical axis takes choices only (no low, high, step or log)",
             )
             require(len(set(map(repr, self.choices))) == len(self.choices), f"{where}: choices repeat a value")
+            require(
+                all(c is None or isinstance(c, (str, int, float, bool)) for c in self.choices),
+                f"{where}: choices must be numbers, strings, booleans or null (Optuna stores them as such)",
+            )
             return
         require(
             self.choices is None, f"{where}: choices are for type=categorical; a {self.type} axis takes low and high"

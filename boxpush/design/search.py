@@ -5,16 +5,25 @@ study through its storage; each trial number is run by one worker only (Optuna's
 from __future__ import annotations
 
 import math
-import signal
-import threading
 import time
-from contextlib import contextmanager
+import warnings
 from dataclasses import asdict
 from pathlib import Path
 
+from optuna.exceptions import ExperimentalWarning
+
 from ..errors import ConfigError
 from .schema import DesignConfig
-from .storage import INTERRUPTED, Heartbeat, fail_stale_trials, open_storage, requeue, study_dir, worker_id
+from .storage import (
+    INTERRUPTED,
+    Heartbeat,
+    fail_stale_trials,
+    open_storage,
+    requeue,
+    signals_held,
+    study_dir,
+    worker_id,
+)
 from .trial import (
     TRIAL_LOG,
     TRIALS,
@@ -26,6 +35,9 @@ from .trial import (
     trial_name,
     write_hydra_files,
 )
+
+# RetryHeartbeatStaleTrialCallback.retry_history is marked experimental (since Optuna 3.0): once per trial
+warnings.filterwarnings("ignore", category=ExperimentalWarning)
 
 # what makes two searches the same study: a worker with another of these is refused (trials may change)
 IDENTITY = ("objective", "target_score", "train_overrides", "params", "seed")
@@ -137,19 +149,8 @@ def remove_checkpoints(run_dir: Path) -> None:
         (run_dir / name).unlink(missing_ok=True)
 
 
-@contextmanager
-def signals_held():
-    """SIGTERM, SIGINT and SIGUSR2 ignored for a few storage writes (in the main thread; elsewhere a no-op)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    held = (signal.SIGTERM, signal.SIGINT, signal.SIGUSR2)
-    previous = {s: signal.signal(s, signal.SIG_IGN) for s in held}
-    try:
-        yield
-    finally:
-        for s, h in previous.items():
-            signal.signal(s, h if h is not None else signal.SIG_DFL)
+class WorkerStopped(Exception):
+    """This machine cannot run trials now (memory, disk): the trial is queued again and this worker stops."""
 
 
 def describe(values: dict) -> str:
@@ -182,7 +183,7 @@ class Worker:
             trial = study.ask()
             try:
                 self.run_trial(study, trial, folder)
-            except optuna.exceptions.UpdateFinishedTrialError:  # (before its training started)
+            except optuna.exceptions.UpdateFinishedTrialError:  # (while it was being set up)
                 self.log(f"design: trial {trial.number} was failed by another worker meanwhile; this one goes on")
         c = tally(study)
         self.log(
@@ -208,7 +209,7 @@ class Worker:
         import optuna
 
         from ..learners.iql import NumericalError
-        from ..training.checkpoint import CheckpointError
+        from ..training.checkpoint import CheckpointError, RunLocked, no_space
         from ..training.logging import RecordsError
         from ..training.resources import ResourceError
         from ..training.trainer import Trainer
@@ -225,11 +226,20 @@ class Worker:
 
         def fail(reason: str, retry: bool) -> None:
             with signals_held():  # a second signal here (loky stops a multirun's other workers) would lose the retry
-                trial.set_user_attr("reason", reason)
+                queued = False
                 if retry:  # queued before the FAIL: killed in between, the trial stays RUNNING and is found stale
-                    requeue(study, study._storage.get_trial(trial._trial_id), design.max_retries)
+                    queued = requeue(study, study._storage.get_trial(trial._trial_id), design.max_retries)
+                    reason += "; queued again" if queued else f"; not queued again (retried {design.max_retries} times)"
+                trial.set_user_attr("reason", reason)
                 study.tell(trial, state=optuna.trial.TrialState.FAIL)
             self.log(f"design: trial {trial.number} failed: {reason}")
+
+        def fail_and_reraise(reason: str, retry: bool) -> None:
+            """Fail the trial, then let the exception being handled (a stop, a bug) go on, whatever fail() meets."""
+            try:
+                fail(reason, retry)
+            except Exception as exc:  # e.g. the trial was failed by another worker meanwhile
+                self.log(f"design: trial {trial.number} could not be marked failed: {exc}")
 
         try:
             run_cfg, cfg, overrides, choices = run_config(design, values, seed, trial_name(design.study, root))
@@ -266,39 +276,59 @@ class Worker:
                     }
                     trainer = Trainer(run_cfg, run_dir, log=say, meta=meta, on_evaluation=on_evaluation)
                     evals = EvaluationLog(run_dir)
-                    evals.keep_until(trainer.step)  # a resumed run makes the later evaluations again
+                    if trainer.finished_result is None:  # (a finished folder keeps its evaluations)
+                        evals.keep_until(trainer.step)  # a resumed run makes the later evaluations again
                     result = trainer.run()
+                score = final_value(result)  # a non-finite score: a failed trial (ConfigError)
             except optuna.TrialPruned as exc:
                 study.tell(trial, state=optuna.trial.TrialState.PRUNED)
                 if not design.keep_checkpoints:
                     remove_checkpoints(run_dir)
                 self.log(f"design: trial {trial.number} pruned: {exc} ({time.perf_counter() - t0:.0f} s)")
                 return
-            except (ConfigError, NumericalError, CheckpointError, RecordsError, ResourceError) as exc:
-                fail(str(exc), retry=False)
-                return
             except optuna.exceptions.UpdateFinishedTrialError:
                 # another worker took this trial for stale (no heartbeat for design.stale_after_s) and failed it
                 self.log(f"design: trial {trial.number} was failed by another worker meanwhile; this one goes on")
                 return
+            except RunLocked as exc:  # another process trains this folder: its retry may find it finished
+                fail(str(exc), retry=True)
+                return
+            except ResourceError as exc:  # this machine, not the trial: queue it again and stop this worker
+                fail(str(exc), retry=True)
+                raise WorkerStopped(str(exc)) from None
+            except OSError as exc:
+                if not no_space(exc):
+                    fail_and_reraise(f"{type(exc).__name__}: {exc}", retry=False)
+                    raise
+                fail(f"no space left on device in {run_dir}", retry=True)
+                raise WorkerStopped(f"no space left on device in {run_dir}; the trial is queued again") from None
+            except (ConfigError, NumericalError, CheckpointError, RecordsError) as exc:  # the trial's own
+                fail(str(exc), retry=False)
+                return
             except (SystemExit, KeyboardInterrupt) as exc:  # a stop signal: the trainer wrote a checkpoint
                 code = exc.code if isinstance(exc, SystemExit) else 130
-                fail(f"{INTERRUPTED} (exit {code}); its retry resumes {run_dir} from the checkpoint", retry=True)
+                fail_and_reraise(f"{INTERRUPTED} (exit {code}); its retry resumes {run_dir} from the checkpoint", True)
                 raise
             except BaseException as exc:  # a bug: the trial fails, the worker stops with the traceback
-                fail(f"{type(exc).__name__}: {exc}", retry=False)
+                fail_and_reraise(f"{type(exc).__name__}: {exc}", retry=False)
                 raise
-        score = final_value(result)
-        trial.set_user_attr("final_scores", result["final_scores"])
-        trial.set_user_attr("env_steps", result["env_steps"])
-        if single:
-            study.tell(trial, score)
-            told = f"score {score:.1f}"
-        else:
-            steps = evals.steps_to(design.target_score, budget if run_cfg.train.env_steps else result["env_steps"])
-            trial.set_user_attr("steps_to_target", steps)
-            study.tell(trial, [score, steps])
-            told = f"score {score:.1f}, env steps to {design.target_score:g}: {steps:,}"
+        try:
+            trial.set_user_attr("final_scores", result["final_scores"])
+            trial.set_user_attr("env_steps", result["env_steps"])
+            if single:
+                study.tell(trial, score)
+                told = f"score {score:.1f}"
+            else:
+                steps = evals.steps_to(design.target_score, budget if run_cfg.train.env_steps else result["env_steps"])
+                trial.set_user_attr("steps_to_target", steps)
+                study.tell(trial, [score, steps])
+                told = f"score {score:.1f}, env steps to {design.target_score:g}: {steps:,}"
+        except (optuna.exceptions.UpdateFinishedTrialError, ValueError, RuntimeError) as exc:
+            self.log(
+                f"design: trial {trial.number} was finished by another worker meanwhile ({exc}); its result "
+                f"stays in {run_dir}"
+            )
+            return
         se = result.get("final_score_se")
         spread = f" ± {se:.1f}" if se is not None and math.isfinite(se) else ""
         if not design.keep_checkpoints:

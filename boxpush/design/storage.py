@@ -17,9 +17,11 @@ resumes the trial's run folder from its last checkpoint.
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 from ..errors import ConfigError
@@ -104,6 +106,11 @@ def _start_time(pid: int) -> str:
         return "?"
 
 
+def worker_here(worker: str | None) -> bool:
+    """Whether ``worker`` (a :func:`worker_id`) ran on this host."""
+    return bool(worker) and worker.split(":")[0] == socket.gethostname()
+
+
 def worker_gone(worker: str | None) -> bool:
     """Whether ``worker`` (a :func:`worker_id`) ran on this host and its process no longer exists."""
     if not worker:
@@ -134,37 +141,59 @@ class Heartbeat:
         return self
 
     def _beat(self) -> None:
+        from optuna.exceptions import UpdateFinishedTrialError
+
         while not self._stop.wait(self.interval):
             try:
                 self.storage.set_trial_user_attr(self.trial_id, "heartbeat", time.time())
-            except Exception:  # the trial was finished meanwhile (by this worker or, if stale, another)
+            except UpdateFinishedTrialError:  # the trial was finished meanwhile (by this worker or another)
                 return
+            except Exception:  # a lock timeout, a file-system hiccup: beat again at the next interval
+                continue
 
     def __exit__(self, *exc) -> None:
         self._stop.set()
         self._thread.join()
 
 
-INTERRUPTED = "interrupted"  # how a trial stopped by a signal is failed (its reason's first word): it is queued again
+# the first word of the reason of a trial failed for a stop signal, or found stale: such a trial is queued again
+INTERRUPTED, STALE = "interrupted", "stale"
+REQUEUED_REASONS = (INTERRUPTED, STALE)
 # a trial's own liveness and failure: not carried over to its retry, which another worker runs
 NOT_INHERITED = ("worker", "heartbeat", "reason")
 
 
-def requeue(study, frozen, max_retries: int) -> None:
+@contextmanager
+def signals_held():
+    """SIGTERM, SIGINT and SIGUSR2 ignored for a few storage writes (in the main thread; elsewhere a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held = (signal.SIGTERM, signal.SIGINT, signal.SIGUSR2)
+    previous = {s: signal.signal(s, signal.SIG_IGN) for s in held}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h if h is not None else signal.SIG_DFL)
+
+
+def requeue(study, frozen, max_retries: int) -> bool:
     """Queue a failed trial again with its parameters and reports (its retry resumes its run folder, so the
-    reports before the checkpoint stay true), unless it was retried ``max_retries`` times. The retry is
-    recorded as Optuna's ``RetryHeartbeatStaleTrialCallback`` records it (``failed_trial``, ``retry_history``,
-    read by its ``retry_history``), but written here: that callback copies every user attribute, and a copied
-    ``worker`` would make the retry look like the dead worker's trial the moment another worker takes it."""
+    reports before the checkpoint stay true), unless it was retried ``max_retries`` times; whether it is
+    queued now (or was already). The retry is recorded as Optuna's ``RetryHeartbeatStaleTrialCallback``
+    records it (``failed_trial``, ``retry_history``, read by its ``retry_history``), but written here: that
+    callback copies every user attribute, and a copied ``worker`` would make the retry look like the dead
+    worker's trial the moment another worker takes it."""
     import optuna
     from optuna.storages import RetryHeartbeatStaleTrialCallback
 
     history = [*frozen.system_attrs.get("retry_history", []), frozen.number]
-    if len(history) > max_retries:
-        return
     trials = study.get_trials(deepcopy=False)
     if any(frozen.number in RetryHeartbeatStaleTrialCallback.retry_history(t) for t in trials):
-        return  # queued already (by its own worker before it was killed, or by another worker)
+        return True  # queued already (by its own worker before it was killed, or by another worker)
+    if len(history) > max_retries:
+        return False
     system = {**frozen.system_attrs, "failed_trial": history[0], "retry_history": history}
     study.add_trial(
         optuna.create_trial(
@@ -176,38 +205,44 @@ def requeue(study, frozen, max_retries: int) -> None:
             intermediate_values=frozen.intermediate_values,
         )
     )
+    return True
 
 
 def fail_stale_trials(study, stale_after_s: float, max_retries: int, log=print) -> list[int]:
-    """Mark FAIL every RUNNING trial whose worker is gone or whose heartbeat is older than ``stale_after_s``,
-    and re-queue each (same parameters) unless it was retried ``max_retries`` times; returns their numbers.
-    Two workers may look at once: only the one whose FAIL is accepted re-queues the trial."""
+    """Mark FAIL every RUNNING trial whose worker is gone or whose heartbeat is older than ``stale_after_s``
+    (never one whose worker runs on this host and is alive), after queuing it again (same parameters) unless
+    it was retried ``max_retries`` times; returns their numbers. Also queues a trial that was failed for a
+    stop or as stale whose worker was killed before it queued the retry. Queuing is idempotent, so two workers
+    looking at once queue a trial once (on SQLite, where a transaction does not lock the row, almost always)."""
     import optuna
     from optuna.trial import TrialState
 
     now, failed = time.time(), []
     for t in study.get_trials(deepcopy=False, states=(TrialState.FAIL,)):
-        # stopped by a signal and failed by its worker, which was killed before it queued the retry (e.g. loky
-        # terminates the other workers of a multirun when one exits): queue it now (requeue skips a queued one)
-        if str(t.user_attrs.get("reason") or "").startswith(INTERRUPTED):
+        # failed for a stop or as stale by a worker killed before it queued the retry (loky terminates a
+        # multirun's other workers when one exits): queue it now (requeue skips a trial already queued)
+        if str(t.user_attrs.get("reason") or "").startswith(REQUEUED_REASONS):
             requeue(study, t, max_retries)
     for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
-        beat = t.user_attrs.get("heartbeat")
-        gone = worker_gone(t.user_attrs.get("worker"))
+        beat, worker = t.user_attrs.get("heartbeat"), t.user_attrs.get("worker")
+        gone = worker_gone(worker)
+        if not gone and worker_here(worker):
+            continue  # alive on this host: slow storage writes, not a lost worker
         if not gone and beat is not None and now - float(beat) < stale_after_s:
             continue
         if not gone and beat is None and t.datetime_start is not None:  # before its first beat: by its start
             if now - t.datetime_start.timestamp() < stale_after_s:
                 continue
         why = "its worker process is gone" if gone else f"no heartbeat for {stale_after_s:.0f} s"
-        try:
-            study._storage.set_trial_user_attr(t._trial_id, "reason", f"stale: {why}")
-            if not study._storage.set_trial_state_values(t._trial_id, TrialState.FAIL):
+        with signals_held():
+            try:
+                study._storage.set_trial_user_attr(t._trial_id, "reason", f"{STALE}: {why}")
+                queued = requeue(study, study._storage.get_trial(t._trial_id), max_retries)  # first: see fail()
+                if not study._storage.set_trial_state_values(t._trial_id, TrialState.FAIL):
+                    continue
+            except (optuna.exceptions.UpdateFinishedTrialError, RuntimeError):  # another worker was first
                 continue
-        except (optuna.exceptions.UpdateFinishedTrialError, RuntimeError):  # another worker was first
-            continue
-        frozen = study._storage.get_trial(t._trial_id)
-        requeue(study, frozen, max_retries)
-        log(f"design: trial {t.number} was left running ({why}): marked failed and queued again")
+        again = "queued again" if queued else f"not queued again (retried {max_retries} times)"
+        log(f"design: trial {t.number} was left running ({why}): marked failed, {again}")
         failed.append(t.number)
     return failed

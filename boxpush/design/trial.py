@@ -95,6 +95,19 @@ def check_budget(design: DesignConfig, base: RunConfig) -> None:
     eps_steps = max(spec.ends()) if spec is not None else getattr(base.algo, "eps_steps", 0)
     tc = base.train
     budget = tc.env_steps or tc.episodes * base.env.max_steps  # episodes: at most max_steps steps each
+    if design.objective == "score_and_steps" or design.pruner != "none":
+        every = tc.eval_every_steps
+        use = "the steps-to-target objective" if design.objective == "score_and_steps" else "the pruner"
+        if not every or (tc.env_steps and every > tc.env_steps):
+            raise ConfigError(
+                f"{use} reads the periodic greedy evaluations, but train.eval_every_steps={every} makes none "
+                "within the budget; set it (e.g. a fifth of the budget) or design.pruner=none"
+            )
+        if design.pruner != "none" and tc.env_steps and design.pruner_warmup_steps >= tc.env_steps:
+            raise ConfigError(
+                f"design.pruner_warmup_steps ({design.pruner_warmup_steps:,}) is not below the budget "
+                f"(train.env_steps={tc.env_steps:,}): nothing would be pruned; lower it or set design.pruner=none"
+            )
     if budget < eps_steps:
         what = (
             f"train.env_steps={tc.env_steps:,}"

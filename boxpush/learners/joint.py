@@ -96,7 +96,8 @@ class JointQLearners(IQLearners):
     target copies and checkpoints as :class:`IQLearners`; the update through a team value."""
 
     def _build_optimizer(self) -> torch.optim.Optimizer:
-        """``algo.optimizer``: Adam (as IQL) or RMSprop (PyMARL's optimiser for QMIX, Rashid et al. 2018)."""
+        """``algo.optimizer``: Adam (as IQL) or RMSprop, the optimiser of QMIX's paper (Rashid et al. 2018), with
+        torch's defaults (α = 0.99, ε = 1e-8; PyMARL uses ε = 1e-5)."""
         if self.cfg.optimizer == "rmsprop":
             return torch.optim.RMSprop(self.loss.parameters(), lr=self.cfg.lr)
         return super()._build_optimizer()

@@ -17,7 +17,7 @@ eps_init: 1.0              # [paper] ε at the start
 eps_end: 0.01              # [paper] ε after annealing
 eps_steps: 250000          # [paper] linear annealing over this many env steps
 target_update_steps: 200   # [paper] hard target-network copy every 200 env steps
-optimizer: adam            # adam (as IQL; Table 2 does not name it) | rmsprop (PyMARL's, for QMIX: Rashid et al. 2018)
+optimizer: adam            # adam (as IQL; Table 2 does not name it) | rmsprop (QMIX's paper; torch's α 0.99, ε 1e-8)
 update: direct             # how the team loss is computed (the same numbers up to float rounding): direct = the
                            # stacked networks' and mixer's own forward, autograd; torchrl = TorchRL's QMixerLoss,
                            # the reference it is tested against, 2-3x slower per update

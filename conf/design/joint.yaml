@@ -1,6 +1,6 @@
 # QMIX with its own learner settings at n = 8 on the T: does it still spin the box when tuned? (docs/baselines.md
-# ran it at IQL's Table 2 settings.) For VDN: design=joint design.study=joint_vdn and algo=vdn in train_overrides,
-# without algo.mixing_embed_dim (VDN has no mixer).
+# ran it at IQL's Table 2 settings.) For VDN: a copy of this file with study: joint_vdn_n8, algo=vdn in
+# train_overrides, and algo.mixing_embed_dim removed from params and baseline (VDN has no mixer).
 study: joint_qmix_n8      # the study's name: its storage outputs/design/<study>.db, its trials outputs/design/<study>/
 storage: sqlite           # sqlite | journal | journal:<file> | a database URL (see conf/design/reward.yaml)
 trials: 16                # finished trials the study aims for, over all workers
@@ -17,7 +17,7 @@ train_overrides:          # train.py overrides every trial shares
   - train.eval_every_steps=4000
   - train.checkpoint_every_steps=4000
 params:
-  algo.optimizer: {type: categorical, choices: [adam, rmsprop]}  # Adam (as IQL) or RMSprop (PyMARL's QMIX)
+  algo.optimizer: {type: categorical, choices: [adam, rmsprop]}  # Adam (as IQL) or RMSprop (QMIX's paper)
   algo.lr: {low: 0.00005, high: 0.003, log: true}           # the learning rate (Table 2: 0.001)
   algo.target_update_steps: {type: int, low: 50, high: 2000, log: true}  # hard target copy period (Table 2: 200)
   algo.eps_steps: {type: int, low: 2000, high: 16000}       # ε annealing length within the 20,000-step budget
