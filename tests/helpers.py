@@ -76,7 +76,13 @@ TINY_TRIAL = [
 def design_args(study: str, trials: int, train=TINY_TRIAL, *extra: str) -> list[str]:
     """design.py overrides of a study of ``trials`` trials, each a train.py run with ``train``'s overrides."""
     quoted = ",".join(f"'{o}'" for o in train)
-    return [f"design.study={study}", f"design.trials={trials}", f"design.train_overrides=[{quoted}]", *extra]
+    return [
+        f"design.study={study}",
+        f"design.trials={trials}",
+        f"design.train_overrides=[{quoted}]",
+        "design.pruner_warmup_steps=0",  # (the preset's 8,000 is beyond these budgets, which validation refuses)
+        *extra,
+    ]
 
 
 def short_run_config(

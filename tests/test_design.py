@@ -220,7 +220,9 @@ def test_a_small_search_on_two_workers_runs_its_trials_as_run_folders_and_report
     c = json.loads((tmp_path / "outputs/design/small/confirm/confirm.json").read_text())
     best = max(trials[1:], key=lambda t: t.value)
     assert set(c["designs"]) == {f"best_t{best.number:04d}", "base"} and c["seed"] == 1_000_000
-    assert c["designs"]["base"] == TINY and not any(o.startswith("reward.") for o in c["designs"]["base"])
+    # the base design: the shared overrides and the study's baseline (the paper's weights)
+    paper = ["reward.distance=0.02", "reward.rotation=0.1", "reward.collision=-10.0", "reward.goal=100.0"]
+    assert c["designs"]["base"] == [*TINY, *paper]
     assert c["best_minus_base"]["n"] == [2, 2]
     assert c["best_minus_base"]["difference"] == pytest.approx(
         sum(c["scores"][f"best_t{best.number:04d}"]) / 2 - sum(c["scores"]["base"]) / 2
