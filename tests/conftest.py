@@ -15,6 +15,7 @@ import torch
 LONGEST_FIRST = (
     "test_slurm.py",
     "test_train.py",
+    "test_design.py",
     "test_joint.py",
     "test_transfer.py",
     "test_reliability.py",
