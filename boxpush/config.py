@@ -138,19 +138,25 @@ def _unknown_keys(node: DictConfig, prefix: str = "") -> list[str]:
     return bad
 
 
-def to_run_config(cfg: DictConfig) -> RunConfig:
-    """The validated dataclass of a composed config (raises ConfigError naming the bad key)."""
+def to_schema(cfg: DictConfig, schema: type, what: str):
+    """The validated dataclass ``schema`` of a composed config (raises ConfigError naming the bad key);
+    ``what`` names the schema that ``cfg``'s primary config must list first."""
     unknown = _unknown_keys(cfg)
     if unknown:
         raise ConfigError(f"unknown key{'s' if len(unknown) > 1 else ''}: {', '.join(unknown)}")
     try:
-        run = OmegaConf.to_object(cfg)
+        obj = OmegaConf.to_object(cfg)
     except ConfigError:
         raise
     except (
         OmegaConfBaseException
     ) as exc:  # omegaconf's own validation errors (types, missing values); a bug keeps its traceback
         raise ConfigError(str(exc).splitlines()[0]) from exc
-    if not isinstance(run, RunConfig):
-        raise ConfigError("the configuration does not use the run schema (conf/config.yaml must list run_schema first)")
-    return run
+    if not isinstance(obj, schema):
+        raise ConfigError(f"the configuration does not use its schema (its primary config must list {what} first)")
+    return obj
+
+
+def to_run_config(cfg: DictConfig) -> RunConfig:
+    """The validated RunConfig of a composed ``conf/config.yaml``."""
+    return to_schema(cfg, RunConfig, "run_schema")

@@ -6,27 +6,18 @@ import logging
 import sys
 
 from hydra.experimental.callback import Callback
-from omegaconf import DictConfig, OmegaConf, open_dict
-from omegaconf.errors import OmegaConfBaseException
+from omegaconf import DictConfig, open_dict
 
 from ..cli import USAGE_ERROR, error
-from ..config import _unknown_keys
+from ..config import to_schema
 from ..errors import ConfigError
 from .schema import DesignSearchConfig
 from .search import WorkerStopped
 
 
 def to_search_config(cfg: DictConfig) -> DesignSearchConfig:
-    """The validated dataclass of a composed design_search config (raises ConfigError naming the bad key)."""
-    unknown = _unknown_keys(cfg)
-    if unknown:
-        raise ConfigError(f"unknown key{'s' if len(unknown) > 1 else ''}: {', '.join(unknown)}")
-    try:
-        return OmegaConf.to_object(cfg)
-    except ConfigError:
-        raise
-    except OmegaConfBaseException as exc:
-        raise ConfigError(str(exc).splitlines()[0]) from exc
+    """The validated DesignSearchConfig of a composed ``conf/design_search.yaml``."""
+    return to_schema(cfg, DesignSearchConfig, "design_search_schema")
 
 
 def validate(cfg: DictConfig) -> DesignSearchConfig:

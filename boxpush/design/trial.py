@@ -49,9 +49,7 @@ def compose(overrides: list[str]):
 
 def override(key: str, value) -> str:
     """A Hydra override that sets ``key`` to ``value`` (a string is quoted; a float keeps its repr)."""
-    if isinstance(value, str):
-        return f"{key}={value!r}"
-    return f"{key}={value!r}" if isinstance(value, float) else f"{key}={value}"
+    return f"{key}={value!r}" if isinstance(value, (str, float)) else f"{key}={value}"
 
 
 def run_config(design: DesignConfig, values: dict, seed: int, name: str, explain: bool = True):
