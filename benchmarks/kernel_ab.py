@@ -132,7 +132,7 @@ def main() -> None:
                 return call
 
             def fused():
-                learners.fused(x, action, y=y)
+                learners.updater.fused(x, action, y=y)
                 fused_adam_step(learners.optimizer)
 
             calls = {name: with_kernel(fn) for name, fn in kernels.items()} | {"fused": fused}

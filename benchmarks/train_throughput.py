@@ -147,9 +147,9 @@ def bare(S: int, n: int, update: str):
 
     def one_update():
         if update == "native":
-            learners.native(x, rows, action, y)
+            learners.updater.kernel(x, rows, action, y)
         else:
-            learners.fused(x, action, y=y)
+            learners.updater.fused(x, action, y=y)
             fused_adam_step(learners.optimizer)
 
     return one_update

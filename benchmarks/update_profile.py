@@ -193,14 +193,14 @@ def main() -> None:
     torch.set_flush_denormal(True)
     torch.manual_seed(0)
     n, S = (int(v) for v in args.config.split("x"))
-    cfg = IQLConfig()
+    cfg = IQLConfig(update="fused")
     learners = IQLearners(cfg, (S, n), OBS)
     G, B = S * n, cfg.batch_size
     x, action, y = torch.randn(G, B, OBS), torch.randint(0, 6, (G, B)), torch.randn(G, B)
     params = sum(p.numel() for p in learners.qnet.parameters())
 
     def update():
-        learners.fused(x, action, y=y)
+        learners.updater.fused(x, action, y=y)
         fused_adam_step(learners.optimizer)
 
     for _ in range(10):

@@ -48,3 +48,18 @@ def test_reward_presets_of_the_python_api_are_the_yaml_presets():
     assert reward_preset(str(files["no_rotation"])).rotation == 0.0  # a file's path works too
     with pytest.raises(ConfigError, match="unknown reward preset 'nope'; known: difference, full"):
         reward_preset("nope")
+
+
+def test_every_error_meant_for_the_user_is_a_boxpush_error():
+    """Entry points catch one class and print one line; a bug (anything else) keeps its traceback."""
+    from boxpush.analysis.episode import VideoError
+    from boxpush.errors import BoxpushError, ConfigError
+    from boxpush.evaluation.transfer import EvaluationError
+    from boxpush.learners.iql import NumericalError
+    from boxpush.training.checkpoint import CheckpointError, RunLocked
+    from boxpush.training.logging import RecordsError
+    from boxpush.training.resources import ResourceError
+
+    for cls in (ConfigError, VideoError, EvaluationError, NumericalError, CheckpointError, RunLocked, RecordsError):
+        assert issubclass(cls, BoxpushError), cls
+    assert issubclass(ResourceError, BoxpushError) and issubclass(ConfigError, ValueError)

@@ -8,9 +8,11 @@ from torch import nn
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from boxpush.env import BoxPushEnv
+from boxpush.learners.greedy import greedy_actions
 from boxpush.learners.iql import IQLearners
-from boxpush.learners.qnet import PARAM_NAMES, StackedDuelingQNet, greedy_actions
-from boxpush.learners.schema import IQLConfig
+from boxpush.learners.qnet import PARAM_NAMES, StackedDuelingQNet
+from boxpush.learners.schema import UPDATES, IQLConfig
+from boxpush.learners.updates import IMPLEMENTATIONS, AutogradUpdate, FusedUpdate
 
 S, N, OBS = 3, 4, 76
 
@@ -39,7 +41,7 @@ def filled_learners(cfg=None, steps=60, seed=0):
 
 def test_gradient_of_one_agent_touches_only_its_own_parameters():
     learners = filled_learners()
-    per_agent = learners.autograd_loss(learners.sample())  # [S, n]
+    per_agent = AutogradUpdate(learners).loss(learners.sample())  # [S, n]: the reference's loss
     r, k = 1, 2
     per_agent[r, k].backward()
     for name in PARAM_NAMES:
@@ -60,13 +62,14 @@ def test_fused_gradient_of_each_agent_depends_on_its_own_minibatch_only():
         smp["action"].reshape(G, 32),
         smp["target"].reshape(G, 32),
     )
-    learners.fused(*args(sample))
+    fused = FusedUpdate(learners).fused
+    fused(*args(sample))
     before = {k: getattr(learners.qnet, k).grad.clone() for k in PARAM_NAMES}
     changed = sample.clone()
     r, k = 2, 1
     changed["observation"][r, k] += 0.5
     changed["target"][r, k] -= 1.0
-    learners.fused(*args(changed))
+    fused(*args(changed))
     for name in PARAM_NAMES:
         g = getattr(learners.qnet, name).grad
         assert not torch.equal(g[r, k], before[name][r, k]), name
@@ -108,8 +111,8 @@ def reference_target(cell, online, target, gamma, double_dqn):
 @pytest.mark.parametrize("double_dqn", [False, True])
 def test_vectorized_update_equals_per_agent_reference(update, double_dqn):
     learners = filled_learners(IQLConfig(double_dqn=double_dqn, target_update_steps=1000, update=update))
-    if learners.native is not None:
-        learners.native.write_grads = True  # training never reads them; here they are what is checked
+    if update == "native":
+        learners.updater.kernel.write_grads = True  # training never reads them; here they are what is checked
     learners.update()  # make online and target networks differ
     net, gamma = learners.qnet, learners.cfg.gamma
     target = {k.split(".")[-1]: v for k, v in learners.loss.target_value_network_params.flatten_keys().items()}
@@ -196,7 +199,7 @@ def test_stored_targets_equal_targets_computed_from_the_sample(steps):
     sample = learners.sample()
     G = S * N
     nxt = sample["next"]
-    fresh = learners.fused.targets(
+    fresh = learners.updater.fused.targets(
         nxt["observation"].reshape(G, 32, OBS), nxt["reward"].reshape(G, 32), nxt["terminated"].reshape(G, 32)
     )
     assert not sample["target"].isnan().any()
@@ -483,7 +486,7 @@ def test_native_training_steps_follow_the_fused_ones(kernel):
             actions.append(td["agents", "action"].clone())
             out, td = env.step_and_maybe_reset(td)
             learners.observe(out)
-            pending += learners._pending_target is not None
+            pending += getattr(learners.updater, "pending", None) is not None
             losses.append(learners.update())
         runs[update] = learners, torch.stack(actions), torch.stack(losses), pending
     (fused, fused_actions, fused_losses, _), (native, native_actions, native_losses, pending) = (
@@ -495,7 +498,7 @@ def test_native_training_steps_follow_the_fused_ones(kernel):
     assert torch.allclose(native_losses, fused_losses, rtol=1e-3, atol=1e-6)
     stored = native.memory.storage._storage
     nxt = stored["next"]
-    recomputed = native.fused.stored_targets(nxt["observation"], nxt["reward"], nxt["terminated"])
+    recomputed = native.updater.fused.stored_targets(nxt["observation"], nxt["reward"], nxt["terminated"])
     assert not stored["target"].isnan().any()
     assert torch.allclose(stored["target"], recomputed, rtol=1e-5, atol=1e-6)
     assert torch.allclose(stored["target"], fused.memory.storage._storage["target"], rtol=1e-4, atol=1e-5)
@@ -599,3 +602,13 @@ def test_a_nan_in_the_memory_reaches_the_loss(update):
     learners.memory.storage._storage["observation"][:, 1] = float("nan")  # every stored step of replica 1
     loss = learners.update()
     assert not loss[1].isfinite().any() and loss[[0, 2]].isfinite().all()
+
+
+def test_each_algo_update_is_one_implementation_of_the_update_interface():
+    """``auto`` resolves to one of them; the learners hold the one named and call nothing else."""
+    assert set(IMPLEMENTATIONS) == set(UPDATES) - {"auto"}
+    kinds = [k for k in IMPLEMENTATIONS if k != "native" or not _native.unavailable_reason()]
+    for kind in kinds:
+        learners = IQLearners(IQLConfig(update=kind), (1, 2), OBS)
+        assert learners.update_kind == kind and isinstance(learners.updater, IMPLEMENTATIONS[kind])
+    assert IQLearners(IQLConfig(update="auto"), (1, 2), OBS).update_kind in ("native", "fused")

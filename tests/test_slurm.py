@@ -44,6 +44,8 @@ SMALL = [
 # update); checkpoints only when stopped and at the end, so a resume at a step after 0 proves that the
 # signal's own checkpoint was used
 LONG = [*SMALL, "train.episodes=900", "train.checkpoint_every_steps=0"]
+# the pre-empted job: requeued a few seconds after its training loop starts, so it need not be LONG
+REQUEUED = [*SMALL, "train.episodes=300", "train.checkpoint_every_steps=0"]
 SLURM = [
     "hydra/launcher=slurm",
     "hydra.launcher.partition=debug",
@@ -158,29 +160,49 @@ def job_logs(sweep: Path) -> str:
     return "\n".join(p.read_text(errors="replace") for p in sorted(sweep.glob(".submitit/*/*_log.*")))
 
 
-@pytest.fixture(scope="module")
-def reference(cluster, tmp_path_factory):
-    """The uninterrupted run of LONG, started in the background at first use (beside a Slurm job)."""
-    folder = tmp_path_factory.mktemp("reference") / "run"
-    log = open(folder.parent / "train.log", "w")
-    proc = subprocess.Popen(
-        ["nice", "-n", "5", sys.executable, "train.py", *LONG, f"hydra.run.dir={folder}"],
-        cwd=ROOT,
-        stdout=log,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    proc.log_path = log.name
+class References:
+    """The uninterrupted runs that the interrupted jobs must equal, one per list of overrides, each started
+    in the background once (:meth:`start`) and waited for when compared (a call)."""
 
-    def wait() -> Path:
+    def __init__(self, folder: Path):
+        self.folder, self.procs = folder, {}
+
+    def start(self, args: list[str]) -> None:
+        key = tuple(args)
+        if key in self.procs:
+            return
+        run = self.folder / f"run{len(self.procs)}"
+        run.mkdir(parents=True)
+        log = open(run / "train.log", "w")
+        proc = subprocess.Popen(
+            [sys.executable, "train.py", *args, f"hydra.run.dir={run}"],
+            cwd=ROOT,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        proc.log_path, proc.run_dir = log.name, run
+        self.procs[key] = proc
+
+    def __call__(self, args: list[str]) -> Path:
+        self.start(args)
+        proc = self.procs[tuple(args)]
         finish(proc, HANG_S)
         assert proc.returncode == 0, tail(proc)
-        return folder
+        return proc.run_dir
 
-    yield wait
-    if proc.poll() is None:
-        proc.kill()
-        proc.wait()
+    def stop(self) -> None:
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+
+
+@pytest.fixture(scope="module")
+def reference(cluster, tmp_path_factory):
+    refs = References(tmp_path_factory.mktemp("reference"))
+    yield refs
+    refs.stop()
 
 
 def test_time_limit_signals_checkpoints_requeues_and_resumes_bit_for_bit(cluster, reference, tmp_path):
@@ -188,7 +210,8 @@ def test_time_limit_signals_checkpoints_requeues_and_resumes_bit_for_bit(cluster
     submitit (scontrol requeue from inside the job), starts again after Slurm's requeue delay and finishes.
     Once requeued, its limit is raised to an hour, so that the next attempt runs to the end instead of
     being signalled again at 15 s (which works too, but makes the test's length depend on the machine's
-    speed). The uninterrupted reference run runs meanwhile, beside it."""
+    speed). The uninterrupted reference run starts once the job is requeued: beside it from the start, it
+    slowed the job's start-up towards the signal and took twice as long itself."""
     sweep = tmp_path / "sweep"
     t0 = time.perf_counter()
     proc = cluster.train(
@@ -202,6 +225,7 @@ def test_time_limit_signals_checkpoints_requeues_and_resumes_bit_for_bit(cluster
             time.sleep(0.5)
         ours = next(p.name for p in (sweep / ".submitit").iterdir() if p.name.isdigit())
         cluster.run("scontrol", "update", f"jobid={ours}", "TimeLimit=60")
+        reference.start(LONG)
         finish(proc, HANG_S)
     finally:
         if proc.poll() is None:
@@ -215,7 +239,7 @@ def test_time_limit_signals_checkpoints_requeues_and_resumes_bit_for_bit(cluster
     assert stops, f"the job was never signalled (ran {wall:.0f} s):\n{logs[-3000:]}"
     assert "Job has timed out" in logs and "Requeued job" in logs, logs[-3000:]  # submitit's own lines
     assert len(stops) == 1 and resumes == stops, (stops, resumes)  # resumed from the signal's checkpoint
-    assert_same_run(job, reference())
+    assert_same_run(job, reference(LONG))
     stamp = r"submitit INFO \((\S+ \S+)\) - "
     requeued = re.findall(stamp + "Requeued job", logs)
     started = re.findall(stamp + "Starting with", logs)
@@ -232,7 +256,8 @@ def test_preemption_by_scontrol_requeue_resumes_bit_for_bit(cluster, reference, 
     again and train.py resumes from the checkpoint in the job's folder."""
     sweep = tmp_path / "sweep"
     t0 = time.perf_counter()
-    proc = cluster.train("-m", *SLURM, NO_LIMIT, *LONG, sweep=sweep, wait=False)
+    reference.start(REQUEUED)
+    proc = cluster.train("-m", *SLURM, NO_LIMIT, *REQUEUED, sweep=sweep, wait=False)
     try:
         deadline = time.time() + HANG_S
         while "team size n=" not in job_logs(sweep):  # the training loop is about to start
@@ -263,7 +288,7 @@ def test_preemption_by_scontrol_requeue_resumes_bit_for_bit(cluster, reference, 
     stops = re.findall(r"boxpush: stopped by SIGTERM at env step ([\d,]+)", logs)
     resumes = re.findall(r"resumed from \S+ at env step ([\d,]+)", logs)
     assert len(stops) == 1 and resumes == stops, (stops, resumes, logs[-3000:])
-    assert_same_run(sweep / "n2_s0_full_j0", reference())
+    assert_same_run(sweep / "n2_s0_full_j0", reference(REQUEUED))
     print(
         f"\npre-emption: stopped at env step {stops[0]}, states {sorted(seen)}, running again {restarted:.1f} s after "
         f"scontrol requeue; "

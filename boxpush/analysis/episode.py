@@ -20,7 +20,9 @@ from ..env import BoxPushEnv, EnvConfig, RewardConfig  # noqa: E402
 from ..env.boxpush_env import INFO_FLAGS, INFO_KEYS  # noqa: E402
 from ..env.geometry import box_corners  # noqa: E402
 from ..env.task import TaskConfig  # noqa: E402
-from ..learners.qnet import StackedDuelingQNet, greedy_actions  # noqa: E402
+from ..errors import BoxpushError  # noqa: E402
+from ..learners.greedy import greedy_actions  # noqa: E402
+from ..learners.qnet import StackedDuelingQNet  # noqa: E402
 from ..training.checkpoint import load_final  # noqa: E402
 from .task_layout import draw_bodies, frame_arena  # noqa: E402
 
@@ -112,7 +114,7 @@ def trajectory_figure(run_dir: Path, path: Path, replica: int | None = None, eve
     return path
 
 
-class VideoError(RuntimeError):
+class VideoError(BoxpushError, RuntimeError):
     """An episode video could not be written; the message says which file and why, in one line."""
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from optuna.exceptions import ExperimentalWarning
 
-from ..errors import ConfigError
+from ..errors import BoxpushError, ConfigError
 from .schema import DesignConfig
 from .storage import (
     INTERRUPTED,
@@ -208,9 +208,7 @@ class Worker:
     def run_trial(self, study, trial, folder: Path) -> None:
         import optuna
 
-        from ..learners.iql import NumericalError
-        from ..training.checkpoint import CheckpointError, RunLocked, no_space
-        from ..training.logging import RecordsError
+        from ..training.checkpoint import RunLocked, no_space
         from ..training.resources import ResourceError
         from ..training.trainer import Trainer
 
@@ -302,7 +300,7 @@ class Worker:
                     raise
                 fail(f"no space left on device in {run_dir}", retry=True)
                 raise WorkerStopped(f"no space left on device in {run_dir}; the trial is queued again") from None
-            except (ConfigError, NumericalError, CheckpointError, RecordsError) as exc:  # the trial's own
+            except BoxpushError as exc:  # the trial's own (a diverged loss, a refused or damaged run folder)
                 fail(str(exc), retry=False)
                 return
             except (SystemExit, KeyboardInterrupt) as exc:  # a stop signal: the trainer wrote a checkpoint

@@ -17,9 +17,9 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from ..errors import ConfigError
+from ..errors import BoxpushError, ConfigError
 from ..training.entry import remove_unused_run_folder
-from .transfer import EvaluationError, evaluate_transfer
+from .transfer import evaluate_transfer
 
 
 def fail(message: str, code: int = 2):
@@ -122,7 +122,7 @@ def evaluate_from_hydra(cfg: DictConfig) -> dict:
     t0 = time.perf_counter()
     try:
         result = evaluate_transfer(tcfg)
-    except (EvaluationError, ConfigError) as exc:
+    except BoxpushError as exc:  # a refused source or protocol, a machine without the memory
         if not tcfg.output_dir:  # Hydra's own output folder of a refused evaluation: nothing in it is a result
             remove_unused_run_folder(out)
         fail(str(exc))

@@ -40,15 +40,16 @@ from ..env import BoxPushEnv, EnvConfig, RewardConfig
 from ..env.episodes import run_episodes
 from ..env.schema import OBS_LAYOUT_KEYS
 from ..env.task import TaskConfig, check_in_arena, task_preset
-from ..errors import ConfigError
-from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet, greedy_actions
+from ..errors import BoxpushError, ConfigError
+from ..learners.greedy import greedy_actions
+from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet
 from ..stats import cluster_bootstrap_ci, mean_and_se
 from ..training.checkpoint import FINAL, CheckpointError, load_final, split_task
 from ..training.resources import WORLD_BYTES, ResourceError, qnet_params, require_memory
 from .schema import TransferConfig
 
 
-class EvaluationError(RuntimeError):
+class EvaluationError(BoxpushError, RuntimeError):
     """Bad inputs to the transfer evaluation; the message says what and where."""
 
 

@@ -83,7 +83,7 @@ def time_updates(group_size: int, obs_size: int, hidden, n_actions: int, batch_s
             update(x, rows, action, y)
 
         def run_fused():
-            learners.fused(x, action, y=y)
+            learners.updater.fused(x, action, y=y)
             fused_adam_step(learners.optimizer)
 
         times: dict[str, list[float]] = {"native": [], "fused": []}

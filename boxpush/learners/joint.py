@@ -32,6 +32,7 @@ from torchrl.objectives import QMixerLoss, ValueEstimators
 from .iql import IQLearners
 from .qnet import PARAM_NAMES, dueling_forward, flat, q_from_heads
 from .replay import JointSampler
+from .updates import DQNUpdate
 
 
 class ReplicaMixers(nn.Module):
@@ -121,8 +122,15 @@ class JointQLearners(IQLearners):
         loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.gamma)
         return loss
 
+    def _build_update(self) -> TeamUpdate:
+        return TeamUpdate(self)
+
     def _sampler(self) -> JointSampler:
         return JointSampler(self.group_shape[0])
+
+    def target_params(self) -> dict[str, torch.Tensor]:
+        target = self.loss.target_local_value_network_params  # HardUpdate copies into these in place
+        return {k: target.get(("module", "0", "module", k)) for k in PARAM_NAMES}
 
     @property
     def mixer(self) -> nn.Module:
@@ -173,22 +181,6 @@ class JointQLearners(IQLearners):
             batch_size=[B, S],
         )
 
-    def update(self, sample: TensorDictBase | None = None) -> torch.Tensor:
-        """One gradient step of every replica's team; returns each replica's loss ``[S]`` repeated for its
-        agents, ``[S, n]`` (detached)."""
-        td = self.sample() if sample is None else sample
-        self.optimizer.zero_grad(set_to_none=True)
-        if self.cfg.update == "direct":
-            per_replica = self.direct_loss(td)
-            per_replica.sum().backward()  # replica r's parameters enter only its own term
-        else:
-            loss = self.loss(td)["loss"]  # the mean over [batch, S]
-            per_replica = td.get("td_error").squeeze(-1).mean(0)  # QMixerLoss's squared TD errors [batch, S]
-            # × S: the gradient of replica r's parameters is that of its own minibatch mean, whatever S is
-            (loss * self.group_shape[0]).backward()
-        self.optimizer.step()
-        return per_replica.detach().unsqueeze(-1).expand(self.group_shape)
-
     def direct_loss(self, td: TensorDictBase) -> torch.Tensor:
         """``QMixerLoss``'s arithmetic on the stacked networks directly: each replica's mean squared TD error
         of Q_tot ``[S]``, differentiable in the online networks and mixer."""
@@ -201,8 +193,7 @@ class JointQLearners(IQLearners):
         online = flat(self.qnet.params(), 2)
         chosen = q_from_heads(dueling_forward(online, per_agent(state))).gather(-1, action)  # [G, B, 1]
         with torch.no_grad():
-            target = self.loss.target_local_value_network_params
-            target = flat({k: target.get(("module", "0", "module", k)) for k in PARAM_NAMES}, 2)
+            target = flat(self.target_params(), 2)
             best_next = q_from_heads(dueling_forward(target, per_agent(next_state))).amax(-1, keepdim=True)
             if self.cfg.name == "vdn":  # no parameters
                 next_tot = self._mix(best_next, next_state)
@@ -221,3 +212,29 @@ class JointQLearners(IQLearners):
         q = chosen.view(S, n, -1).permute(2, 0, 1).unsqueeze(-1)  # [B, S, n, 1]
         mixer = self.mixer
         return mixer(q) if self.cfg.name == "vdn" else mixer(q, state)
+
+
+class TeamUpdate(DQNUpdate):
+    """One gradient step of every replica's team value (``algo.update``: ``direct``, the team loss from the
+    stacked networks' own forward and the mixer, or ``torchrl``, TorchRL's ``QMixerLoss``); the memory keeps
+    no TD targets."""
+
+    def __init__(self, learners: JointQLearners):
+        super().__init__(learners)
+        self.name = learners.cfg.update
+
+    def update(self, sample: TensorDictBase | None = None) -> torch.Tensor:
+        """Returns each replica's loss ``[S]`` repeated for its agents, ``[S, n]`` (detached)."""
+        learners = self.learners
+        td = learners.sample() if sample is None else sample
+        learners.optimizer.zero_grad(set_to_none=True)
+        if self.name == "direct":
+            per_replica = learners.direct_loss(td)
+            per_replica.sum().backward()  # replica r's parameters enter only its own term
+        else:
+            loss = learners.loss(td)["loss"]  # the mean over [batch, S]
+            per_replica = td.get("td_error").squeeze(-1).mean(0)  # QMixerLoss's squared TD errors [batch, S]
+            # × S: the gradient of replica r's parameters is that of its own minibatch mean, whatever S is
+            (loss * learners.group_shape[0]).backward()
+        learners.optimizer.step()
+        return per_replica.detach().unsqueeze(-1).expand(learners.group_shape)

@@ -18,12 +18,12 @@ Input ``[..., *group, obs]`` → output ``[..., *group, 6]``: every leading dim 
 groups (a minibatch, or several test worlds per replica).
 
 :meth:`StackedDuelingQNet.from_params` is the one way to rebuild networks from saved parameters (the
-trainer's final snapshot, a final-networks file, a transfer team), and :func:`greedy_actions` the greedy
+trainer's final snapshot, a final-networks file, a transfer team), and ``greedy.greedy_actions`` the greedy
 policy of evaluation, transfer and figures. Training's policy is TorchRL's ``QValueModule`` and
 ``EGreedyModule`` (``iql.py``), whose greedy action is the same argmax (tested); neither evaluation nor
 training's ``act`` goes through them, because their tensordict bookkeeping made a transfer cell's forward
 1.1-1.6x slower and an acting step at n = 8, S = 16 1.5x slower. Where the native kernel builds
-(``native.py``), :func:`greedy_actions` and training's ``act`` compute the same forward with it, one network
+(``native.py``), ``greedy_actions`` and training's ``act`` compute the same forward with it, one network
 at a time (1.4-1.8x for evaluation's batches).
 """
 
@@ -149,30 +149,3 @@ class StackedDuelingQNet(nn.Module):
 
     def architecture(self) -> dict:
         return {"obs_size": self.obs_size, "hidden": list(self.hidden), "n_actions": self.n_actions}
-
-
-def greedy_actions(qnet: StackedDuelingQNet, obs: torch.Tensor) -> torch.Tensor:
-    """Greedy actions ``[B, n]`` for observations ``[B, n, obs]`` where B = E × (replicas), replica-minor.
-
-    World b is served by replica ``b % R``: E test worlds per replica share that replica's networks (E = 1:
-    one world per replica, as a transfer cell's one team per episode).
-    """
-    from . import native  # (here: native.py imports this module)
-
-    R = qnet.group_shape[0]
-    B, n = obs.shape[:2]
-    if B % R:
-        raise ValueError(f"{B} worlds cannot be split evenly over {R} replicas")
-    with torch.no_grad():
-        if (
-            len(qnet.group_shape) == 2
-            and qnet.group_shape[1] == n
-            and not native.unavailable_reason(qnet.hidden, qnet.n_actions)
-        ):
-            # the compiled forward where it builds: 1.4-1.8x the batched products for evaluation's batches
-            G, E = qnet.n_groups, B // R
-            rows = torch.arange(E).view(1, E) * G + torch.arange(G).view(G, 1)  # world e of network g
-            q = native.dueling_q(qnet.params(), qnet.architecture(), obs.contiguous(), rows.contiguous())
-            return q.argmax(-1).T.reshape(B, n)  # [G, E] -> [E, R, n] -> [B, n]
-        q = qnet(obs.reshape(B // R, R, n, obs.shape[-1]))
-    return q.argmax(-1).reshape(B, n)

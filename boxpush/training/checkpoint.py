@@ -27,6 +27,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..errors import BoxpushError
+
 CHECKPOINT = "checkpoint.pt"
 PREVIOUS = "checkpoint.prev.pt"
 FINAL = "final_networks.pt"
@@ -36,7 +38,7 @@ _MARK = "boxpush.checkpoint/1"
 _NUMPY = "__numpy__"  # a numpy array stored as a tensor: {"__numpy__": tensor}
 
 
-class CheckpointError(RuntimeError):
+class CheckpointError(BoxpushError, RuntimeError):
     pass
 
 

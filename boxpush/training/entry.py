@@ -11,7 +11,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from ..errors import ConfigError
+from ..errors import BoxpushError, ConfigError
 from .layout import FAILED_FILE
 from .logging import command
 
@@ -120,9 +120,7 @@ def _train_from_hydra(cfg: DictConfig) -> dict:
     from hydra.types import RunMode
 
     from ..config import to_run_config
-    from ..learners.iql import NumericalError
-    from .checkpoint import CheckpointError, RunLocked, no_space
-    from .logging import RecordsError
+    from .checkpoint import RunLocked, no_space
     from .resources import ResourceError
     from .trainer import Trainer
 
@@ -151,7 +149,7 @@ def _train_from_hydra(cfg: DictConfig) -> dict:
         if single:
             remove_unused_run_folder(run_dir)
         fail(str(exc))
-    except (CheckpointError, ConfigError, RecordsError) as exc:  # refused: this folder belongs to another start
+    except BoxpushError as exc:  # refused: this folder belongs to another start, or its files are damaged
         restore_hydra_files(run_dir)
         if single and not isinstance(exc, RunLocked):
             remove_unused_run_folder(run_dir)
@@ -175,7 +173,7 @@ def _train_from_hydra(cfg: DictConfig) -> dict:
     keep_hydra_files(run_dir)
     try:
         return trainer.run()
-    except (CheckpointError, ConfigError, NumericalError, RecordsError) as exc:
+    except BoxpushError as exc:  # a diverged loss, a damaged record, a full machine: one line, exit 1
         fail(str(exc))
     except KeyboardInterrupt:  # outside the loop (start-up, final evaluation): the last checkpoint stays
         fail(f"interrupted (SIGINT) outside the training loop; the last checkpoint in {run_dir} is kept", 130)

@@ -25,6 +25,7 @@ from pathlib import Path
 import torch
 
 from ..env.rewards import TERMS
+from ..errors import BoxpushError
 from ..stats import mean_and_se
 
 # total is the team reward's return; agent_return_min/max the smallest and largest of the agents' own returns
@@ -67,7 +68,7 @@ SCALARS = {
 }
 
 
-class RecordsError(RuntimeError):
+class RecordsError(BoxpushError, RuntimeError):
     pass
 
 

@@ -6,11 +6,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..env.geometry import N_ACTIONS
+from ..errors import BoxpushError
 
 WORLD_BYTES = 32 * 1024  # one BoxPushEnv world with its cached state (measured: 28 kB)
 
 
-class ResourceError(RuntimeError):
+class ResourceError(BoxpushError, RuntimeError):
     pass
 
 

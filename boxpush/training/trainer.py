@@ -43,8 +43,9 @@ from ..env.boxpush_env import INFO_FLAGS, INFO_KEYS
 from ..env.episodes import run_episodes
 from ..env.task import TaskConfig
 from ..learners import auto_update
+from ..learners.greedy import greedy_actions
 from ..learners.iql import NumericalError
-from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet, greedy_actions
+from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet
 from ..learners.registry import make_learners
 from . import checkpoint as ckpt
 from .layout import RESULT_FILE, RUN_FILE
