@@ -1,6 +1,5 @@
 # QMIX with its own learner settings at n = 8 on the T: does it still spin the box when tuned? (docs/baselines.md
-# ran it at IQL's Table 2 settings.) For VDN: a copy of this file with study: joint_vdn_n8, algo=vdn in
-# train_overrides, and algo.mixing_embed_dim removed from params and baseline (VDN has no mixer).
+# ran it at IQL's Table 2 settings.) VDN's search is design=joint_vdn (conf/design/joint_vdn.yaml).
 study: joint_qmix_n8      # the study's name: its storage outputs/design/<study>.db, its trials outputs/design/<study>/
 storage: sqlite           # sqlite | journal | journal:<file> | a database URL (see conf/design/reward.yaml)
 trials: 16                # finished trials the study aims for, over all workers
