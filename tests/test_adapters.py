@@ -13,7 +13,7 @@ from boxpush.adapters.gymnasium_env import ENV_ID, BoxPushGymEnv
 from boxpush.adapters.pettingzoo_env import env as aec_env
 from boxpush.adapters.pettingzoo_env import parallel_env
 from boxpush.env import BoxPushEnv, ConfigError
-from boxpush.env.boxpush_env import INFO_FLAGS, INFO_KEYS
+from boxpush.env.boxpush_env import INFO_FLAGS, INFO_KEYS, INFO_MOTION
 from boxpush.env.schema import reward_preset
 from boxpush.env.scripted import ScriptedTeam
 
@@ -207,7 +207,7 @@ def test_episode_end_removes_every_agent_and_infos_carry_every_term():
     assert infos == {"agent_0": {}, "agent_1": {}}
     for t in range(3):
         obs, rewards, terminations, truncations, infos = pz.step({"agent_0": 0, "agent_1": 1})
-        assert set(infos["agent_0"]) == set(INFO_KEYS) | set(INFO_FLAGS)
+        assert set(infos["agent_0"]) == set(INFO_KEYS) | set(INFO_FLAGS) | set(INFO_MOTION)
         assert rewards["agent_0"] == rewards["agent_1"] == infos["agent_0"]["total"]
         assert truncations["agent_0"] is (t == 2) and terminations["agent_0"] is False
     assert pz.agents == []

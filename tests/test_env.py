@@ -86,6 +86,19 @@ def test_long_side_push_turns_by_about_one_degree_per_second():
     assert math.degrees(w) == pytest.approx(0.99, abs=0.005)
 
 
+def test_the_box_angular_speed_is_reported_after_each_step():
+    """``("info", "angular_speed")`` is |ω| in rad/s after the step: 0 at a reset and for a push through the
+    centre, 37.5 / 2175 rad/s per long-side push (above), whatever its sense."""
+    env = BoxPushEnv(n_agents=2, batch_size=2)
+    td = env.reset()
+    assert torch.equal(td["info", "angular_speed"], torch.zeros(2, 1))
+    for world in (0, 1):
+        place(env, 400, 400, 0, index=world)
+    speed = step(env, [[1, 1], [0, 0]])["info", "angular_speed"].squeeze(-1)  # world 0 turns, world 1 does not
+    assert speed[0].item() == pytest.approx(2 * 37.5 / 2175, rel=1e-6) and speed[1].item() < 1e-9
+    assert speed.tolist() == pytest.approx(np.abs(env.physics.angular_velocity).tolist(), rel=1e-6)
+
+
 def test_pushes_of_a_team_add_up_and_opposite_pushes_cancel():
     env = BoxPushEnv(n_agents=4)
     env.reset()

@@ -4,6 +4,7 @@ killed after a retirement resumes to the identical result."""
 import csv
 import json
 
+import helpers
 import numpy as np
 import pytest
 import torch
@@ -176,3 +177,33 @@ def test_a_checkpoint_from_before_retiring_existed_resumes_in_lockstep_only(tmp_
     resumed = Trainer(config(retire=False, checkpoint_every=30), run, log=lambda *_: None)
     assert resumed.step == 30 and resumed.live.tolist() == [0, 1, 2, 3]
     assert len(resumed.run()["final_scores"]) == 4
+
+
+def test_episode_records_hold_the_box_mean_angular_speed_of_each_episode(tmp_path):
+    """episodes.csv's ``angular_speed`` is the mean over the episode's steps of the env's per-step |ω|
+    (``("info", "angular_speed")``), recomputed here from every step the trainer took."""
+    cfg = helpers.short_run_config(seeds=2, episodes=6, retire_finished=False)
+    trainer = Trainer(cfg, tmp_path / "run", log=lambda *_: None)
+    real_step = trainer.env.step_and_maybe_reset
+    total, steps, expected = [0.0, 0.0], [0, 0], {0: [], 1: []}
+
+    def recording_step(td):
+        out, nxt = real_step(td)
+        speed = out["next", "info", "angular_speed"].squeeze(-1).tolist()
+        done = out["next", "done"].squeeze(-1).tolist()
+        for world in (0, 1):
+            total[world] += speed[world]
+            steps[world] += 1
+            if done[world]:
+                expected[world].append(total[world] / steps[world])
+                total[world], steps[world] = 0.0, 0
+        return out, nxt
+
+    trainer.env.step_and_maybe_reset = recording_step
+    trainer.run()
+    rows = list(csv.DictReader((tmp_path / "run" / "episodes.csv").open()))
+    for replica in (0, 1):
+        recorded = [float(r["angular_speed"]) for r in rows if int(r["replica"]) == replica]
+        assert len(recorded) == 6
+        assert recorded == pytest.approx(expected[replica][:6], rel=1e-5, abs=1e-9)
+    assert max(float(r["angular_speed"]) for r in rows) > 0.005  # random pushes turn the box

@@ -388,7 +388,7 @@ def old_env_config(**values) -> dict:
 
 
 def test_a_run_saved_before_the_task_layer_resumes_as_the_t():
-    from boxpush.training.trainer import config_diffs
+    from boxpush.training.run_folder import config_diffs
 
     current = {"env": asdict(EnvConfig()), "task": asdict(task_preset("t")), "seed": 0}
     assert config_diffs({"env": old_env_config(), "seed": 0}, current) == []

@@ -26,7 +26,7 @@ class Transition:
     rewards: np.ndarray  # [n] float32: each agent's reward (the shared R_tot repeated, or its difference reward)
     terminated: bool  # the box touched the target, or a wall with on_wall="end"
     truncated: bool  # max_steps reached without terminating
-    info: dict  # every reward term, the score, success and wall flags of this step
+    info: dict  # every reward term, the score, success and wall flags of this step, the box's angular speed
 
 
 class OneWorld:

@@ -17,7 +17,8 @@ space is its ``("agents", "observation")`` spec for the one agent (``Box(-inf, i
 default), the action space its ``("agents", "action")`` spec (``Discrete(6)``: the push region). The
 episode terminates when the box touches the target (or a wall, with ``on_wall="end"``) and is truncated by
 the env's own ``max_steps`` (so the registration adds no ``TimeLimit``). ``info`` after a step holds every
-reward term, ``total``, ``score``, ``success`` and ``wall``; after a reset it is empty. Seeding: as for
+reward term, ``total``, ``score``, ``success``, ``wall`` and the box's ``angular_speed`` (rad/s); after a
+reset it is empty. Seeding: as for
 the PettingZoo adapter (``reset(seed=s)`` gives ``BoxPushEnv(seed=s)``'s starts). Teams of several agents
 are the PettingZoo adapter's job (:mod:`boxpush.adapters.pettingzoo_env`).
 """

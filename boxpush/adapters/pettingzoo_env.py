@@ -22,8 +22,8 @@ What PettingZoo sees:
   (``Discrete(6)``: the push region). Every agent sees the same state; its reward is the team's R_tot, or
   its own difference reward with ``reward="difference"`` (``rewards`` then differ between agents).
 * ``infos[agent]`` after a step: every reward term (``rewards.TERMS``: the paper's four and the two shaping terms),
-  their sum ``total``, the 0–100 ``score`` and the ``success`` and ``wall`` flags of that step; ``{}``
-  after a reset.
+  their sum ``total``, the 0–100 ``score``, the ``success`` and ``wall`` flags of that step and the box's
+  ``angular_speed`` (|ω|, rad/s) after it; ``{}`` after a reset.
 * ``state()`` is the shared state (the observation every agent sees), ``state_space`` its space.
 * ``reset(seed=s)`` gives the starts of ``BoxPushEnv(seed=s)``; ``reset()`` continues; the first
   ``reset()`` without a seed seeds from OS entropy. ``options`` are accepted and ignored (none defined).

@@ -4,7 +4,8 @@
 
 For every finished run (team size n, algorithm): the final greedy score (20 test episodes per replica after
 training) as the mean over replicas with a 95 % percentile-bootstrap interval, the training return of the
-last ``--window`` episodes, wall time and replica-steps per second; and per team size, each joint method
+last ``--window`` episodes, their mean length and the box's mean angular speed |ω| (how much the team spins
+the box; absent for runs recorded before it was logged), wall time and replica-steps per second; and per team size, each joint method
 against IQL (``inference.difference``: bootstrap interval of the difference, Welch's p, Hedges' g, the
 smallest difference the design detects with 80 % power). Writes ``baselines.csv`` and ``baselines.json``
 into ``--out`` and prints a Markdown table.
@@ -43,6 +44,8 @@ def rows_by_method(runs: list[Path], window: int) -> list[dict]:
                 "final_scores": scores.round(2).tolist(),
                 "train_return_last_mean": row["train_return_last_mean"],
                 "train_score_last_mean": row["train_score_last_mean"],
+                "length_last_mean": row["length_last_mean"],
+                "angular_speed_last_mean": row["angular_speed_last_mean"],
                 "wall_seconds": row["wall_seconds"],
                 "replica_steps_per_second": row["replica_steps_per_second"],
                 "run": str(row["_dir"]),
@@ -74,14 +77,18 @@ def main(argv: list[str] | None = None) -> int:
         w.writeheader()
         w.writerows(rows)
     (args.out / "baselines.json").write_text(json.dumps({"runs": rows, "against_iql": versus}, indent=2))
+    last = f"last {args.window}"
     print(
-        "| n | method | replicas | final greedy score (95 % CI) | training return, last 100 | wall time | replica-steps/s |"
+        f"| n | method | replicas | final greedy score (95 % CI) | training return, {last} | episode length, {last} "
+        f"| box |ω| (rad/s), {last} | wall time | replica-steps/s |"
     )
-    print("|---:|---|---:|---|---:|---:|---:|")
+    print("|---:|---|---:|---|---:|---:|---:|---:|---:|")
     for r in rows:
+        spin = r["angular_speed_last_mean"]
         print(
             f"| {r['n_agents']} | {r['algo']} | {r['replicas']} | {r['final_score_mean']:.1f} "
             f"({r['final_score_ci_low']:.1f}–{r['final_score_ci_high']:.1f}) | {r['train_return_last_mean']:.1f} | "
+            f"{r['length_last_mean']:.1f} | {'-' if spin is None else f'{spin:.4f}'} | "
             f"{r['wall_seconds'] / 60:.1f} min | {r['replica_steps_per_second']:.0f} |"
         )
     print("\n| n | method − IQL | difference (95 % CI) | Welch p | Hedges' g | detectable at 80 % power |")

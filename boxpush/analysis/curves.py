@@ -43,7 +43,7 @@ def read_records(run_dir: Path) -> dict[str, np.ndarray]:
             rows = list(reader)
             for r in rows:  # an older run's file: the columns added since, as that run would have had them
                 for c in missing:
-                    r[c] = r[ADDED_LATER[c]] if ADDED_LATER[c] else "0"
+                    r[c] = r[ADDED_LATER[c]] if ADDED_LATER[c] in COLUMNS else ADDED_LATER[c]
         if not rows:
             raise ValueError(f"{path} holds no episodes yet")
         replicas = sorted({int(r["replica"]) for r in rows})
@@ -66,7 +66,7 @@ def read_records(run_dir: Path) -> dict[str, np.ndarray]:
 def run_info(run_dir: Path) -> dict:
     """Team size and rotation weight of a run: from its own run.json (Hydra rewrites .hydra/ at every start,
     also a refused one), else its result, else (runs older than run.json) the resolved config."""
-    from ..training.trainer import read_run_file
+    from ..training.run_folder import read_run_file
 
     run_dir = Path(run_dir)
     run = read_run_file(run_dir)

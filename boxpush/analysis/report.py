@@ -47,6 +47,7 @@ def training_rows(runs: list[Path], window: int) -> list[dict]:
         info = run_info(run)
         rec = read_records(run)
         last_mean, last_se = mean_and_se(rec["total"][:, -window:].mean(1))
+        spin = rec["angular_speed"][:, -window:]  # the box's mean |ω| per episode (NaN: a run from before it)
         rows.append(
             {
                 "run": run.name,
@@ -64,6 +65,7 @@ def training_rows(runs: list[Path], window: int) -> list[dict]:
                 "train_return_last_se": last_se,
                 "train_score_last_mean": float(rec["score"][:, -window:].mean()),
                 "length_last_mean": float(rec["length"][:, -window:].mean()),
+                "angular_speed_last_mean": float(spin.mean()) if np.isfinite(spin).all() else None,
                 "replica_steps_per_second": (
                     replica_steps(result) / result["wall_seconds_this_session"]
                     if result.get("wall_seconds_this_session")

@@ -11,7 +11,8 @@ key                             shape        meaning
                                              the paper) or its difference reward R_tot − R₋ᵢ (``difference``)
 done / terminated / truncated   [B, 1]       root flags; the same three under "agents" as [B, n, 1]
 ("info", term)                  [B, 1]       each reward term (``rewards.TERMS``), total, score (0–100),
-                                             success (target reached), wall (wall touched this step)
+                                             success (target reached), wall (wall touched this step),
+                                             angular_speed (the box's |ω| after the step, rad/s)
 ==============================  ===========  ==========================================================
 
 An episode terminates when the box touches the target (goal) or, with ``on_wall="end"``, a wall; it is
@@ -76,6 +77,8 @@ class _Now:
 
 INFO_KEYS = (*TERMS, "total", "score")  # what reward_terms returns
 INFO_FLAGS = ("success", "wall")
+# the box's motion after the step: |ω| in rad/s (how fast it spins, whatever the reward makes of it)
+INFO_MOTION = ("angular_speed",)
 
 
 class BoxPushEnv(EnvBase):
@@ -139,7 +142,7 @@ class BoxPushEnv(EnvBase):
     # ---------------------------------------------------------------- specs
     def _make_specs(self, B: int, n: int) -> None:
         obs = self.cfg.obs_size
-        info = {k: Unbounded((B, 1), dtype=torch.float32) for k in INFO_KEYS}
+        info = {k: Unbounded((B, 1), dtype=torch.float32) for k in INFO_KEYS + INFO_MOTION}
         info.update({k: Categorical(2, (B, 1), dtype=torch.bool) for k in INFO_FLAGS})
         self.observation_spec = Composite(
             agents=Composite(observation=Unbounded((B, n, obs), dtype=torch.float32), shape=(B, n)),
@@ -216,7 +219,7 @@ class BoxPushEnv(EnvBase):
     def _pack_reset(self, obs: torch.Tensor) -> TensorDict:
         """A start-of-episode tensordict: the observation, no flags set, every info term zero."""
         false = torch.zeros(self.batch_size[0], dtype=torch.bool)
-        info = {k: torch.zeros_like(false, dtype=torch.float32) for k in INFO_KEYS}
+        info = {k: torch.zeros_like(false, dtype=torch.float32) for k in INFO_KEYS + INFO_MOTION}
         info.update({k: false for k in INFO_FLAGS})
         return self._pack(obs, false, false, info)
 
@@ -384,6 +387,7 @@ class BoxPushEnv(EnvBase):
         )
         info = {k: torch.from_numpy(terms[k].astype(np.float32)) for k in INFO_KEYS}
         info.update(success=torch.from_numpy(goal), wall=torch.from_numpy(wall))
+        info["angular_speed"] = torch.from_numpy(np.abs(ph.angular_velocity).astype(np.float32))
         reward = info["total"]
         if held_back is not None:
             reward = torch.from_numpy(

@@ -43,17 +43,21 @@ COLUMNS = (
     "score",
     "success",
     "wall",
+    "angular_speed",
 )
-# columns added after runs already wrote records, and how a reader fills them in an older file (an older run
-# had no shaping terms, and every agent's return was the team's)
+# columns added after runs already wrote records, and how a reader fills them in an older file: another
+# column's value (every agent's return was the team's) or a constant (an older run had no shaping terms; it
+# did not record the box's angular speed)
 ADDED_LATER = {
-    "potential_distance": None,
-    "potential_orientation": None,
+    "potential_distance": "0",
+    "potential_orientation": "0",
     "agent_return_min": "total",
     "agent_return_max": "total",
+    "angular_speed": "nan",
 }
 # written as integers: indices, counts, and the per-episode sums of the flags success and wall (steps touching
-# a wall); every other column is a sum of rewards, written with 6 significant digits
+# a wall); every other column is a sum of rewards, or angular_speed (the box's mean |ω| over the episode's
+# steps, rad/s), written with 6 significant digits
 INTEGER_COLUMNS = frozenset({"replica", "episode", "step", "length", "success", "wall"})
 # TensorBoard's train/<tag> of each episode statistic, and the column of episodes.csv it averages
 SCALARS = {
@@ -65,6 +69,7 @@ SCALARS = {
     "score": "score",
     "success": "success",
     "length": "length",
+    "angular_speed": "angular_speed",
 }
 
 

@@ -23,7 +23,7 @@ from hydra.experimental.callback import Callback
 from omegaconf import OmegaConf
 
 from .layout import FAILED_FILE, RESULT_FILE, RUN_FILE
-from .trainer import read_run_file
+from .run_folder import read_run_file
 
 RESULT_KEYS = ("final_score_mean", "final_score_se", "final_scores", "final_success_mean", "env_steps", "networks")
 FIELDS = (

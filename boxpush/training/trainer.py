@@ -14,6 +14,10 @@ it, a finished replica keeps stepping in lockstep (later episodes neither record
 runs of ``docs/reproduction.md`` did. The run ends when every replica has finished. ``self.live`` maps the
 env's worlds and the learners' replicas to replica numbers; everything recorded is by replica number.
 
+Around the loop, each in its own module: whose run a folder holds and whether it may start or resume there
+(``run_folder.py``), the greedy test episodes (``greedy_evaluation.py``), the records and TensorBoard
+(``logging.py``), checkpoints and the folder lock (``checkpoint.py``), memory checks (``resources.py``).
+
 Resume: a checkpoint holds everything that determines the future (networks, targets, Adam, replay memory,
 ε and target counters, RNG states, the exact box states of the worlds, episode accumulators), so a run that
 is killed and resumed from its folder continues bit for bit as if it had not been interrupted.
@@ -23,14 +27,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import shutil
 import signal
 import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import asdict, replace
+from dataclasses import asdict
 from pathlib import Path
 
 import torch
@@ -38,123 +41,32 @@ from tensordict import TensorDictBase
 from tqdm import tqdm
 
 from ..config import EVAL_SEED_OFFSET, RunConfig
-from ..env import BoxPushEnv, EnvConfig, RewardConfig
-from ..env.boxpush_env import INFO_FLAGS, INFO_KEYS
-from ..env.episodes import run_episodes
-from ..env.task import TaskConfig
-from ..learners import auto_update
-from ..learners.greedy import greedy_actions
+from ..env import BoxPushEnv
+from ..env.boxpush_env import INFO_FLAGS, INFO_KEYS, INFO_MOTION
 from ..learners.iql import NumericalError
 from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet
 from ..learners.registry import make_learners
 from . import checkpoint as ckpt
-from .layout import RESULT_FILE, RUN_FILE
+from .greedy_evaluation import evaluate_greedy
+from .layout import RESULT_FILE
 from .logging import EpisodeRecords, Scalars, command, flatten_config, mean_and_se
 from .resources import require_memory, training_memory
+from .run_folder import check_folder_without_checkpoint, concrete_update, config_diffs, readable_json, write_run_file
 
 # the env's per-step info summed over each episode, in the order of the accumulator's columns (``acc``;
 # checkpoints store them with these names, ``acc_keys``)
-SUMMED = INFO_KEYS + INFO_FLAGS
+SUMMED = INFO_KEYS + INFO_FLAGS + INFO_MOTION
 # the columns of checkpoints written before ``acc_keys`` (and before the shaping terms, which were 0 then)
-SUMMED_BEFORE_SHAPING = tuple(k for k in SUMMED if k not in ("potential_distance", "potential_orientation"))
+SUMMED_BEFORE_SHAPING = tuple(
+    k for k in INFO_KEYS + INFO_FLAGS if k not in ("potential_distance", "potential_orientation")
+)
 
 
-# Keys added after checkpoints already existed, with the behaviour those checkpoints ran with: resuming one
-# compares against this value (so an old lockstep run resumes with train.retire_finished=false, and a run
-# from before the fused update resumes, bit for bit, with algo.update=autograd).
-KEYS_ADDED_LATER = {
-    ("train", "retire_finished"): False,
-    ("algo", "update"): "autograd",
-    ("train", "flush_denormal"): False,
-    ("algo", "name"): "iql",
-    ("reward", "potential_distance"): 0.0,
-    ("reward", "potential_orientation"): 0.0,
-    ("reward", "shaping_gamma"): None,
-    ("reward", "credit"): "shared",
-    ("train", "env_steps"): 0,
-    ("algo", "optimizer"): "adam",
-}
-
-# Keys that may change between a run's sessions: they change neither its numbers nor its records.
-MAY_CHANGE = {
-    ("train", "threads"),
-    ("train", "progress"),
-    ("train", "checkpoint_every_steps"),
-    ("train", "log_every_steps"),
-}
-RUN_FORMAT = "boxpush.run/1"
 STOP_SIGNALS = (
     signal.SIGTERM,
     signal.SIGINT,
     signal.SIGUSR2,
 )  # SIGUSR2: what submitit asks Slurm to send before a time limit
-HYDRA_OWN = {".hydra", ".lock", ".boxpush-hydra"}  # what Hydra, the lock and the entry put into a run folder, not a run
-
-
-def config_diffs(saved: dict, current: dict) -> list[str]:
-    """``key: saved -> current`` for every setting that differs, except those that may change."""
-    if "task" not in saved and isinstance(saved.get("env"), dict):  # saved before the task layer: the T
-        env, task = ckpt.split_task(saved["env"])
-        saved = {**saved, "env": env, "task": task}
-    was = lambda g, k: saved.get(g, {}).get(k, KEYS_ADDED_LATER.get((g, k)))
-    diffs = [
-        f"{g}.{k}: {was(g, k)!r} -> {current[g][k]!r}"
-        for g in current
-        if isinstance(current[g], dict)
-        for k in current[g]
-        if (g, k) not in MAY_CHANGE and was(g, k) != current[g][k]
-    ]
-    diffs += [f"{k}: {saved.get(k)!r} -> {current[k]!r}" for k in ("seed",) if saved.get(k) != current[k]]
-    return diffs
-
-
-def read_run_file(run_dir: Path) -> dict | None:
-    """A run folder's ``run.json`` (None if absent or unreadable)."""
-    try:
-        data = json.loads((Path(run_dir) / RUN_FILE).read_text())
-    except (OSError, ValueError):
-        return None
-    return (
-        data
-        if isinstance(data, dict) and data.get("format") == RUN_FORMAT and isinstance(data.get("config"), dict)
-        else None
-    )
-
-
-def evaluate_greedy(
-    qnet: StackedDuelingQNet,
-    env_cfg: EnvConfig,
-    reward: RewardConfig,
-    episodes: int,
-    seed: int,
-    noise: float = 0.0,
-    task: TaskConfig | str = "t",
-) -> dict[str, torch.Tensor]:
-    """``episodes`` greedy test episodes of each replica of ``qnet`` (group ``[R, n]``), all at once.
-
-    The test worlds are seeded by ``seed`` alone, so every replica meets the same start poses. Returns
-    per-replica ``score``, ``success`` and ``length`` means ``[R]``.
-    """
-    R = qnet.group_shape[0]
-    # the team reward's return and the score do not depend on the credit: no counterfactual worlds needed
-    reward = replace(reward, credit="shared")
-    env = BoxPushEnv(env_cfg, reward, batch_size=R * episodes, seed=seed, pose_repeat=R, task=task)
-    gen = torch.Generator().manual_seed(seed)
-    res = run_episodes(env, lambda td: greedy_actions(qnet, td["agents", "observation"]), 1, noise, gen)
-    replica = res["world"] % R
-    out = {}
-    for key in ("score", "success", "length", "return"):
-        total = torch.zeros(R, dtype=torch.float64).index_add_(0, replica, res[key].double())
-        out[key] = total / episodes
-    return out
-
-
-def _readable_json(path: Path) -> bool:
-    try:
-        json.loads(path.read_text())
-        return True
-    except (OSError, ValueError):
-        return False
 
 
 class _Clock:
@@ -201,12 +113,13 @@ class Trainer:
     def _init(self, meta: dict) -> None:
         if self.cfg.train.threads:  # (before auto's timing, which depends on it)
             torch.set_num_threads(self.cfg.train.threads)
-        self.cfg = cfg = self._concrete_update(self.cfg)
+        self.cfg, self.update_choice = concrete_update(self.cfg, self.run_dir)
+        cfg = self.cfg
         ckpt.remove_stale_temporaries(self.run_dir)  # left by killed writes; safe now that we hold the lock
         found = ckpt.find_checkpoint(self.run_dir, warn=self.log)
         self.finished_result = None
         if found is None:
-            self.finished_result = self._check_folder_without_checkpoint()
+            self.finished_result = check_folder_without_checkpoint(self.run_dir, cfg)
         # Adam moments of parameters whose gradient is (nearly) always 0 decay into subnormal floats, which
         # this CPU handles about 50x slower: at env step 20,000 of an 8-agent run 8 % of them were subnormal
         # and an update took 4x as long. Flushing them to 0 (FTZ/DAZ) changes no value above 1.2e-38.
@@ -239,7 +152,7 @@ class Trainer:
         try:
             if resumed is not None:
                 self._restore(resumed)
-            self._write_run_file(meta)
+            write_run_file(self.run_dir, self.cfg, meta, self.update_choice)
             self.writer = SummaryWriter(str(self.run_dir / "tb"), purge_step=self.step if resumed else None)
         except BaseException:
             self.records.close()
@@ -248,74 +161,6 @@ class Trainer:
         self.resumed = resumed is not None
         self._saved_at = self.step if self.resumed else None
         self._last_checkpoint = self.resumed_from  # the newest readable one
-
-    def _concrete_update(self, cfg: RunConfig) -> RunConfig:
-        """``algo.update=auto`` made concrete: the update this run folder's run already used (a resume goes
-        on as it began, bit for bit; a run from before ``auto`` existed recorded ``fused`` or nothing), else
-        the one ``auto`` picks on this machine. run.json (with the reason, ``update_choice``) and
-        checkpoints then record that update."""
-        self.update_choice = None
-        if getattr(cfg.algo, "update", None) != "auto":
-            return cfg
-        run = read_run_file(self.run_dir)
-        saved = (
-            None if run is None else run["config"].get("algo", {}).get("update", KEYS_ADDED_LATER[("algo", "update")])
-        )
-        if saved not in (None, "auto"):  # a resume goes on with it, and keeps the reason it was chosen for
-            update, previous = saved, run.get("update_choice") or {}
-            why = previous.get("why") if previous.get("auto") == saved else None
-            self.update_choice = {"auto": update, "why": why or f"this run folder's run began with {saved}"}
-        else:
-            update, why = auto_update.resolve(cfg.algo, cfg.train.n_seeds * cfg.env.n_agents, cfg.env.obs_size)
-            self.update_choice = {"auto": update, "why": why}
-        return replace(cfg, algo=replace(cfg.algo, update=update))  # (re-validated: native must build here)
-
-    def _check_folder_without_checkpoint(self) -> dict | None:
-        """A folder with no checkpoint: new (only what Hydra put there), this run's own (its run.json),
-        finished (result and networks kept, checkpoints deleted: returns its result), or refused."""
-        run = read_run_file(self.run_dir)
-        if run is None and _readable_json(self.run_dir / RESULT_FILE) and (self.run_dir / ckpt.FINAL).exists():
-            raise ckpt.CheckpointError(
-                f"{self.run_dir} holds a finished run from before run.json existed, and no "
-                "checkpoint to check its settings against; its results stay as they are; "
-                "choose a new run folder"
-            )
-        if run is None:
-            foreign = sorted(
-                p.name + ("/" if p.is_dir() else "")
-                for p in self.run_dir.iterdir()
-                if p.name not in HYDRA_OWN and not (p.is_file() and p.suffix == ".log")
-            )
-            if foreign:
-                shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
-                raise ckpt.CheckpointError(
-                    f"{self.run_dir} holds files but no boxpush run of its own ({shown}); "
-                    "choose an empty or new run folder"
-                )
-            return None
-        diffs = config_diffs(run["config"], asdict(self.cfg))
-        if diffs:
-            raise ckpt.CheckpointError(
-                f"{self.run_dir} holds a run with another configuration ({'; '.join(diffs)}); "
-                "resume with the original settings or choose a new run folder"
-            )
-        result_file = self.run_dir / RESULT_FILE
-        if result_file.exists() or (self.run_dir / ckpt.FINAL).exists():
-            if _readable_json(result_file) and (self.run_dir / ckpt.FINAL).exists():
-                return json.loads(result_file.read_text())
-            raise ckpt.CheckpointError(
-                f"{self.run_dir} holds a finished run whose result.json or {ckpt.FINAL} is "
-                "missing or damaged, and no checkpoint to redo its end from; choose a new run folder"
-            )
-        return None
-
-    def _write_run_file(self, meta: dict) -> None:
-        data = {"format": RUN_FORMAT, "config": asdict(self.cfg), **meta}
-        if self.update_choice is not None:
-            data["update_choice"] = self.update_choice
-        tmp = self.run_dir / f".{RUN_FILE}.tmp-{os.getpid()}"
-        tmp.write_text(json.dumps(data, indent=2))
-        tmp.replace(self.run_dir / RUN_FILE)
 
     # ------------------------------------------------------------------ state
     @property
@@ -418,6 +263,9 @@ class Trainer:
                 "agent_return_max": self.agent_acc[ended].amax(-1),
             }
             episode["total_minus_rotation"] = episode["total"] - episode["rotation"]
+            # the box's mean |ω| over the episode's steps (a run resumed from a checkpoint written before this
+            # column summed it from the resume on: that one episode per replica is an underestimate)
+            episode["angular_speed"] = episode["angular_speed"] / episode["length"]
             self.scalars.add(ended, episode)
             self.records.write(episode)
             self._recent.extend(episode["total"].tolist())
@@ -496,7 +344,7 @@ class Trainer:
         if (
             self.resumed
             and bool(self.frozen.all())
-            and _readable_json(result_file)
+            and readable_json(result_file)
             and (self.run_dir / ckpt.FINAL).exists()
         ):
             # a finished run (e.g. a sweep job run again): nothing to do, report what it found
