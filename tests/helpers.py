@@ -32,6 +32,30 @@ def run_script(
     )
 
 
+def train(*overrides, timeout: float = 600, check: bool = True, env: dict | None = None) -> subprocess.CompletedProcess:
+    """``python train.py <overrides>`` (``run_script``); with ``check``, a failed run raises with the end of its
+    output. ``timeout`` guards against a hang; it is no measure of speed."""
+    proc = run_script("train.py", *overrides, timeout=timeout, env=env)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"train.py failed ({proc.returncode}):\n{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}")
+    return proc
+
+
+def run_outcome(run_dir: Path) -> tuple[dict, str]:
+    """A finished run's final parameters and its episodes.csv: what an interrupted run must end with too."""
+    final = torch.load(Path(run_dir) / "final_networks.pt", weights_only=True)
+    return final["params"], (Path(run_dir) / "episodes.csv").read_text()
+
+
+def assert_same_run(a: Path, b: Path) -> None:
+    """The two runs ended with identical parameters (bit for bit) and identical episode records."""
+    (pa, ra), (pb, rb) = run_outcome(a), run_outcome(b)
+    assert pa.keys() == pb.keys()
+    for name in pa:
+        assert torch.equal(pa[name], pb[name]), f"{b}: {name} differs from {a}"
+    assert ra == rb, f"{b}: episodes.csv differs from {a}'s"
+
+
 def filled_learners(cfg, group_shape, obs_size, steps=60, seed=0):
     """Learners of ``cfg``'s algorithm for ``group_shape = (S, n)`` after ``steps`` env steps of ε-greedy play
     stored in their memory (seeded: the same call gives the same learners)."""

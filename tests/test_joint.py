@@ -230,10 +230,7 @@ TINY = [
 ]
 
 
-def train(*overrides, timeout=400):
-    proc = helpers.run_script("train.py", *overrides, timeout=timeout)
-    assert proc.returncode == 0, f"{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}"
-    return proc
+train = helpers.train
 
 
 @pytest.mark.parametrize("algo, optimizer", [("vdn", "rmsprop"), ("qmix", "adam")])

@@ -51,16 +51,7 @@ def run_until_checkpoints(run_dir: Path, k: int, cfg: RunConfig | None = None) -
     return helpers.run_until_checkpoints(run_dir, k, cfg or config())
 
 
-def outcome(run_dir: Path):
-    final = torch.load(run_dir / ckpt.FINAL, weights_only=True)
-    return final["params"], (run_dir / "episodes.csv").read_text()
-
-
-def assert_same(a: Path, b: Path) -> None:
-    (pa, ra), (pb, rb) = outcome(a), outcome(b)
-    for name in pa:
-        assert torch.equal(pa[name], pb[name]), name
-    assert ra == rb
+assert_same = helpers.assert_same_run
 
 
 @pytest.fixture(scope="module")

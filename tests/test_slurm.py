@@ -20,7 +20,6 @@ from pathlib import Path
 
 import helpers
 import pytest
-import torch
 
 from boxpush.training.sweep import FIELDS
 
@@ -135,21 +134,8 @@ def cluster(tmp_path_factory):
         print(stop.stderr.strip())
 
 
-def load_networks(path: Path) -> dict:
-    try:
-        return torch.load(path, weights_only=True)
-    except Exception:  # an older, pickled final_networks.pt
-        return torch.load(path, weights_only=False)
-
-
 def assert_same_run(job: Path, reference: Path) -> None:
-    a, b = load_networks(job / "final_networks.pt"), load_networks(reference / "final_networks.pt")
-    assert a["params"].keys() == b["params"].keys()
-    for name in a["params"]:
-        assert torch.equal(a["params"][name], b["params"][name]), f"{job}: {name} differs from the uninterrupted run"
-    assert (job / "episodes.csv").read_text() == (reference / "episodes.csv").read_text(), (
-        f"{job}: episodes.csv differs"
-    )
+    helpers.assert_same_run(reference, job)
     ra, rb = (json.loads((d / "result.json").read_text()) for d in (job, reference))
     for key in ("final_score_mean", "final_score_se", "final_scores", "final_success_mean", "env_steps"):
         assert ra[key] == rb[key], key

@@ -128,8 +128,8 @@ def test_experiment_files_only_set_known_keys():
             )
 
 
-def run_train(*args, timeout=300):
-    return helpers.run_script("train.py", *args, timeout=timeout)
+def run_train(*args, timeout=600):
+    return helpers.train(*args, timeout=timeout, check=False)
 
 
 def test_four_job_multirun_through_joblib_writes_the_summary(tmp_path):

@@ -7,7 +7,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import helpers
 import pytest
@@ -28,11 +27,7 @@ TINY = [
 ]
 
 
-def train(*overrides, timeout=300, check=True):
-    proc = helpers.run_script("train.py", *overrides, timeout=timeout)
-    if check and proc.returncode != 0:
-        raise AssertionError(f"train.py failed ({proc.returncode}):\n{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}")
-    return proc
+train = helpers.train
 
 
 @pytest.mark.parametrize(
@@ -78,11 +73,6 @@ def test_bad_values_are_refused_when_the_config_is_built(override, message):
     )
 
 
-def final_state(run_dir: Path):
-    final = torch.load(run_dir / "final_networks.pt", weights_only=False)
-    return final["params"], (run_dir / "episodes.csv").read_text()
-
-
 def test_killed_run_resumes_to_identical_parameters_and_records(tmp_path):
     """SIGKILL at three moments, one of them half way through writing a checkpoint, then resume each time."""
     whole, broken = tmp_path / "whole", tmp_path / "broken"
@@ -113,11 +103,7 @@ def test_killed_run_resumes_to_identical_parameters_and_records(tmp_path):
 
     out = train(*args, f"hydra.run.dir={broken}")
     assert "resumed from" in out.stdout
-    p_whole, rec_whole = final_state(whole)
-    p_broken, rec_broken = final_state(broken)
-    for name in p_whole:
-        assert torch.equal(p_whole[name], p_broken[name]), name
-    assert rec_whole == rec_broken  # no episode lost or recorded twice
+    helpers.assert_same_run(whole, broken)  # no episode lost or recorded twice
 
 
 @pytest.mark.skipif(bool(native.unavailable_reason()), reason="the native kernel does not build here")
@@ -242,7 +228,7 @@ def test_same_seed_is_bit_identical_and_another_seed_differs(tmp_path):
     runs = {}
     for name, seed in (("a", 0), ("b", 0), ("c", 1)):
         train(*TINY, "train.episodes=10", f"seed={seed}", f"hydra.run.dir={tmp_path / name}")
-        runs[name] = final_state(tmp_path / name)
+        runs[name] = helpers.run_outcome(tmp_path / name)
     (pa, ra), (pb, rb), (pc, rc) = runs["a"], runs["b"], runs["c"]
     assert all(torch.equal(pa[k], pb[k]) for k in pa) and ra == rb
     assert not all(torch.equal(pa[k], pc[k]) for k in pa) and ra != rc
