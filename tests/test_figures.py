@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from pathlib import Path
 
 import helpers
 import numpy as np
@@ -228,3 +229,32 @@ def test_video_failure_is_one_clear_line_and_leaves_no_partial_mp4(tmp_path, mon
         save_video(video_frames(), tmp_path / "episode.gif", fps=4)
     assert "\n" not in str(info.value)
     assert (tmp_path / "episode.gif").exists() and not (tmp_path / "episode.mp4").exists()
+
+
+def test_baselines_table_and_replica_rows_recompute_from_the_records(two_runs, tmp_path):
+    """``python -m boxpush.analysis.baselines``: each replica's row holds its final score and the means of its
+    last ``--window`` episodes as episodes.csv has them (the box's angular speed included), and the run's
+    row is the mean over its replicas."""
+    import csv
+    import json
+
+    from boxpush.analysis import baselines
+
+    out = tmp_path / "baselines"
+    assert baselines.main([*map(str, two_runs), "--out", str(out), "--window", "5"]) == 0
+    replicas = list(csv.DictReader((out / "replicas.csv").open()))
+    runs = json.loads((out / "baselines.json").read_text())["runs"]
+    assert len(replicas) == 4 and len(runs) == 2
+    for run in two_runs:
+        records = list(csv.DictReader((run / "episodes.csv").open()))
+        summary = next(r for r in runs if Path(r["run"]).name == run.name)
+        speeds = []
+        for replica in (0, 1):
+            last = [r for r in records if int(r["replica"]) == replica][-5:]
+            row = next(r for r in replicas if r["run"] == run.name and int(r["replica"]) == replica)
+            speeds.append(sum(float(r["angular_speed"]) for r in last) / 5)
+            assert float(row["angular_speed_last_mean"]) == pytest.approx(speeds[-1], abs=1e-4)
+            assert float(row["length_last_mean"]) == pytest.approx(sum(int(r["length"]) for r in last) / 5)
+            assert float(row["final_score"]) == pytest.approx(summary["final_scores"][replica], abs=0.01)
+        assert summary["angular_speed_last_mean"] == pytest.approx(sum(speeds) / 2, rel=1e-5)
+        assert 0 < summary["angular_speed_last_mean"] < 5  # rad/s: random pushes turn the box, slowly

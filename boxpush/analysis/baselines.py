@@ -7,8 +7,8 @@ training) as the mean over replicas with a 95 % percentile-bootstrap interval, t
 last ``--window`` episodes, their mean length and the box's mean angular speed |ω| (how much the team spins
 the box; absent for runs recorded before it was logged), wall time and replica-steps per second; and per team size, each joint method
 against IQL (``inference.difference``: bootstrap interval of the difference, Welch's p, Hedges' g, the
-smallest difference the design detects with 80 % power). Writes ``baselines.csv`` and ``baselines.json``
-into ``--out`` and prints a Markdown table.
+smallest difference the design detects with 80 % power). Writes ``baselines.csv``, ``baselines.json`` and
+``replicas.csv`` (each replica's numbers) into ``--out`` and prints a Markdown table.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from .cli import expand_runs
-from .curves import run_info
+from .curves import read_records, run_info
 from .inference import bootstrap_ci, difference
 from .report import training_rows
 
@@ -55,6 +55,28 @@ def rows_by_method(runs: list[Path], window: int) -> list[dict]:
     return sorted(out, key=lambda r: (r["n_agents"], order.get(r["algo"], 9), r["algo"]))
 
 
+def replica_rows(rows: list[dict], window: int) -> list[dict]:
+    """One row per replica of every run in ``rows``: its final greedy score and, over its last ``window``
+    training episodes, the mean return, R_rot, length and the box's angular speed |ω| (NaN for runs recorded
+    before it was logged): the data behind each method's means and the spread between its replicas."""
+    out = []
+    for row in rows:
+        rec = read_records(Path(row["run"]))
+        last = {k: rec[k][:, -window:].mean(1) for k in ("total", "rotation", "length", "angular_speed")}
+        for r, score in enumerate(row["final_scores"]):
+            out.append(
+                {
+                    "run": Path(row["run"]).name,
+                    "n_agents": row["n_agents"],
+                    "algo": row["algo"],
+                    "replica": r,
+                    "final_score": score,
+                    **{f"{k}_last_mean": round(float(v[r]), 4) for k, v in last.items()},
+                }
+            )
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("runs", nargs="+", type=Path, help="sweep or run folders")
@@ -77,6 +99,11 @@ def main(argv: list[str] | None = None) -> int:
         w.writeheader()
         w.writerows(rows)
     (args.out / "baselines.json").write_text(json.dumps({"runs": rows, "against_iql": versus}, indent=2))
+    replicas = replica_rows(rows, args.window)
+    with open(args.out / "replicas.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(replicas[0]))
+        w.writeheader()
+        w.writerows(replicas)
     last = f"last {args.window}"
     print(
         f"| n | method | replicas | final greedy score (95 % CI) | training return, {last} | episode length, {last} "
