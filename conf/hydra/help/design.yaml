@@ -8,7 +8,7 @@ template: |
   until the study holds design.trials finished trials. Run the same command again to resume a killed search.
 
   == Config groups (group=option) ==
-    design           reward (default) | joint    the study: its train.py runs, space, objective, storage
+    design           reward (default) | joint | joint_vdn    the study (joint: QMIX, joint_vdn: VDN): its train.py runs, space, objective, storage
     hydra/launcher   local | slurm    for -m: two workers here (joblib), or Slurm array tasks through submitit
 
   == Main keys (key=value) ==
