@@ -14,11 +14,13 @@
 #   fig5c       team sizes 6, 5                                                (ran in 46 min)
 #   fig5d       team sizes 4, 3                                                (ran in 48 min)
 #   fig5e       team sizes 2, 1                                                (ran in 27 min)
-#   fig5-report the transfer matrix of the sizes trained so far (noise 0 and 0.1, top 5 of 10 replicas kept;
-#               rows of sizes not trained on this machine are kept from the committed transfer.json), the
-#               diagonal's noise curve (0, 0.05, 0.1, 0.2, 0.3), the learning curves (curves_n<sizes>.png), the
-#               training table (training.csv: every replica's final score; rows of other sizes kept) and the
-#               claims' verdicts (claims.json, claims.md), into docs/reproduction/paper_fig5/ (a few minutes)
+#   fig5-report the kept networks of the sizes trained here (top 5 of 10 replicas, float16) published into
+#               networks/kept_networks_n<i>.pt; the transfer matrix of every published size, evaluated from
+#               those files (noise 0 and 0.1; rows of sizes with no published file are kept from the committed
+#               transfer.json), the diagonal's noise curve (0, 0.05, 0.1, 0.2, 0.3), the learning curves
+#               (curves_n<sizes>.png), the training table (training.csv: every replica's final score; rows of
+#               other sizes kept) and the claims' verdicts (claims.json, claims.md), into
+#               docs/reproduction/paper_fig5/ (a few minutes)
 #   sensitivity n = 8 with env.on_wall=continue and with env.include_beta=false, side by side (ran in 79 / 72 min)
 #   sensitivity-report  each variant's row i = 8 of the matrix and its training table, and how far each moves
 #               the headline numbers from the Fig. 5 study's n = 8, into docs/reproduction/paper_sensitivity/
@@ -59,13 +61,16 @@ part() {
         [ -f "$OUT/transfer/transfer.json" ] && EARLIER=("add_rows_from=[$OUT/transfer/transfer.json]")
         stamp "training table: every finished size's replicas and their final greedy scores"
         python -m boxpush.analysis.training_table $SWEEPS/paper_fig5 --out "$OUT/training.csv"
-        stamp "transfer matrix: every trained size on teams of 1-10, 100 episodes per cell, noise 0 and 0.1"
-        python evaluate.py "sources=[$SWEEPS/paper_fig5]" "noise=[0.0,0.1]" "${EARLIER[@]}" output_dir="$OUT/transfer"
+        stamp "the kept networks (best 5 of 10) of every size trained here, published in float16"
+        python -m boxpush.evaluation.kept $SWEEPS/paper_fig5 --out "$OUT/networks"
+        # every row is evaluated from the published networks (so it recomputes from committed files); rows of
+        # sizes with no published file yet come from the committed matrix
+        stamp "transfer matrix: every published size on teams of 1-10, 100 episodes per cell, noise 0 and 0.1"
+        python evaluate.py "sources=[$OUT/networks]" "noise=[0.0,0.1]" "${EARLIER[@]}" output_dir="$OUT/transfer"
         stamp "the diagonal N_i^i under 0-30 % random actions"
-        for run in $SWEEPS/paper_fig5/n*_s0_full; do
-            [ -f "$run/final_networks.pt" ] || continue  # a size still training or stopped early
-            i=${run##*/n}; i=${i%%_*}
-            python evaluate.py "sources=[$run]" "train_sizes=[$i]" "test_sizes=[$i]" "noise=[0.0,0.05,0.1,0.2,0.3]" \
+        for kept in "$OUT"/networks/kept_networks_n*.pt; do
+            i=${kept##*_n}; i=${i%.pt}
+            python evaluate.py "sources=[$kept]" "train_sizes=[$i]" "test_sizes=[$i]" "noise=[0.0,0.05,0.1,0.2,0.3]" \
                 output_dir="$OUT/noise_diagonal/n$i"
             rm -f "$OUT/noise_diagonal/n$i"/*.png  # a 1 x 1 matrix's figures show one number each: the claims table has them
         done

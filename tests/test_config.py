@@ -54,7 +54,7 @@ def test_every_error_meant_for_the_user_is_a_boxpush_error():
     """Entry points catch one class and print one line; a bug (anything else) keeps its traceback."""
     from boxpush.analysis.episode import VideoError
     from boxpush.errors import BoxpushError, ConfigError
-    from boxpush.evaluation.transfer import EvaluationError
+    from boxpush.evaluation.sources import EvaluationError
     from boxpush.learners.iql import NumericalError
     from boxpush.training.checkpoint import CheckpointError, RunLocked
     from boxpush.training.logging import RecordsError

@@ -467,7 +467,8 @@ def test_memory_estimate_matches_the_replay_memory_and_refuses_what_does_not_fit
 
 def test_evaluate_refuses_what_does_not_fit_and_malformed_summaries(tmp_path, finished):
     from boxpush.evaluation.schema import TransferConfig
-    from boxpush.evaluation.transfer import EvaluationError, evaluate_transfer, find_network_files
+    from boxpush.evaluation.sources import EvaluationError, find_network_files
+    from boxpush.evaluation.transfer import evaluate_transfer
 
     with pytest.raises(EvaluationError, match="test team size 100000 needs about"):
         evaluate_transfer(TransferConfig(sources=[str(finished)], test_sizes=[100000]), log=lambda *_: None)

@@ -13,7 +13,8 @@ from boxpush.env import BoxPushEnv, EnvConfig, task_preset
 from boxpush.env.episodes import run_episodes
 from boxpush.errors import ConfigError
 from boxpush.evaluation.schema import TransferConfig
-from boxpush.evaluation.transfer import EvaluationError, Pool, evaluate_transfer, sample_teams, top_k
+from boxpush.evaluation.sources import EvaluationError, Pool, top_k
+from boxpush.evaluation.transfer import evaluate_transfer, sample_teams
 from boxpush.learners.qnet import PARAM_NAMES, StackedDuelingQNet
 from boxpush.training import checkpoint as ckpt
 
@@ -69,11 +70,56 @@ def test_j_up_to_i_draws_distinct_networks_and_j_above_i_includes_all():
 
 
 def test_top_k_keeps_the_best_and_defaults_to_half():
-    pool = Pool(2, {}, torch.tensor([10.0, 90.0, 50.0, 70.0, 20.0, 95.0]), [], {}, {}, {}, {}, {})
+    pool = Pool(2, {}, torch.tensor([10.0, 90.0, 50.0, 70.0, 20.0, 95.0]), [], {}, {}, {}, {}, {}, 6, torch.arange(6))
     assert top_k(pool, None).tolist() == [5, 1, 3]
     assert top_k(pool, 2).tolist() == [5, 1]
     with pytest.raises(EvaluationError, match="only 6 replicas"):
         top_k(pool, 7)
+    # a published pool holds the best 3 of 6 in rank order: the default rule keeps all 3, as it kept them
+    published = Pool(2, {}, torch.tensor([95.0, 90.0, 70.0]), [], {}, {}, {}, {}, {}, 6, torch.tensor([5, 1, 3]))
+    assert top_k(published, None).tolist() == [0, 1, 2]
+    with pytest.raises(EvaluationError, match="top_k=4 but training team size 2 holds only the 3 best of 6 replicas"):
+        top_k(published, 4)
+
+
+def test_published_kept_networks_give_the_matrix_of_their_runs(tmp_path):
+    from boxpush.evaluation.kept import export_kept, main
+    from boxpush.evaluation.sources import load_kept
+
+    fake_run(tmp_path / "runs" / "n2", 2, [50.0, 90.0, 10.0, 70.0], seed=1)
+    fake_run(tmp_path / "runs" / "n3", 3, [20.0, 30.0, 95.0, 40.0, 60.0, 80.0], seed=2)
+    quiet = lambda *_: None
+    cfg = dict(test_sizes=[1, 3], noise=[0.0, 0.2], episodes=12, seed=5)
+    runs = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "runs")], **cfg), log=quiet)
+    # float32: the same networks, kept in the same order, so the same matrix to the last bit
+    written = export_kept([tmp_path / "runs"], tmp_path / "f32", dtype="float32", log=quiet)
+    assert [f.name for f in written] == ["kept_networks_n2.pt", "kept_networks_n3.pt"]
+    kept = load_kept(written[1])
+    assert kept["final_score"].tolist() == [95.0, 80.0, 60.0] and kept["replicas_available"] == 6
+    assert kept["origins"] == [["n3", 2], ["n3", 5], ["n3", 4]]
+    exact = evaluate_transfer(TransferConfig(sources=[str(tmp_path / "f32")], **cfg), log=quiet)
+    for key in ("mean", "se", "ci95_low", "ci95_high", "success", "replica_mean"):
+        assert torch.equal(exact[key].nan_to_num(-1), runs[key].nan_to_num(-1)), key
+    assert exact["protocol"] == runs["protocol"]  # so their rows join a matrix of the runs (add_rows_from)
+    # float16 (the default, via the command line): half the bytes, the parameters within float16's rounding
+    assert main([str(tmp_path / "runs"), "--out", str(tmp_path / "f16")]) == 0
+    small = load_kept(tmp_path / "f16" / "kept_networks_n3.pt")
+    for name, p in small["params"].items():
+        assert p.dtype == torch.float32 and torch.allclose(p, kept["params"][name], rtol=2**-10, atol=2**-24)
+    assert (tmp_path / "f16" / "kept_networks_n3.pt").stat().st_size < 0.6 * written[1].stat().st_size
+    rounded = evaluate_transfer(
+        TransferConfig(sources=[str(tmp_path / "f16" / "kept_networks_n2.pt")], **cfg), log=quiet
+    )
+    assert rounded["protocol"]["top_k"] == {"2": 2} and rounded["protocol"]["replicas_available"] == {"2": 4}
+    # refused: a published size beside its runs, more replicas than it holds, a damaged file
+    with pytest.raises(EvaluationError, match="a published file is a size's whole pool"):
+        evaluate_transfer(TransferConfig(sources=[str(tmp_path / "runs"), str(tmp_path / "f16")], **cfg), log=quiet)
+    with pytest.raises(EvaluationError, match="size 2 holds only the 2 best of 4"):
+        evaluate_transfer(TransferConfig(sources=[str(tmp_path / "f16")], top_k=4, **cfg), log=quiet)
+    (tmp_path / "f16" / "kept_networks_n2.pt").write_bytes(b"not a file")
+    with pytest.raises(EvaluationError, match="kept_networks_n2.pt is unreadable"):
+        evaluate_transfer(TransferConfig(sources=[str(tmp_path / "f16")], **cfg), log=quiet)
+    assert main([str(tmp_path / "nowhere"), "--out", str(tmp_path / "x")]) == 2 and not (tmp_path / "x").exists()
 
 
 def test_bad_sources_fail_clearly(tmp_path):
