@@ -395,30 +395,6 @@ def test_bad_algo_settings_fail_with_the_key_named(kwargs, match):
         IQLConfig(**kwargs)
 
 
-@pytest.mark.parametrize("update", ["fused", "autograd"])
-def test_a_memory_from_before_the_per_replica_layout_loads_as_the_same_transitions(update):
-    """``tests/data/replay_per_agent_2dcb096.pt``: the replay memory of 1 replica × 2 agents after 40 env steps,
-    written by commit 2dcb096, when every agent kept its own copy of the shared observation."""
-    from pathlib import Path
-
-    from tensordict import TensorDict
-
-    old_state = torch.load(Path(__file__).parent / "data" / "replay_per_agent_2dcb096.pt", weights_only=True)
-    old = TensorDict().load_state_dict(old_state["_storage"]["_storage"], strict=False)  # [33, 1, 2]
-    learners = IQLearners(IQLConfig(buffer_size=33, update=update), (1, 2), OBS)
-    learners.load_state_dict({**learners.state_dict(), "memory": old_state})
-    new = learners.memory.storage._storage  # [33, 1]
-    assert len(learners.memory) == 33 and new.batch_size == (33, 1)
-    for k in range(2):
-        assert torch.equal(new["observation"], old["observation"][:, :, k])
-        assert torch.equal(new["next", "observation"], old["next", "observation"][:, :, k])
-        assert torch.equal(new["next", "reward"][:, :, k], old["next", "reward"][:, :, k, 0])  # each agent's own
-        assert torch.equal(new["next", "terminated"], old["next", "terminated"][:, :, k, 0])
-    assert torch.equal(new["action"], old["action"])
-    assert new["target"].isnan().any() == (update == "autograd")  # the fused update computes them on loading
-    learners.update()
-
-
 @pytest.mark.parametrize("eps", [0.0, 0.3, 1.0])
 def test_act_takes_the_torchrl_policys_actions_from_the_same_draws(eps):
     """``act`` skips the policy's tensordict chain; a seed must still give the same actions and leave the

@@ -274,7 +274,7 @@ def test_shared_files_cannot_run_code(tmp_path, capsys):
     (run / "episodes.csv").write_text("replica,episode\n")
     assert plot_main(["trajectory", str(run)]) == 2
     assert "refused to run it" in capsys.readouterr().err
-    torch.save({"mark": "boxpush.checkpoint/1", "state": {"evil": Payload(marker)}}, run / ckpt.CHECKPOINT)
+    torch.save({"mark": ckpt.CHECKPOINT_FORMAT, "state": {"evil": Payload(marker)}}, run / ckpt.CHECKPOINT)
     with pytest.raises(ckpt.CheckpointError, match="refused to run it"):
         ckpt.load_checkpoint(run, warn=lambda *_: None)
     assert not marker.exists()
@@ -282,8 +282,7 @@ def test_shared_files_cannot_run_code(tmp_path, capsys):
 
 def test_real_checkpoints_and_final_networks_load_weights_only(tmp_path):
     """What the trainer writes (learners' and TorchRL's state dicts, the worlds' physics, after replicas
-    retired) loads with weights_only=True, as do checkpoints from before the physics state was stored as
-    tensors (numpy arrays admitted by the allowlist)."""
+    retired) loads with weights_only=True."""
     run = tmp_path / "run"
     trainer = Trainer(config(), run, log=lambda *_: None)
     real_save = trainer.save
@@ -301,12 +300,6 @@ def test_real_checkpoints_and_final_networks_load_weights_only(tmp_path):
     assert isinstance(state["env"]["physics"]["position"], np.ndarray)
     assert np.array_equal(
         state["env"]["physics"]["position"], raw["state"]["env"]["physics"]["position"]["__numpy__"].numpy()
-    )
-    legacy = tmp_path / "legacy"
-    legacy.mkdir()
-    torch.save({"mark": "boxpush.checkpoint/1", "state": state}, legacy / ckpt.CHECKPOINT)  # numpy arrays pickled
-    assert np.array_equal(
-        ckpt.load_checkpoint(legacy)["env"]["physics"]["velocity"], state["env"]["physics"]["velocity"]
     )
     Trainer(config(), run, log=lambda *_: None).run()
     assert ckpt.load_final(run)["n_seeds"] == 3

@@ -152,9 +152,9 @@ def test_subsets_carry_the_worlds_and_learners_of_the_chosen_replicas():
         env.subset([4])
 
 
-def test_a_checkpoint_from_before_retiring_existed_resumes_in_lockstep_only(tmp_path):
-    """Checkpoints written before ``train.retire_finished`` existed ran in lockstep: they resume with
-    ``train.retire_finished=false`` and are refused, naming the key, with the new default."""
+def test_a_checkpoint_of_another_release_is_refused_in_one_line_and_left_as_it_is(tmp_path):
+    """This release converts no checkpoint of another: one that a release before it wrote (another format
+    mark), or one whose summed episode terms differ, is refused naming the folder, and nothing is written."""
     from boxpush.training import checkpoint as ckpt
     from boxpush.training.checkpoint import CheckpointError
 
@@ -170,13 +170,21 @@ def test_a_checkpoint_from_before_retiring_existed_resumes_in_lockstep_only(tmp_
     with pytest.raises(Killed):
         trainer.run()
     state = ckpt.load_checkpoint(run)
-    del state["config"]["train"]["retire_finished"], state["live"]  # as the older trainer wrote it
-    ckpt.save_checkpoint(state, run)
-    with pytest.raises(CheckpointError, match=r"train.retire_finished: False -> True"):
-        Trainer(config(retire=True), run, log=lambda *_: None)
+    raw = torch.load(run / ckpt.CHECKPOINT, weights_only=True)
+    torch.save({**raw, "mark": "boxpush.checkpoint/1"}, run / ckpt.CHECKPOINT)
+    files = lambda: {p.name: p.read_bytes() for p in run.iterdir() if p.is_file() and p.name != ckpt.LOCK}
+    before = files()
+    with pytest.raises(
+        CheckpointError, match=r"written by another boxpush release \(boxpush.checkpoint/1; this one reads"
+    ):
+        Trainer(config(retire=False, checkpoint_every=30), run, log=lambda *_: None)
+    assert files() == before
+    ckpt.save_checkpoint({**state, "acc_keys": state["acc_keys"][:-1]}, run)
+    with pytest.raises(CheckpointError, match="sums other episode terms"):
+        Trainer(config(retire=False, checkpoint_every=30), run, log=lambda *_: None)
+    ckpt.save_checkpoint(state, run)  # the same release's checkpoint resumes
     resumed = Trainer(config(retire=False, checkpoint_every=30), run, log=lambda *_: None)
-    assert resumed.step == 30 and resumed.live.tolist() == [0, 1, 2, 3]
-    assert len(resumed.run()["final_scores"]) == 4
+    assert resumed.step == 30 and len(resumed.run()["final_scores"]) == 4
 
 
 def test_episode_records_hold_the_box_mean_angular_speed_of_each_episode(tmp_path):

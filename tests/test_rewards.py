@@ -6,10 +6,8 @@ Ng et al.'s invariance on a small MDP, the per-agent rewards through the replay 
 records and a resumed run, and bad input at start-up.
 """
 
-import copy
 import csv
 import math
-from pathlib import Path
 
 import helpers
 import numpy as np
@@ -216,21 +214,6 @@ def test_difference_rewards_reach_the_memory_and_every_update_agrees_on_them():
             assert torch.allclose(v, results["autograd"][k], rtol=0, atol=3e-5), (update, k)
 
 
-def test_an_old_memory_with_the_team_reward_loads_as_every_agents_reward():
-    learners = helpers.filled_learners(IQLConfig(update="fused", buffer_size=50), (2, 3), 76, steps=20)
-    state = learners.state_dict()
-    storage = copy.copy(state["memory"]["_storage"])
-    inner = copy.copy(storage["_storage"])  # (a state dict: keeps its metadata)
-    team = inner["next.reward"][..., 0].clone()
-    inner["next.reward"] = team  # as a checkpoint from before per-agent rewards holds it: [steps, S]
-    storage["_storage"] = inner
-    fresh = IQLearners(IQLConfig(update="fused", buffer_size=50), (2, 3), 76)
-    fresh.load_state_dict({**state, "memory": {**state["memory"], "_storage": storage}})
-    loaded = fresh.memory.storage._storage["next", "reward"]
-    assert loaded.shape == (50, 2, 3)
-    assert torch.equal(loaded[:20], learners.memory.storage._storage["next", "reward"][:20])  # (the rows written)
-
-
 def small_config(reward: RewardConfig) -> RunConfig:
     return helpers.short_run_config(n_agents=3, max_steps=25, reward=reward, seeds=2, episodes=10, checkpoint_every=25)
 
@@ -266,59 +249,6 @@ def test_a_run_with_a_new_reward_resumes_bit_for_bit_and_records_the_agents_spre
     env_cfg, task, reward, net, _, _ = replica_team(whole)
     assert reward == cfg.run_reward
     assert len(greedy_episode(env_cfg, task, reward, net)["actions"]) > 0
-
-
-def as_written_before_per_agent_rewards(run: Path) -> None:
-    """Rewrite ``run``'s checkpoint and episode records as the code before per-agent rewards and shaping
-    wrote them (c52cbdc): no ``acc_keys``/``agent_acc``, no shaping columns, the reward config without the
-    four new keys, the team reward [steps, S] in the memory, and episodes.csv without the four new columns."""
-    import hashlib
-    import io
-
-    from boxpush.training.logging import ADDED_LATER
-    from boxpush.training.trainer import SUMMED, SUMMED_BEFORE_SHAPING
-
-    state = ckpt.load_checkpoint(run)
-    state["acc"] = state["acc"][:, [SUMMED.index(k) for k in SUMMED_BEFORE_SHAPING]]
-    del state["acc_keys"], state["agent_acc"]
-    for key in ("potential_distance", "potential_orientation", "shaping_gamma", "credit"):
-        del state["config"]["reward"][key]
-    inner = state["learners"]["memory"]["_storage"]["_storage"]
-    inner["next.reward"] = inner["next.reward"][..., 0].clone()
-    head = (run / "episodes.csv").read_bytes()[: state["records"]["size"]].decode()
-    rows = list(csv.DictReader(io.StringIO(head, newline="")))
-    buf = io.StringIO()
-    old_columns = [c for c in rows[0] if c not in ADDED_LATER]
-    writer = csv.DictWriter(buf, fieldnames=old_columns, extrasaction="ignore", lineterminator="\r\n")
-    writer.writeheader()
-    writer.writerows(rows)
-    data = buf.getvalue().encode()
-    (run / "episodes.csv").write_bytes(data)
-    state["records"] = {**state["records"], "size": len(data), "sha256": hashlib.sha256(data).hexdigest()}
-    ckpt.save_checkpoint(state, run)
-
-
-def test_a_run_checkpointed_before_per_agent_rewards_resumes_as_it_would_have(tmp_path):
-    import shutil
-
-    from boxpush.training.logging import ADDED_LATER
-
-    cfg = small_config(reward_preset("full"))
-    new = tmp_path / "new"
-    helpers.run_until_checkpoints(new, 3, cfg)
-    old = tmp_path / "old"
-    shutil.copytree(new, old)
-    as_written_before_per_agent_rewards(old)
-    for run in (new, old):
-        Trainer(cfg, run, log=lambda *_: None).run()
-    a, b = torch.load(new / ckpt.FINAL, weights_only=True), torch.load(old / ckpt.FINAL, weights_only=True)
-    for k in a["params"]:
-        assert torch.equal(a["params"][k], b["params"][k]), k
-    # the old run keeps writing its own layout, row for row the new run's in those columns
-    new_rows = list(csv.DictReader((new / "episodes.csv").read_text().splitlines()))
-    old_rows = list(csv.DictReader((old / "episodes.csv").read_text().splitlines()))
-    assert len(old_rows) == len(new_rows) == 20 and not set(ADDED_LATER) & set(old_rows[0])
-    assert old_rows == [{k: r[k] for k in old_rows[0]} for r in new_rows]
 
 
 @pytest.mark.parametrize(

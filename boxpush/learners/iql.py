@@ -234,50 +234,5 @@ class IQLearners:
         self.explore.load_state_dict(state["explore"])
         self.env_steps = state["env_steps"]
         self.target_sync.load_state_dict(state["target_sync"])
-        storage = state["memory"]["_storage"]
-        if storage["initialized"] and storage["_storage"]["next.reward"].ndim == 2:
-            # a checkpoint from before per-agent rewards: the team reward [steps, S], every agent's
-            storage = _team_reward_per_agent(storage, self.group_shape[1])
-            state = {**state, "memory": {**state["memory"], "_storage": storage}}
-        per_agent = storage["initialized"] and storage["_storage"]["observation"].ndim == 4
-        if per_agent:  # a checkpoint from before the memory stored one copy per replica
-            state = {
-                **state,
-                "memory": {**state["memory"], "_storage": {**storage, "_storage": _per_replica(storage["_storage"])}},
-            }
         self.memory.load_state_dict(state["memory"])
-        self.updater.loaded(targets_missing=per_agent)
-
-
-def _per_replica(per_agent_storage: dict) -> dict:
-    """The state of a replay storage ``[steps, S, n]`` written when every agent kept its own copy of the
-    shared observation, reward and flags (before ``replay.py``), as the per-replica storage ``[steps, S]``;
-    the TD targets are left NaN for the learners to compute."""
-    old = TensorDict().load_state_dict(per_agent_storage, strict=False)
-    first = lambda key: old.get(key)[:, :, 0]
-    nxt = {key: first(("next", key)) for key in ("observation", "done", "terminated")}
-    for key in ("done", "terminated"):
-        nxt[key] = nxt[key].squeeze(-1)
-    nxt["reward"] = old.get(("next", "reward")).squeeze(-1)  # [steps, S, n]: each agent's
-    action = old.get("action")
-    new = TensorDict(
-        {
-            "observation": first("observation"),
-            "action": action,
-            "target": torch.full(action.shape, float("nan")),
-            "next": nxt,
-        },
-        batch_size=action.shape[:2],
-    )
-    if "index" in old.keys():
-        new.set("index", first("index"))
-    return new.state_dict()
-
-
-def _team_reward_per_agent(storage: dict, n: int) -> dict:
-    """A replay storage's state whose reward ``[steps, S]`` is the team's (written before the memory kept a
-    reward per agent) with that reward repeated for the ``n`` agents, ``[steps, S, n]``."""
-    inner = copy(storage["_storage"])  # (a state dict: flat keys, and metadata to keep)
-    reward = inner["next.reward"]
-    inner["next.reward"] = reward.unsqueeze(-1).expand(*reward.shape, n).clone()
-    return {**storage, "_storage": inner}
+        self.updater.loaded()

@@ -8,8 +8,8 @@ implementation it holds; each implementation owns its TD targets and caches:
   were copied on that step, when ``target_copied``);
 * ``complete_targets()``: every TD target kept in the memory is current from here on (whoever reads or saves
   the memory calls it first);
-* ``loaded(targets_missing)``: the learners' networks, target networks and memory were replaced (a
-  checkpoint; ``targets_missing``: its memory holds no TD targets);
+* ``loaded()``: the learners' networks, target networks and memory were replaced (a checkpoint, whose
+  memory holds its TD targets as they were saved);
 * ``update(sample=None)``: one gradient step and Adam step of every agent, on ``sample`` (``[S, n, batch]``,
   as :meth:`IQLearners.sample` draws it) or on a fresh draw from the memory; returns the per-agent loss
   ``[S, n]``, detached.
@@ -65,7 +65,7 @@ class DQNUpdate:
     def complete_targets(self) -> None:
         pass
 
-    def loaded(self, targets_missing: bool) -> None:
+    def loaded(self) -> None:
         pass
 
     def update(self, sample: TensorDictBase | None = None) -> torch.Tensor:
@@ -126,10 +126,8 @@ class FusedUpdate(DQNUpdate):
             # after a target copy every stored target is stale
             self.store_targets(slice(None) if target_copied else slot)
 
-    def loaded(self, targets_missing: bool) -> None:
+    def loaded(self) -> None:
         self.fused.target_changed()
-        if targets_missing and self.stores_targets:
-            self.store_targets(slice(None))
 
     def store_targets(self, slots) -> None:
         """(Re)compute the TD targets of the stored steps ``slots`` (a slice: every stored step) with the
@@ -205,9 +203,9 @@ class NativeUpdate(FusedUpdate):
             slot, self.pending = self.pending, None
             self.store_targets(slot)
 
-    def loaded(self, targets_missing: bool) -> None:
+    def loaded(self) -> None:
         self.pending = self.act_q = None  # (the saved state had its targets completed)
-        super().loaded(targets_missing)
+        super().loaded()
 
     def store_targets(self, slots) -> None:
         if isinstance(slots, slice):

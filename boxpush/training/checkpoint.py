@@ -34,7 +34,9 @@ PREVIOUS = "checkpoint.prev.pt"
 FINAL = "final_networks.pt"
 FINAL_FORMAT = "boxpush.final_networks/1"
 LOCK = ".lock"
-_MARK = "boxpush.checkpoint/1"
+# The checkpoint layout of this release. A checkpoint of another (an earlier release, whose state this code
+# does not convert) is refused with one line: resume it with the release that wrote it.
+CHECKPOINT_FORMAT = "boxpush.checkpoint/2"
 _NUMPY = "__numpy__"  # a numpy array stored as a tensor: {"__numpy__": tensor}
 
 
@@ -44,6 +46,10 @@ class CheckpointError(BoxpushError, RuntimeError):
 
 class RunLocked(CheckpointError):
     pass
+
+
+class OtherRelease(CheckpointError):
+    """A checkpoint of another boxpush release: refused, never converted."""
 
 
 # Fault injection for the reliability tests: BOXPUSH_FAULT=kill-in-save:K makes the K-th checkpoint write of
@@ -173,7 +179,7 @@ def save_checkpoint(state: dict, run_dir: Path, current_readable: bool | None = 
     ``checkpoint.prev.pt`` only if it is readable (``current_readable``; checked by loading when None)."""
     run_dir = Path(run_dir)
     current = run_dir / CHECKPOINT
-    tmp = _write_temporary({"mark": _MARK, "state": _encode(state)}, current)
+    tmp = _write_temporary({"mark": CHECKPOINT_FORMAT, "state": _encode(state)}, current)
     try:
         if current.exists():
             if current_readable is None:
@@ -192,13 +198,6 @@ def save_checkpoint(state: dict, run_dir: Path, current_readable: bool | None = 
     return current
 
 
-def _numpy_globals() -> list:
-    """numpy's array constructors, for checkpoints written before the physics state was stored as tensors."""
-    core = getattr(np, "_core", None) or np.core
-    dtypes = [type(np.dtype(t)) for t in ("float64", "float32", "int64", "int32", "bool", "uint8", "uint32")]
-    return [core.multiarray._reconstruct, np.ndarray, np.dtype, *dtypes]
-
-
 def _why(exc: BaseException) -> str:
     """One line for a load failure; torch's weights-only message spans a screen."""
     text = str(exc)
@@ -213,11 +212,16 @@ def _why(exc: BaseException) -> str:
 
 def _load(path: Path) -> dict:
     try:
-        with torch.serialization.safe_globals(_numpy_globals()):
-            payload = torch.load(path, map_location="cpu", weights_only=True)
+        payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # a truncated zip, a foreign file, a pickle that would run code ...
         raise CheckpointError(f"checkpoint {path} is unreadable ({_why(exc)})") from exc
-    if not isinstance(payload, dict) or payload.get("mark") != _MARK or not isinstance(payload.get("state"), dict):
+    mark = payload.get("mark") if isinstance(payload, dict) else None
+    if isinstance(mark, str) and mark.startswith("boxpush.checkpoint/") and mark != CHECKPOINT_FORMAT:
+        raise OtherRelease(
+            f"checkpoint {path} was written by another boxpush release ({mark}; this one reads "
+            f"{CHECKPOINT_FORMAT}); resume it with that release, or start the run in a new folder"
+        )
+    if mark != CHECKPOINT_FORMAT or not isinstance(payload.get("state"), dict):
         raise CheckpointError(f"checkpoint {path} is not a boxpush checkpoint")
     return _decode(payload["state"])
 
@@ -231,6 +235,8 @@ def find_checkpoint(run_dir: Path, warn=print) -> tuple[dict, Path, bool] | None
     for path in candidates:
         try:
             state = _load(path)
+        except OtherRelease:  # the previous checkpoint is of the same release: no fallback
+            raise
         except CheckpointError as exc:
             errors.append(str(exc))
             warn(f"warning: {exc}; trying the previous checkpoint" if path.name == CHECKPOINT else f"warning: {exc}")

@@ -45,9 +45,9 @@ COLUMNS = (
     "wall",
     "angular_speed",
 )
-# columns added after runs already wrote records, and how a reader fills them in an older file: another
-# column's value (every agent's return was the team's) or a constant (an older run had no shaping terms; it
-# did not record the box's angular speed)
+# columns added after runs already wrote records, and how a reader (analysis/curves.py) fills them in an older
+# run's file: another column's value (every agent's return was the team's) or a constant (an older run had no
+# shaping terms; it did not record the box's angular speed). A run resumes only with today's COLUMNS.
 ADDED_LATER = {
     "potential_distance": "0",
     "potential_orientation": "0",
@@ -97,8 +97,6 @@ class EpisodeRecords:
         self._file = open(self.path, "r+" if not fresh and self.path.exists() else "w", newline="")
         self._hash = hashlib.sha256()
         self.rows, self.last = 0, None
-        # the file's columns: COLUMNS, or an older run's header (resume keeps writing that layout)
-        self.columns = COLUMNS
         if fresh:
             self._emit([COLUMNS])
             self.rows = 0
@@ -112,13 +110,12 @@ class EpisodeRecords:
         self._hash.update(text.encode())
 
     def write(self, episodes: dict[str, torch.Tensor]) -> None:
-        """One row per finished episode: ``episodes`` maps every name of ``COLUMNS`` to its values ``[k]``
-        (a file resumed from an older run gets the columns of its own header)."""
+        """One row per finished episode: ``episodes`` maps every name of ``COLUMNS`` to its values ``[k]``."""
         columns = [
             [int(x) for x in episodes[c].tolist()]
             if c in INTEGER_COLUMNS
             else [f"{x:.6g}" for x in episodes[c].double().tolist()]
-            for c in self.columns
+            for c in COLUMNS
         ]
         rows = list(zip(*columns))
         if rows:
@@ -133,15 +130,15 @@ class EpisodeRecords:
         return {"size": self._file.tell(), "rows": self.rows, "last": self.last, "sha256": self._hash.hexdigest()}
 
     def resume(self, saved: dict) -> None:
-        """Check the file against a checkpoint's ``saved`` (see :meth:`sync`; older checkpoints hold only
-        ``size`` and ``rows``) and drop the rows written after it (they will be written again)."""
+        """Check the file against a checkpoint's ``saved`` (see :meth:`sync`) and drop the rows written
+        after it (they will be written again)."""
         size = int(saved["size"])
         problem = None
         with open(self.path, "rb") as f:
             head = f.read(size)
         if len(head) < size:
             problem = f"it holds {len(head):,} bytes, the checkpoint recorded {size:,}"
-        elif saved.get("sha256") is not None and hashlib.sha256(head).hexdigest() != saved["sha256"]:
+        elif hashlib.sha256(head).hexdigest() != saved["sha256"]:
             problem = "its content differs from what the run wrote"
         else:
             try:
@@ -149,14 +146,12 @@ class EpisodeRecords:
             except (UnicodeDecodeError, csv.Error) as exc:
                 rows, problem = [], f"it is not readable CSV ({exc})"
             header = tuple(rows[0]) if rows else ()
-            if problem is None and (not known_layout(header) or any(len(r) != len(header) for r in rows[1:])):
+            if problem is None and (header != COLUMNS or any(len(r) != len(header) for r in rows[1:])):
                 problem = "its header or rows are not those of boxpush episode records"
             elif problem is None and len(rows) - 1 != saved["rows"]:
                 problem = f"it holds {len(rows) - 1:,} episodes, the checkpoint recorded {saved['rows']:,}"
             elif (
-                problem is None
-                and saved.get("last") is not None
-                and [int(x) for x in rows[-1][:2]] != list(saved["last"])
+                problem is None and saved["last"] is not None and [int(x) for x in rows[-1][:2]] != list(saved["last"])
             ):
                 problem = f"its last episode is (replica, episode) {tuple(rows[-1][:2])}, the checkpoint's {tuple(saved['last'])}"
         if problem is not None:
@@ -168,8 +163,7 @@ class EpisodeRecords:
         self._file.truncate(size)
         self._file.seek(size)
         self._hash = hashlib.sha256(head)
-        self.rows, self.last = int(saved["rows"]), saved.get("last")
-        self.columns = header
+        self.rows, self.last = int(saved["rows"]), saved["last"]
 
     def close(self) -> None:
         self._file.close()

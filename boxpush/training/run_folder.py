@@ -18,22 +18,6 @@ from ..learners import auto_update
 from . import checkpoint as ckpt
 from .layout import RESULT_FILE, RUN_FILE
 
-# Keys added after checkpoints already existed, with the behaviour those checkpoints ran with: resuming one
-# compares against this value (so an old lockstep run resumes with train.retire_finished=false, and a run
-# from before the fused update resumes, bit for bit, with algo.update=autograd).
-KEYS_ADDED_LATER = {
-    ("train", "retire_finished"): False,
-    ("algo", "update"): "autograd",
-    ("train", "flush_denormal"): False,
-    ("algo", "name"): "iql",
-    ("reward", "potential_distance"): 0.0,
-    ("reward", "potential_orientation"): 0.0,
-    ("reward", "shaping_gamma"): None,
-    ("reward", "credit"): "shared",
-    ("train", "env_steps"): 0,
-    ("algo", "optimizer"): "adam",
-}
-
 # Keys that may change between a run's sessions: they change neither its numbers nor its records.
 MAY_CHANGE = {
     ("train", "threads"),
@@ -42,15 +26,21 @@ MAY_CHANGE = {
     ("train", "log_every_steps"),
 }
 RUN_FORMAT = "boxpush.run/1"
+
+
+class _Absent:
+    def __repr__(self) -> str:
+        return "absent"
+
+
+ABSENT = _Absent()  # a key the saved configuration lacks
 HYDRA_OWN = {".hydra", ".lock", ".boxpush-hydra"}  # what Hydra, the lock and the entry put into a run folder, not a run
 
 
 def config_diffs(saved: dict, current: dict) -> list[str]:
-    """``key: saved -> current`` for every setting that differs, except those that may change."""
-    if "task" not in saved and isinstance(saved.get("env"), dict):  # saved before the task layer: the T
-        env, task = ckpt.split_task(saved["env"])
-        saved = {**saved, "env": env, "task": task}
-    was = lambda g, k: saved.get(g, {}).get(k, KEYS_ADDED_LATER.get((g, k)))
+    """``key: saved -> current`` for every setting that differs, except those that may change (a key the
+    saved run did not have, from another release, differs from every value)."""
+    was = lambda g, k: saved.get(g, {}).get(k, ABSENT)
     diffs = [
         f"{g}.{k}: {was(g, k)!r} -> {current[g][k]!r}"
         for g in current
@@ -85,13 +75,13 @@ def readable_json(path: Path) -> bool:
 
 def concrete_update(cfg: RunConfig, run_dir: Path) -> tuple[RunConfig, dict | None]:
     """``algo.update=auto`` made concrete: the update this run folder's run already used (a resume goes
-    on as it began, bit for bit; a run from before ``auto`` existed recorded ``fused`` or nothing), else
+    on as it began, bit for bit), else
     the one ``auto`` picks on this machine. Returns the config and the choice with its reason (None where
     ``algo.update`` was not ``auto``), which run.json records (``update_choice``)."""
     if getattr(cfg.algo, "update", None) != "auto":
         return cfg, None
     run = read_run_file(run_dir)
-    saved = None if run is None else run["config"].get("algo", {}).get("update", KEYS_ADDED_LATER[("algo", "update")])
+    saved = None if run is None else run["config"].get("algo", {}).get("update")
     if saved not in (None, "auto"):  # a resume goes on with it, and keeps the reason it was chosen for
         update, previous = saved, run.get("update_choice") or {}
         why = previous.get("why") if previous.get("auto") == saved else None

@@ -56,10 +56,6 @@ from .run_folder import check_folder_without_checkpoint, concrete_update, config
 # the env's per-step info summed over each episode, in the order of the accumulator's columns (``acc``;
 # checkpoints store them with these names, ``acc_keys``)
 SUMMED = INFO_KEYS + INFO_FLAGS + INFO_MOTION
-# the columns of checkpoints written before ``acc_keys`` (and before the shaping terms, which were 0 then)
-SUMMED_BEFORE_SHAPING = tuple(
-    k for k in INFO_KEYS + INFO_FLAGS if k not in ("potential_distance", "potential_orientation")
-)
 
 
 STOP_SIGNALS = (
@@ -206,16 +202,17 @@ class Trainer:
         self.step, self.updates = state["step"], state["updates"]
         self.steps_spent = bool(self.cfg.train.env_steps) and self.step >= self.cfg.train.env_steps
         self.episodes.copy_(state["episodes"])
-        keys = tuple(state.get("acc_keys", SUMMED_BEFORE_SHAPING))
-        self.acc.zero_()
-        for j, key in enumerate(keys):  # by name: a term added since the checkpoint was 0 in its episodes
-            self.acc[:, SUMMED.index(key)] = state["acc"][:, j]
-        # saved before per-agent rewards: every agent's return was the team's
-        self.agent_acc.copy_(state.get("agent_acc", self.acc[:, SUMMED.index("total"), None].expand(-1, self.n)))
+        if tuple(state["acc_keys"]) != SUMMED:  # a change of SUMMED changes the checkpoint format
+            raise ckpt.CheckpointError(
+                f"{self.resumed_from} sums other episode terms ({', '.join(state['acc_keys'])}) than this "
+                "release; resume it with the release that wrote it, or start the run in a new folder"
+            )
+        self.acc.copy_(state["acc"])
+        self.agent_acc.copy_(state["agent_acc"])
         for k in PARAM_NAMES:
             self.final[k].copy_(state["final"][k])
         self.final_step.copy_(state["final_step"])
-        self.live = state.get("live", torch.arange(self.S)).clone()
+        self.live = state["live"].clone()
         if len(self.live) < self.S:  # saved after replicas retired: rebuild at the live size, then load
             cfg = self.cfg
             self.env = BoxPushEnv(cfg.env, cfg.run_reward, batch_size=len(self.live), task=cfg.task)
@@ -226,9 +223,7 @@ class Trainer:
         self.learners.load_state_dict(state["learners"])
         self.env.load_world_state(state["env"])
         torch.set_rng_state(state["torch_rng"])
-        # older checkpoints hold only the file size; the row count follows from the episode counters
-        recorded = int(self.episodes.clamp(max=self.cfg.train.episodes).sum())
-        self.records.resume(state.get("records") or {"size": state["records_size"], "rows": recorded})
+        self.records.resume(state["records"])
         self.log(
             f"resumed from {self.resumed_from} at env step {self.step:,} "
             f"({int(self.episodes.clamp(max=self.cfg.train.episodes).sum()):,} episodes done)"
@@ -263,8 +258,7 @@ class Trainer:
                 "agent_return_max": self.agent_acc[ended].amax(-1),
             }
             episode["total_minus_rotation"] = episode["total"] - episode["rotation"]
-            # the box's mean |ω| over the episode's steps (a run resumed from a checkpoint written before this
-            # column summed it from the resume on: that one episode per replica is an underestimate)
+            # the box's mean |ω| over the episode's steps
             episode["angular_speed"] = episode["angular_speed"] / episode["length"]
             self.scalars.add(ended, episode)
             self.records.write(episode)
