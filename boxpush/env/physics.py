@@ -1,8 +1,8 @@
 """B independent pymunk worlds stepped together.
 
 All B worlds live in one ``pymunk.Space``, each shifted by its own offset far enough that no two worlds
-can touch. One ``space.step`` then advances every world (about 5x faster than B separate spaces at
-B = 256, measured with this repo's benchmark); the worlds stay independent because their bodies never
+can touch. One ``space.step`` then advances every world, far faster than B separate spaces (one call
+into chipmunk instead of B; ``benchmarks/env_throughput.py``); the worlds stay independent because their bodies never
 share a contact, and the static walls, target and obstacles hang off the infinitely heavy static body (a
 target that moves between episodes off a static body of its own per world, placed at each reset).
 Positions are reported relative to each world's own origin.
@@ -115,8 +115,8 @@ class PhysicsWorlds:
 
     def _read_state(self, index: np.ndarray | None = None) -> None:
         # pymunk has no batched accessors, so this is one pass over the worlds (not over agents) per step.
-        # Its Body properties build a Vec2d per read (about 1 µs); chipmunk's own getters, which pymunk
-        # wraps, cost a fifth of that, and this pass is most of the physics' Python overhead.
+        # Its Body properties build a Vec2d per read; chipmunk's own getters, which pymunk wraps, cost a
+        # fraction of that, and this pass is most of the physics' Python overhead.
         rows = range(self.batch) if index is None else index.tolist()
         get_p, get_v, get_a, get_w = (
             _cp.cpBodyGetPosition,

@@ -51,7 +51,7 @@ class Sensor:
     walls' and obstacles'.
 
     Works on numpy arrays: the inputs come from the physics as numpy, and at these sizes (``[B, 8]``)
-    numpy's per-operation overhead is about half of torch's, which makes the sensor about 2x faster.
+    numpy's per-operation overhead is smaller than torch's, and the overhead is most of the sensor's time.
     """
 
     def __init__(self, cfg: EnvConfig, task: TaskConfig):

@@ -51,7 +51,8 @@ class FusedDQNUpdate:
     def _flat_target(self) -> dict[str, torch.Tensor]:
         """The target parameters as flat ``[G, ...]`` views with the heads packed side by side, kept until
         :meth:`target_changed`: the target networks change every ``target_update_steps`` env steps, and
-        fetching them from TorchRL's parameter container and packing their heads cost 0.3 ms per step."""
+        fetching them from TorchRL's parameter container and packing their heads at every step would cost
+        a fair share of a small team's step."""
         if self._target is None:
             p = flat(self.target_params(), len(self.qnet.group_shape))
             p["w_head"], p["b_head"] = torch.cat((p["wv"], p["wa"]), -1), torch.cat((p["bv"], p["ba"]), -1)

@@ -141,7 +141,7 @@ class IQLearners:
         The actions of ``self.policy`` (TorchRL's ``QValueModule`` then ``EGreedyModule``), drawn from the same
         random numbers in the same order (one coin per agent, then a random action per agent), so a seed gives
         the same run either way (tested); computed without the modules' tensordict bookkeeping, which cost
-        0.3 ms of a 0.8 ms acting step at n = 8, S = 16. The greedy part is the update's
+        more than the arithmetic of a small team's acting step. The greedy part is the update's
         (:meth:`DQNUpdate.greedy_actions`). Only the action is written."""
         agents = td.get("agents")
         with torch.no_grad():

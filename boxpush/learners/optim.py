@@ -1,7 +1,6 @@
 """One step of ``torch.optim.Adam(fused=True)`` without its per-call bookkeeping.
 
-``Adam.step`` spends about 0.5 ms per call here (n = 8, S = 16: a sixth of the update's Adam time) on work
-that does not change between the learners' steps: grouping tensors by device and dtype, checking the
+``Adam.step`` spends a sizeable share of the update's Adam time (docs/benchmarks.md) on work that does not change between the learners' steps: grouping tensors by device and dtype, checking the
 state, converting scalars, profiler hooks. :func:`fused_adam_step` calls the same fused kernel that
 ``Adam.step`` ends in, on the optimizer's own state (moments and step counts stay in ``optimizer.state``,
 so checkpoints and ``load_state_dict`` are unchanged), and gives the same numbers bit for bit

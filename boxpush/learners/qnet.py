@@ -58,7 +58,7 @@ def dueling_forward(
         h = torch.relu_(torch.baddbmm(p["b2"], h, p["w2"]))
         if x.shape[1] < 16:
             # a few rows (acting: one): the products read only the weights, and packing the heads would copy them
-            # first (measured 0.72-0.83x at one row); from a minibatch on, one 7-wide product is cheaper
+            # first, which costs more than it saves; from a minibatch on, one 7-wide product is cheaper
             return torch.cat((torch.baddbmm(p["bv"], h, p["wv"]), torch.baddbmm(p["ba"], h, p["wa"])), -1)
         # V and A side by side: one product with a 7-wide output instead of a 1-wide and a 6-wide one
         return torch.baddbmm(torch.cat((p["bv"], p["ba"]), -1), h, torch.cat((p["wv"], p["wa"]), -1))

@@ -102,8 +102,8 @@ class SharedObservationStorage(LazyTensorStorage):
     def set(self, cursor, data, *, set_cursor: bool = True):
         """``LazyTensorStorage.set``, with the write of an initialised storage done leaf by leaf. The replay
         buffer writes one item per env step; the base class's generic write (lists, lazy stacks, locked
-        shared storages, key filtering, tensordict validation) cost about 0.6 ms of it on a 2-core EPYC, more
-        than stepping the physics. Anything but a plain tensordict whose every key is stored goes to the base
+        shared storages, key filtering, tensordict validation) cost more than stepping the physics
+        (docs/benchmarks.md, "Small teams"). Anything but a plain tensordict whose every key is stored goes to the base
         class."""
         if not (self.initialized and type(data) is TensorDict and self._storage_keys is None):
             return super().set(cursor, data, set_cursor=set_cursor)

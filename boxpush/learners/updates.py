@@ -168,7 +168,7 @@ class NativeUpdate(FusedUpdate):
     Two things it does inside that loop: the newest stored step's TD targets (:meth:`stored` leaves them to
     the next update, which computes them network by network first) and the Q-values of that step's next
     observation after each network's step, which the next :meth:`greedy_actions` reads when no episode has
-    restarted since (1.0 → 0.2 ms per acting step: no second pass over every network's weights)."""
+    restarted since (so acting makes no second pass over every network's weights)."""
 
     name = "native"
 

@@ -10,7 +10,7 @@ log_every_steps: 1000        # TensorBoard scalars and progress-bar statistics e
 checkpoint_every_steps: 10000  # atomic checkpoint every this many env steps (0: only at the end)
 threads: 1                   # torch intra-op threads (0: torch's default); 1 is fastest for these small nets
 flush_denormal: true         # flush subnormal floats (< 1.2e-38) to 0: decaying Adam moments become subnormal and
-                             # make updates up to 4x slower on CPU; false: IEEE subnormals (runs from before 2026-12-14)
+                             # make updates several times slower on CPU (docs/benchmarks.md); false: IEEE subnormals
 progress: true               # tqdm progress bar (silent anyway when stderr is not a terminal)
 retire_finished: true        # a finished replica leaves the batch, so the run's tail costs only the live replicas;
                              # false: it keeps stepping in lockstep (how the runs in docs/reproduction.md were made)
