@@ -27,12 +27,13 @@ from .env.task import TaskConfig, check_in_arena
 from .errors import ConfigError, require
 from .evaluation.schema import TransferConfig
 from .learners.schema import SCHEMAS, AlgoConfig
-from .training.schema import TrainConfig
+from .training.schema import LoggerConfig, TrainConfig
 
 __all__ = [
     "AlgoConfig",
     "ConfigError",
     "EnvConfig",
+    "LoggerConfig",
     "RewardConfig",
     "RunConfig",
     "TaskConfig",
@@ -71,6 +72,7 @@ class RunConfig:
     train: TrainConfig
     seed: int = 0
     name: str = "run"
+    logger: LoggerConfig = dataclasses.field(default_factory=LoggerConfig)
 
     def __post_init__(self) -> None:
         require(

@@ -7,6 +7,7 @@ defaults:
   - reward: full      # the reward design: full | no_rotation | rotation_0.05 | rotation_0.2 | difference | potential | goal_only
   - algo: iql         # the learner: iql (independent dueling DQNs, paper Table 2) | vdn | qmix (a joint team value)
   - train: default    # run length, replicas, logging, checkpoints
+  - logger: tensorboard  # where the scalars go: tensorboard | csv | wandb | mlflow (TorchRL's loggers; conf/logger/)
   - experiment: quick # a named protocol that overrides the above: quick | paper | paper_small | study | study_sizes
   - override hydra/help: train   # train.py --help (conf/hydra/help/train.yaml)
   - _self_

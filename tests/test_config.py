@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from omegaconf import OmegaConf
 
-from boxpush.config import ConfigError, TrainConfig
+from boxpush.config import ConfigError, LoggerConfig, TrainConfig
 from boxpush.env import EnvConfig, RewardConfig
 from boxpush.env.schema import reward_names, reward_preset
 from boxpush.learners.schema import IQLConfig, QMIXConfig, VDNConfig
@@ -27,6 +27,7 @@ def defaults(schema) -> dict:
         (VDNConfig, "algo/vdn.yaml"),
         (QMIXConfig, "algo/qmix.yaml"),
         (TrainConfig, "train/default.yaml"),
+        (LoggerConfig, "logger/tensorboard.yaml"),
         (RewardConfig, "reward/full.yaml"),
     ],
 )

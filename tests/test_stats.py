@@ -103,7 +103,7 @@ def test_tensorboard_gets_no_nan_standard_error_from_a_window_with_one_replica()
         def __init__(self):
             self.tags = {}
 
-        def add_scalar(self, tag, value, step):
+        def log_scalar(self, tag, value, step):
             self.tags[tag] = value
 
     writer = Writer()

@@ -13,7 +13,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf, open_dict
 
-from boxpush.config import TrainConfig, register, to_run_config
+from boxpush.config import LoggerConfig, TrainConfig, register, to_run_config
 from boxpush.env.schema import EnvConfig, RewardConfig, reward_preset
 from boxpush.evaluation.schema import TransferConfig
 from boxpush.learners.schema import AlgoConfig, IQLConfig, QMIXConfig, VDNConfig
@@ -91,6 +91,7 @@ def yaml_keys(path: Path) -> set:
         (VDNConfig, ["algo/vdn.yaml"]),
         (QMIXConfig, ["algo/qmix.yaml"]),
         (TrainConfig, ["train/default.yaml"]),
+        (LoggerConfig, ["logger/tensorboard.yaml"]),
         (TransferConfig, ["evaluate/default.yaml"]),
     ],
 )

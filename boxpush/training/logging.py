@@ -172,9 +172,9 @@ class EpisodeRecords:
 class Scalars:
     """Accumulates a window of finished episodes per replica and logs their replica-mean ± SE."""
 
-    def __init__(self, writer, n_replicas: int, columns: dict[str, str] = SCALARS):
+    def __init__(self, logger, n_replicas: int, columns: dict[str, str] = SCALARS):
         """``columns``: each logged tag and the episode column it averages."""
-        self.writer, self.S, self.columns = writer, n_replicas, columns
+        self.logger, self.S, self.columns = logger, n_replicas, columns
         self.keys = tuple(columns)
         self.reset()
 
@@ -196,10 +196,10 @@ class Scalars:
             for j, key in enumerate(self.keys):
                 m, se = mean_and_se(means[:, j])
                 out[key] = m
-                if self.writer is not None:
-                    self.writer.add_scalar(f"{prefix}/{key}", m, step)
+                if self.logger is not None:
+                    self.logger.log_scalar(f"{prefix}/{key}", m, step)
                     if math.isfinite(se):  # (fewer than two replicas in this window: no spread to show)
-                        self.writer.add_scalar(f"{prefix}/{key}_se", se, step)
+                        self.logger.log_scalar(f"{prefix}/{key}_se", se, step)
         self.reset()
         return out
 

@@ -24,6 +24,7 @@ MAY_CHANGE = {
     ("train", "progress"),
     ("train", "checkpoint_every_steps"),
     ("train", "log_every_steps"),
+    ("logger", "offline"),  # a W&B run written offline may go on online, or the reverse
 }
 RUN_FORMAT = "boxpush.run/1"
 

@@ -1,4 +1,5 @@
-"""Typed, validated settings of the training loop (``conf/train/``); the defaults equal ``conf/train/default.yaml``
+"""Typed, validated settings of the training loop (``conf/train/``) and of where its scalars go
+(``conf/logger/``); the defaults equal ``conf/train/default.yaml`` and ``conf/logger/tensorboard.yaml``
 (tests/test_config.py), where each key is documented."""
 
 from __future__ import annotations
@@ -40,3 +41,27 @@ class TrainConfig:
             f"train.checkpoint_every_steps must be >= 0 (0: off), got {self.checkpoint_every_steps}",
         )
         require(self.threads >= 0, f"train.threads must be >= 0 (0: torch's default), got {self.threads}")
+
+
+LOGGERS = ("tensorboard", "csv", "wandb", "mlflow")  # TorchRL's loggers (torchrl.record.loggers)
+LOGGER_PACKAGES = {"wandb": "wandb", "mlflow": "mlflow"}  # what a backend needs beyond boxpush's own packages
+
+
+@dataclass
+class LoggerConfig:
+    backend: str = "tensorboard"
+    project: str = "boxpush"
+    offline: bool = True
+    tracking_uri: str | None = None
+
+    def __post_init__(self) -> None:
+        require(self.backend in LOGGERS, f"logger.backend must be one of {', '.join(LOGGERS)}, got {self.backend!r}")
+        require(bool(self.project), "logger.project must not be empty")
+        package = LOGGER_PACKAGES.get(self.backend)
+        if package is not None:
+            import importlib.util
+
+            require(
+                importlib.util.find_spec(package) is not None,
+                f"logger={self.backend} needs the {package} package, which is not installed (pip install {package})",
+            )

@@ -47,9 +47,10 @@ from ..learners.iql import NumericalError
 from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet
 from ..learners.registry import make_learners
 from . import checkpoint as ckpt
+from . import loggers
 from .greedy_evaluation import evaluate_greedy
 from .layout import RESULT_FILE
-from .logging import EpisodeRecords, Scalars, command, flatten_config, mean_and_se
+from .logging import EpisodeRecords, Scalars, flatten_config, mean_and_se
 from .resources import require_memory, training_memory
 from .run_folder import check_folder_without_checkpoint, concrete_update, config_diffs, readable_json, write_run_file
 
@@ -136,24 +137,23 @@ class Trainer:
         self.agent_acc = torch.zeros(S, n, dtype=torch.float64)  # each agent's own return (its reward's sum)
         self.final = {k: torch.zeros_like(getattr(self.learners.qnet, k)) for k in PARAM_NAMES}
         self.final_step = torch.zeros(S, dtype=torch.int64)
-        from torch.utils.tensorboard import SummaryWriter
-
         resumed, self.resumed_from, self._current_readable = found if found is not None else (None, None, True)
         fresh = resumed is None and self.finished_result is None
         if (
             fresh
         ):  # a fresh start of this folder's own run: drop records and events of an attempt that never checkpointed
-            shutil.rmtree(self.run_dir / "tb", ignore_errors=True)
+            for folder in (loggers.TENSORBOARD_DIR, loggers.CSV_DIR):
+                shutil.rmtree(self.run_dir / folder, ignore_errors=True)
         self.records = EpisodeRecords(self.run_dir / "episodes.csv", fresh=fresh)
         try:
             if resumed is not None:
                 self._restore(resumed)
             write_run_file(self.run_dir, self.cfg, meta, self.update_choice)
-            self.writer = SummaryWriter(str(self.run_dir / "tb"), purge_step=self.step if resumed else None)
+            self.logger = loggers.open_logger(cfg.logger, self.run_dir, cfg.name, self.step if resumed else None)
         except BaseException:
             self.records.close()
             raise
-        self.scalars = Scalars(self.writer, S)
+        self.scalars = Scalars(self.logger, S)
         self.resumed = resumed is not None
         self._saved_at = self.step if self.resumed else None
         self._last_checkpoint = self.resumed_from  # the newest readable one
@@ -288,7 +288,7 @@ class Trainer:
         finally:  # whatever stops the run, keep the TensorBoard events and records written so far
             self._restore_handlers()
             torch.set_flush_denormal(self._flushed_before)
-            self.writer.close()
+            self.logger.close()
             self.records.close()
             self._lock.release()
 
@@ -439,26 +439,26 @@ class Trainer:
             means = {}
             for key in ("score", "success", "length"):
                 means[key], se = mean_and_se(ev[key][training] if bool(training.any()) else ev[key])
-                self.writer.add_scalar(f"eval/{key}", means[key], self.step)
+                self.logger.log_scalar(f"eval/{key}", means[key], self.step)
                 if math.isfinite(se):  # (one replica left: no spread, and no NaN in TensorBoard)
-                    self.writer.add_scalar(f"eval/{key}_se", se, self.step)
+                    self.logger.log_scalar(f"eval/{key}_se", se, self.step)
             if self.on_evaluation is not None:
                 self.on_evaluation(self.step, means["score"])
         if tc.checkpoint_every_steps and self.step % tc.checkpoint_every_steps == 0:
             self.save()
 
     def _log_scalars(self, bar) -> None:
-        clock, S, w = self._clock, self.S, self.writer
+        clock, S, log = self._clock, self.S, self.logger.log_scalar
         now = time.perf_counter()
         self.scalars.flush(self.step)
-        w.add_scalar("train/epsilon", self.learners.epsilon, self.step)
+        log("train/epsilon", self.learners.epsilon, self.step)
         training = ~self.frozen[self.live]
         per_agent = self._loss
         if per_agent is not None and len(per_agent) == len(training) and bool(training.any()):
-            w.add_scalar("train/loss", per_agent[training].mean().item(), self.step)  # the latest update's
+            log("train/loss", per_agent[training].mean().item(), self.step)  # the latest update's
         # replica-steps and agent-updates per second, counted over the replicas that did them
-        w.add_scalar("time/env_steps_per_s", (clock.replica_steps - clock.logged[0]) / (now - clock.t_log), self.step)
-        w.add_scalar(
+        log("time/env_steps_per_s", (clock.replica_steps - clock.logged[0]) / (now - clock.t_log), self.step)
+        log(
             "time/agent_updates_per_s",
             self.n * (clock.replica_updates - clock.logged[1]) / (now - clock.t_log),
             self.step,
@@ -528,20 +528,18 @@ class Trainer:
         tmp = self.run_dir / ".result.json.tmp"
         tmp.write_text(json.dumps(result, indent=2))
         tmp.replace(self.run_dir / RESULT_FILE)  # atomic: a reader never sees half a result
-        self.writer.add_scalar("final/score", score_m, self.step)
-        self.writer.add_hparams(
+        self.logger.log_scalar("final/score", score_m, self.step)
+        loggers.log_final(
+            self.logger,
             flatten_config(asdict(cfg)),
             {"final/score_mean": score_m, "final/score_se": score_se, "final/success": result["final_success_mean"]},
-            run_name="hparams",
+            self.step,
         )
-        self.writer.flush()
         self.save()
         spread = f" ± {score_se:.1f}" if math.isfinite(score_se) else " (one replica: no standard error)"
         self.log(
             f"final greedy score over {tc.final_eval_episodes} episodes per replica: "
             f"{score_m:.1f}{spread} (replicas: {', '.join(f'{x:.0f}' for x in ev['score'].tolist())})"
         )
-        self.log(
-            f"final networks: {self.run_dir / ckpt.FINAL}; TensorBoard: {command('tensorboard')} --logdir {self.run_dir / 'tb'}"
-        )
+        self.log(f"final networks: {self.run_dir / ckpt.FINAL}; {loggers.where(cfg.logger, self.run_dir)}")
         return result

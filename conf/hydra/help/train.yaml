@@ -14,6 +14,7 @@ template: |
     env              default    the world: team size, arena, physics, sensor, wall rule, step cap
     algo             iql (default) | vdn | qmix    the learner: independent (the paper's), VDN or QMIX
     train            default    run length, replicas, evaluation, logging, checkpoints
+    logger           tensorboard (default) | csv | wandb | mlflow    where the scalars go (TorchRL's loggers)
     hydra/launcher   local | slurm    for -m sweeps: joblib on this machine, or Slurm through submitit
 
   == Main keys (key=value) ==
