@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from boxpush.analysis.fig5_claims import Matrix, claims, group, linear_ci, main
+from boxpush.analysis.fig5_claims import FAMILY_CONFIDENCE, Matrix, claims, diagonal_matrix, group, linear_ci, main
 from boxpush.stats import cluster_bootstrap_ci
 
 SIZES = list(range(1, 11))
@@ -73,53 +73,103 @@ def paper_like(p, i, j):
     return v - drop
 
 
-def test_verdicts_follow_the_stated_tests():
-    verdicts = {c["claim"]: c["verdict"] for c in claims(synthetic(paper_like))}
-    assert list(verdicts.values()) == ["partly"] + ["holds"] * 6  # the diagonal of i <= 4 misses 90
-    reversed_ = {c["claim"]: c["verdict"] for c in claims(synthetic(lambda p, i, j: 100 - paper_like(p, i, j)))}
-    assert [v.split(" (")[0] for v in reversed_.values()] == ["does not hold"] * 7
-    assert (
-        reversed_["upward transfer (j > i) stays high when i >= 4; i = 1, 2 barely scale up"]
-        == "does not hold (only the first half holds)"
-    )  # the gap to the own diagonal flips sign too: +3
+def noisy_diagonal(cell_value, seed=0, K=5) -> Matrix:
+    """The diagonal of ``synthetic(cell_value)`` at noise 0 and 0.3, as diagonal_matrix assembles it."""
+    m = synthetic(cell_value, noise=(0.0, 0.3), seed=seed, K=K)
+    off = ~np.eye(len(SIZES), dtype=bool)
+    m.mean[:, off] = np.nan
+    m.replica_mean[:, off] = np.nan
+    m.replica_episodes[off] = 0
+    return m
+
+
+def test_outcomes_follow_the_stated_tests():
+    """On matrices of 10 kept replicas per row: the margins (±5, ±10 points) are a few family half-widths."""
+    verdicts = [c["verdict"] for c in claims(synthetic(paper_like, K=10), noisy_diagonal(paper_like, K=10))]
+    assert verdicts == ["does not hold"] + ["holds"] * 6  # the diagonal of i <= 4 lies wholly below 90
+    flipped = lambda p, i, j: 100 - paper_like(p, i, j)  # every claim's opposite (and the noise drop's)
+    assert [c["verdict"] for c in claims(synthetic(flipped, K=10), noisy_diagonal(flipped, K=10))] == [
+        "does not hold"
+    ] * 7
+    # equivalence: a diagonal flat at 96 lies above 90 and has no rise (within ±5: does not hold); noise that
+    # costs every size the same has a slope within ±0.5 (does not hold)
+    flat_diagonal = lambda p, i, j: 96.0 - 6 * (p > 0) if j == i else paper_like(p, i, j)
+    flat = {c["claim"]: c for c in claims(synthetic(flat_diagonal, K=10), noisy_diagonal(flat_diagonal, K=10))}
+    assert flat["N_i^i rises with i and plateaus from about i = 5"]["verdict"] == "does not hold"
+    assert flat["same-size score N_i^i above 90"]["verdict"] == "holds"
+    assert flat["larger teams resist random actions better"]["verdict"] == "does not hold"
+    # the outcome is read from the family's Bonferroni interval, wider than the 95 % one
+    rise = flat["N_i^i rises with i and plateaus from about i = 5"]["numbers"]["rise"]
+    lo95, hi95 = rise["ci95"]
+    lo, hi = rise["ci_family"]
+    assert FAMILY_CONFIDENCE == pytest.approx(1 - 0.05 / 7)
+    assert lo < lo95 and hi > hi95
+    half95 = stats.t.ppf(0.975, rise["df"]) * rise["se"]
+    assert (hi - lo) / (hi95 - lo95) == pytest.approx(stats.t.ppf(1 - 0.05 / 14, rise["df"]) * rise["se"] / half95)
 
 
 def test_a_flat_matrix_rarely_passes_a_test():
-    """No claim is true of a matrix whose cells all share one mean: each one-sided test passes by chance
-    about 2.5 % of the time (0-3 of these 40 matrices, the binomial's range; a test that passes without
-    evidence, or an interval too narrow, passes far more often)."""
+    """No claim is true of a matrix whose cells all share one mean: a claim should hold by chance at most
+    about 0.4 % of the time (the family's one-sided level; 0-3 of these 40 matrices for all seven; a test
+    that passes without evidence, or an interval too narrow, passes far more often)."""
     passed = np.zeros(7)
     for seed in range(40):
-        passed += [
-            not c["verdict"].startswith("does not hold") for c in claims(synthetic(lambda p, i, j: 50.0, seed=seed))
-        ]
-    assert passed.max() <= 3, passed
+        same = lambda p, i, j: 50.0
+        passed += [c["verdict"] == "holds" for c in claims(synthetic(same, seed=seed), noisy_diagonal(same, seed))]
+    assert passed.sum() <= 3, passed
 
 
 def test_a_partial_matrix_says_so():
     partial = synthetic(paper_like, sizes=[3, 4, 5, 6])
     results = claims(partial)
     verdicts = [c["verdict"] for c in results]
-    assert verdicts[0] == "incomplete (partly on trained sizes 3-6)"  # 5 and 6 reach 90, 3 and 4 do not
-    assert all(v.startswith("incomplete") for v in verdicts[:2] + verdicts[3:6])
-    assert verdicts[2] == verdicts[6] == "not tested (cells missing from the matrix, or an interval undefined)"
-    assert results[0]["numbers"]["reaching_90"] == [5, 6]
+    assert verdicts[0] == "incomplete (does not hold on trained sizes 3-6)"  # 3 and 4 lie below 90
+    assert verdicts[3].startswith("incomplete") and verdicts[4].startswith("incomplete")
+    # the plateau (i = 8-10), the upward rows i <= 2 and the rows i >= 8 are not in the matrix
+    assert (
+        verdicts[1]
+        == verdicts[2]
+        == verdicts[6]
+        == ("not tested (cells missing from the matrix, or an interval undefined)")
+    )
+    assert verdicts[5] == "not tested (no diagonal at noise 0 and 0.3)"
+    assert results[0]["numbers"]["lower_bound_above_90"] == [5, 6]
+
+
+def transfer_json(m: Matrix) -> dict:
+    return {
+        "protocol": {"noise": m.noise, "train_sizes": m.train_sizes, "test_sizes": m.test_sizes},
+        "mean": np.where(np.isnan(m.mean), None, m.mean).tolist(),
+        "replica_mean": np.where(np.isnan(m.replica_mean), None, m.replica_mean).tolist(),
+        "replica_episodes": m.replica_episodes.tolist(),
+    }
 
 
 def test_command_writes_every_number(tmp_path, capsys):
-    m = synthetic(paper_like)
+    m = synthetic(paper_like, K=10)
     (tmp_path / "transfer").mkdir()
-    data = {
-        "protocol": {"noise": m.noise, "train_sizes": m.train_sizes, "test_sizes": m.test_sizes},
-        "mean": m.mean.tolist(),
-        "replica_mean": m.replica_mean.tolist(),
-        "replica_episodes": m.replica_episodes.tolist(),
-    }
+    data = transfer_json(m)
     (tmp_path / "transfer" / "transfer.json").write_text(json.dumps(data))
+    diagonal = noisy_diagonal(paper_like, K=10)
+    for a, i in enumerate(SIZES):  # one file per size, as fig5-report writes them
+        one = Matrix(
+            diagonal.noise,
+            [i],
+            [i],
+            diagonal.mean[:, a : a + 1, a : a + 1],
+            diagonal.replica_mean[:, a : a + 1, a : a + 1],
+            diagonal.replica_episodes[a : a + 1, a : a + 1],
+        )
+        (tmp_path / "noise_diagonal" / f"n{i}").mkdir(parents=True)
+        (tmp_path / "noise_diagonal" / f"n{i}" / "transfer.json").write_text(json.dumps(transfer_json(one)))
+    assembled = diagonal_matrix(tmp_path / "noise_diagonal")
+    assert np.allclose(assembled.mean, diagonal.mean, equal_nan=True)
     assert main([str(tmp_path)]) == 0
     written = json.loads((tmp_path / "claims.json").read_text())
-    assert [c["verdict"] for c in written["claims"]][1:] == ["holds"] * 6
-    assert "| upward beats downward |" in capsys.readouterr().out
+    assert [c["verdict"] for c in written["claims"]] == ["does not hold"] + ["holds"] * 6
+    assert written["family_confidence"] == pytest.approx(1 - 0.05 / 7)
+    out = capsys.readouterr().out
+    assert "| upward beats downward |" in out and "Exploratory" in out and "row 9 at j <= 2 minus rows 3-7" in out
     del data["replica_mean"]
     (tmp_path / "transfer" / "transfer.json").write_text(json.dumps(data))
     assert main([str(tmp_path)]) == 2
@@ -127,7 +177,7 @@ def test_command_writes_every_number(tmp_path, capsys):
 
 
 def test_noise_levels_are_found_by_value_and_a_missing_one_is_not_tested():
-    m = synthetic(paper_like)
+    m = synthetic(paper_like, K=10)
     order = [1, 0]  # the same matrix with its noise levels listed as [0.1, 0]
     flipped = Matrix(
         [m.noise[k] for k in order],
@@ -137,11 +187,13 @@ def test_noise_levels_are_found_by_value_and_a_missing_one_is_not_tested():
         m.replica_mean[order],
         m.replica_episodes,
     )
-    assert [c["verdict"] for c in claims(flipped)] == [c["verdict"] for c in claims(m)]
+    diagonal = noisy_diagonal(paper_like, K=10)
+    assert [c["verdict"] for c in claims(flipped, diagonal)] == [c["verdict"] for c in claims(m, diagonal)]
     one = Matrix([0.0], m.train_sizes, m.test_sizes, m.mean[:1], m.replica_mean[:1], m.replica_episodes)
-    verdicts = [c["verdict"] for c in claims(one)]
-    assert verdicts[4] == verdicts[5] == "not tested (no noise-0.1 level)"
-    assert verdicts[:4] + verdicts[6:] == ["partly"] + ["holds"] * 4
+    verdicts = [c["verdict"] for c in claims(one, diagonal)]
+    assert verdicts == ["does not hold"] + ["holds"] * 6  # every primary test is at noise 0 or on the diagonal
+    assert "noise 0.1" not in claims(one, diagonal)[4]["numbers"]["upward_minus_downward"]
+    assert claims(one)[5]["verdict"] == "not tested (no diagonal at noise 0 and 0.3)"
 
 
 def test_a_replica_without_episodes_in_a_cell_leaves_the_interval_defined():

@@ -139,154 +139,232 @@ def _tested(*stats) -> bool:
     return all(v is not None and all(math.isfinite(b) for b in v["ci95"]) for v in stats)
 
 
+HOLDS, FAILS, OPEN = "holds", "does not hold", "not established"
 UNTESTED = "not tested (cells missing from the matrix, or an interval undefined)"
+# The seven primary tests (docs/reproduction.md, amended 2026-12-21) share one family: each is decided on
+# its Bonferroni interval, at 1 - 0.05/7, so that the chance of any false "holds" or "does not hold" among
+# them is at most 5 %. The 95 % intervals are reported beside them.
+PRIMARY = 7
+FAMILY_CONFIDENCE = 1 - (1 - CONFIDENCE) / PRIMARY
 
 
-def claims(m: Matrix) -> list[dict]:
-    """The seven claims, each with its numbers and a verdict by the test stated in docs/reproduction.md. The
-    noise levels are found by value (0 and 0.1), not by position. Without every size 1-10 trained and
-    tested, each verdict is marked "incomplete" with the sizes it rests on."""
+def family_interval(v: dict) -> tuple[float, float]:
+    """``v``'s interval at the family's Bonferroni level (from the same SE and df as its 95 % interval)."""
+    half = stats.t.ppf(1 - (1 - FAMILY_CONFIDENCE) / 2, v["df"]) * v["se"]
+    return (v["value"] - half, v["value"] + half)
+
+
+def directional(v: dict, sign: int = 1, margin: float | None = None) -> str:
+    """The outcome of "``sign`` · effect > 0" on ``v``'s family interval: holds if the interval lies beyond 0
+    in that direction; does not hold if it lies on the other side, or inside (−margin, +margin) (no effect of
+    that size, by two one-sided tests); not established otherwise."""
+    lo, hi = sorted(sign * b for b in family_interval(v))
+    if lo > 0:
+        return HOLDS
+    if hi < 0 or (margin is not None and -margin < lo and hi < margin):
+        return FAILS
+    return OPEN
+
+
+def equivalent(v: dict, margin: float) -> str:
+    """The outcome of "|effect| < margin" (two one-sided tests on the family interval): holds if the
+    interval lies inside (−margin, +margin), does not hold if it lies wholly outside, else not established."""
+    lo, hi = family_interval(v)
+    if -margin < lo and hi < margin:
+        return HOLDS
+    if hi < -margin or lo > margin:
+        return FAILS
+    return OPEN
+
+
+def every(*outcomes: str) -> str:
+    """A claim of several parts: holds if each part holds, does not hold if any part does not."""
+    return HOLDS if all(o == HOLDS for o in outcomes) else FAILS if FAILS in outcomes else OPEN
+
+
+def with_family(v: dict | None) -> dict | None:
+    return None if v is None else {**v, "ci_family": family_interval(v)}
+
+
+def slope_weights(m: Matrix, sizes: list[int], k_from: int, k_to: int) -> np.ndarray | None:
+    """Weights of the least-squares slope, over ``sizes``, of each diagonal cell's drop from noise index
+    ``k_from`` to ``k_to`` (points per agent): a linear combination of cells like every statistic here."""
+    sizes = [i for i in sizes if i in m.train_sizes and i in m.test_sizes]
+    if len(sizes) < 3:
+        return None
+    x = np.array(sizes, float)
+    c = (x - x.mean()) / np.sum((x - x.mean()) ** 2)
+    w = m.zeros()
+    for ci_, i in zip(c, sizes):
+        a, b = m.train_sizes.index(i), m.test_sizes.index(i)
+        w[k_from, a, b] += ci_
+        w[k_to, a, b] -= ci_
+    return w
+
+
+def claims(m: Matrix, diagonal: Matrix | None = None) -> list[dict]:
+    """The seven claims, each with its numbers and an outcome by the primary test stated in
+    docs/reproduction.md (amended 2026-12-21): holds, does not hold, or not established, on the family's
+    Bonferroni interval. ``diagonal``: the diagonal under more random actions (:func:`diagonal_matrix`), where
+    the noise claim is tested (at 0.3). The noise levels are found by value, not by position. Without every
+    size 1-10 trained and tested, each outcome is marked "incomplete" with the sizes it rests on."""
     I, J = m.train_sizes, m.test_sizes
     full = set(range(1, 11)) <= set(I) and set(range(1, 11)) <= set(J)
     if 0.0 not in m.noise:
         raise ValueError(f"the matrix has no noise-0 level (noise {m.noise}); the claims are stated at noise 0")
     k0 = m.noise.index(0.0)
     k1 = m.noise.index(0.1) if 0.1 in m.noise else None
-    ci = lambda w: None if w is None else linear_ci(m, w)
+    ci = lambda w, mat=m: None if w is None else with_family(linear_ci(mat, w))
     out = []
 
-    def add(claim, test, numbers, verdict):
+    def add(claim, test, numbers, verdict, exploratory=None):
         if not full and not verdict.startswith("not tested"):
             verdict = f"incomplete ({verdict} on trained sizes {_sizes(I)})"
-        out.append({"claim": claim, "test": test, "numbers": numbers, "verdict": verdict})
+        out.append(
+            {"claim": claim, "test": test, "numbers": numbers, "verdict": verdict, "exploratory": exploratory or {}}
+        )
 
+    # 1. every diagonal cell above 90 (an intersection-union test: each cell on its own interval)
     diag = {i: ci(group(m, [(i, i)], k0)) for i in I if i in J}
-    reach = [i for i, d in diag.items() if d["ci95"][1] >= 90]
-    verdict = (
-        UNTESTED
-        if not diag or not _tested(*diag.values())
-        else "holds"
-        if len(reach) == len(diag)
-        else "partly"
-        if 2 * len(reach) >= len(diag)
-        else "does not hold"
-    )
-    add(
-        "same-size score N_i^i above 90",
-        "interval of every diagonal cell reaches 90 (partly: at least half)",
-        {"diagonal": diag, "reaching_90": reach},
-        verdict,
-    )
-
-    rise = ci(contrast(group(m, [(i, i) for i in range(5, 11)], k0), group(m, [(i, i) for i in range(1, 5)], k0)))
-    plateau = [diag[i]["value"] for i in range(5, 11) if i in diag]
-    spread = max(plateau) - min(plateau) if plateau else math.nan
-    verdict = UNTESTED if not _tested(rise) else "holds" if rise["ci95"][0] > 0 and spread < 10 else "does not hold"
-    add(
-        "N_i^i rises with i and plateaus from about i = 5",
-        "mean(i = 5-10) - mean(i = 1-4) on the diagonal, interval above 0; diagonal over i = 5-10 within 10 points",
-        {"rise": rise, "plateau_spread": spread},
-        verdict,
-    )
-
-    up = lambda rows, k=k0: group(m, [(i, j) for i in rows for j in J if j > i], k)
-    gap = m.zeros()  # mean over the upward cells of i >= 4 of N_i^j - N_i^i
-    pairs = [(i, j) for i in I if i >= 4 and i in J for j in J if j > i]
-    for i, j in pairs:
-        gap[k0, I.index(i), J.index(j)] += 1 / len(pairs)
-        gap[k0, I.index(i), J.index(i)] -= 1 / len(pairs)
-    up_vs_diag = ci(gap) if pairs else None
-    up_vs_small = ci(contrast(up(range(4, 11)), up((1, 2))))
-    if not _tested(up_vs_diag, up_vs_small):
+    if not diag or not _tested(*diag.values()):
         verdict = UNTESTED
     else:
-        near_diag, above_small = up_vs_diag["ci95"][0] > -10, up_vs_small["ci95"][0] > 0
-        verdict = (
-            "holds"
-            if near_diag and above_small
-            else "does not hold ("
-            + (
-                "only the first half holds"
-                if near_diag
-                else "only the second half holds"
-                if above_small
-                else "neither half holds"
-            )
-            + ")"
-        )
+        verdict = every(*(directional({**d, "value": d["value"] - 90}) for d in diag.values()))
+    add(
+        "same-size score N_i^i above 90",
+        "every diagonal cell's family interval above 90 (does not hold: one wholly below 90)",
+        {"diagonal": diag, "lower_bound_above_90": [i for i, d in diag.items() if d["ci_family"][0] > 90]},
+        verdict,
+    )
+
+    # 2. a rise from i = 1-4 to i = 5-10, and a plateau from i = 5 on
+    rise = ci(contrast(group(m, [(i, i) for i in range(5, 11)], k0), group(m, [(i, i) for i in range(1, 5)], k0)))
+    plateau = ci(contrast(group(m, [(i, i) for i in range(8, 11)], k0), group(m, [(i, i) for i in range(5, 8)], k0)))
+    add(
+        "N_i^i rises with i and plateaus from about i = 5",
+        "mean(i = 5-10) - mean(i = 1-4) on the diagonal above 0 (does not hold: below 0, or within ±5); and "
+        "mean(i = 8-10) - mean(i = 5-7) within ±5",
+        {"rise": rise, "plateau_8_10_minus_5_7": plateau},
+        UNTESTED if not _tested(rise, plateau) else every(directional(rise, margin=5), equivalent(plateau, 5)),
+    )
+
+    # 3. upward transfer: rows i >= 4 within 10 of their diagonal; rows i >= 4 above rows i <= 2
+    up = lambda rows, k=k0: group(m, [(i, j) for i in rows for j in J if j > i], k)
+
+    def gap_to_diagonal(rows):  # the mean over the upward cells of ``rows`` of N_i^j - N_i^i
+        w = m.zeros()
+        pairs = [(i, j) for i in I if i in rows and i in J for j in J if j > i]
+        for i, j in pairs:
+            w[k0, I.index(i), J.index(j)] += 1 / len(pairs)
+            w[k0, I.index(i), J.index(i)] -= 1 / len(pairs)
+        return w if pairs else None
+
+    up_vs_diag = ci(gap_to_diagonal(range(4, 11)))
+    up_vs_small = ci(contrast(up(range(4, 11)), up((1, 2))))
     add(
         "upward transfer (j > i) stays high when i >= 4; i = 1, 2 barely scale up",
-        "upward cells of i >= 4 minus their own diagonal, interval above -10; upward mean of i >= 4 minus that "
-        "of i <= 2, interval above 0",
+        "upward cells of i >= 4 minus their own diagonal within ±10 (two one-sided tests); upward mean of "
+        "i >= 4 minus that of i <= 2 above 0 (does not hold: below 0, or within ±5)",
         {
             "upward_i_ge_4": ci(up(range(4, 11))),
             "upward_i_le_2": ci(up((1, 2))),
             "upward_i_ge_4_minus_own_diagonal": up_vs_diag,
             "upward_i_ge_4_minus_i_le_2": up_vs_small,
         },
-        verdict,
+        UNTESTED
+        if not _tested(up_vs_diag, up_vs_small)
+        else every(equivalent(up_vs_diag, 10), directional(up_vs_small, margin=5)),
+        {f"row {i}: upward minus own diagonal": ci(gap_to_diagonal([i])) for i in I if 4 <= i < max(J)},
     )
 
-    down = lambda rows, k=k0: group(m, [(i, j) for i in rows for j in J if j < i], k)
+    # 4. downward transfer better for i = 6-10 than for i = 2-4
+    down = lambda rows, k=k0, cols=J: group(m, [(i, j) for i in rows for j in cols if j < i], k)
     d = ci(contrast(down(range(6, 11)), down(range(2, 5))))
+    matched = ci(contrast(down(range(6, 11), cols=(1, 2, 3)), down(range(2, 5), cols=(1, 2, 3))))
     add(
         "downward transfer (j < i) holds for i = 5-10, weaker for i = 2-5",
-        "downward mean of i = 6-10 minus that of i = 2-4 (disjoint groups), interval above 0",
+        "downward mean of i = 6-10 minus that of i = 2-4 (disjoint groups) above 0 (does not hold: below 0, "
+        "or within ±5)",
         {"downward_i_6_10": ci(down(range(6, 11))), "downward_i_2_4": ci(down(range(2, 5))), "difference": d},
-        UNTESTED if not _tested(d) else "holds" if d["ci95"][0] > 0 else "does not hold",
+        UNTESTED if not _tested(d) else directional(d, margin=5),
+        {"the same, both groups at j = 1-3 only (matched test sizes)": matched},
     )
 
-    levels = {0.0: k0} if k1 is None else {0.0: k0, 0.1: k1}
-    ud = {f"noise {p:g}": ci(contrast(up(I, k), down(I, k))) for p, k in levels.items()}
-    verdict = (
-        "not tested (no noise-0.1 level)"
-        if k1 is None
-        else UNTESTED
-        if not _tested(*ud.values())
-        else "holds"
-        if all(v["ci95"][0] > 0 for v in ud.values())
-        else "does not hold"
-    )
+    # 5. upward beats downward (primary at noise 0; at 0.1 reported)
+    ud = {f"noise {p:g}": ci(contrast(up(I, k), down(I, k))) for p, k in {0.0: k0, 0.1: k1}.items() if k is not None}
     add(
         "upward beats downward",
-        "upward mean minus downward mean, interval above 0 at noise 0 and 0.1",
+        "upward mean minus downward mean at noise 0 above 0 (does not hold: below 0, or within ±5)",
         {"upward_minus_downward": ud},
-        verdict,
+        UNTESTED if not _tested(ud["noise 0"]) else directional(ud["noise 0"], margin=5),
     )
 
-    if k1 is None:
-        rho, verdict = None, "not tested (no noise-0.1 level)"
+    # 6. larger teams resist random actions better: tested where the noise moves scores, at 30 %
+    if diagonal is None or 0.3 not in diagonal.noise or 0.0 not in diagonal.noise:
+        slope, verdict = None, "not tested (no diagonal at noise 0 and 0.3)"
     else:
+        slope = ci(slope_weights(diagonal, I, diagonal.noise.index(0.0), diagonal.noise.index(0.3)), diagonal)
+        verdict = UNTESTED if not _tested(slope) else directional(slope, sign=-1, margin=0.5)
+    spearman = None
+    if k1 is not None and len(I) >= 3:
         drop = np.nanmean(m.mean[k0] - m.mean[k1], axis=1)  # each row's mean drop over its test sizes
         test = stats.spearmanr(I, drop)
-        rho = {
+        spearman = {
             "drop_by_i": {i: float(x) for i, x in zip(I, drop)},
             "rho": float(test.statistic),
             "p": float(test.pvalue),
         }
-        verdict = (
-            UNTESTED
-            if len(I) < 3 or not math.isfinite(rho["p"])
-            else "holds"
-            if rho["rho"] < 0 and rho["p"] < 0.05
-            else "does not hold"
-        )
     add(
         "larger teams resist random actions better",
-        "Spearman rho of i with each row's mean drop from noise 0 to 0.1: negative at p < 0.05",
-        {"spearman": rho},
+        "slope over i of N_i^i's drop from noise 0 to 0.3 (points per agent) below 0 (does not hold: above 0, "
+        "or within ±0.5)",
+        {"drop_0_to_0.3_slope": slope},
         verdict,
+        {"Spearman rho of i with each row's mean drop from noise 0 to 0.1 (row means as exact)": spearman},
     )
 
+    # 7. "too many agents" at small teams
     small = lambda rows: group(m, [(i, j) for i in rows for j in J if j <= 2], k0)
     t = ci(contrast(small(range(8, 11)), small(range(3, 8))))
     add(
         '"too many agents" transfer poorly to small teams',
-        "cells of i >= 8 at j <= 2 minus those of i = 3-7 at j <= 2, interval below 0",
+        "cells of i >= 8 at j <= 2 minus those of i = 3-7 at j <= 2 below 0 (does not hold: above 0, or within ±5)",
         {"i_ge_8_at_j_le_2": ci(small(range(8, 11))), "i_3_7_at_j_le_2": ci(small(range(3, 8))), "difference": t},
-        UNTESTED if not _tested(t) else "holds" if t["ci95"][1] < 0 else "does not hold",
+        UNTESTED if not _tested(t) else directional(t, sign=-1, margin=5),
+        {
+            f"row {i} at j <= 2 minus rows 3-7": ci(contrast(small([i]), small(range(3, 8))))
+            for i in (8, 9, 10)
+            if i in I
+        },
     )
+    assert len(out) == PRIMARY
     return out
+
+
+def diagonal_matrix(folder: Path) -> Matrix | None:
+    """The diagonal under random actions (``noise_diagonal/n<i>/transfer.json``, one size each) as one Matrix
+    whose off-diagonal cells are empty; None if the folder holds none."""
+    paths = sorted(folder.glob("n*/transfer.json"), key=lambda p: int(p.parent.name[1:]))
+    if not paths:
+        return None
+    parts = [Matrix.load(p) for p in paths]
+    noise = parts[0].noise
+    sizes = []
+    for path, part in zip(paths, parts):
+        (i,) = part.train_sizes
+        if part.test_sizes != [i] or part.noise != noise:
+            raise ValueError(f"{path}: a diagonal file holds test size {i} alone at noise {noise}")
+        sizes.append(i)
+    P, n, K = len(noise), len(sizes), max(part.replica_mean.shape[-1] for part in parts)
+    mean = np.full((P, n, n), np.nan)
+    replica_mean = np.full((P, n, n, K), np.nan)
+    episodes = np.zeros((n, n, K), dtype=np.int64)
+    for a, part in enumerate(parts):
+        k = part.replica_mean.shape[-1]
+        mean[:, a, a] = part.mean[:, 0, 0]
+        replica_mean[:, a, a, :k] = part.replica_mean[:, 0, 0]
+        episodes[a, a, :k] = part.replica_episodes[0, 0]
+    return Matrix(noise, sizes, sizes, mean, replica_mean, episodes)
 
 
 def noise_curve(folder: Path) -> dict:
@@ -305,11 +383,16 @@ def fmt(v: dict | None) -> str:
     if v is None:
         return "n/a"
     lo, hi = v["ci95"]
-    return f"{v['value']:.1f} ({lo:.1f} to {hi:.1f})"
+    family = f"; family {v['ci_family'][0]:.1f} to {v['ci_family'][1]:.1f}" if "ci_family" in v else ""
+    return f"{v['value']:.1f} ({lo:.1f} to {hi:.1f}{family})"
 
 
 def markdown(results: list[dict]) -> str:
-    lines = ["| claim | test | numbers (95 % interval over kept replicas) | verdict |", "|---|---|---|---|"]
+    lines = [
+        "| claim | primary test | numbers (95 % interval over kept replicas; family: the Bonferroni interval "
+        "the outcome is read from) | outcome |",
+        "|---|---|---|---|",
+    ]
     for r in results:
         nums = []
         for k, v in r["numbers"].items():
@@ -319,16 +402,20 @@ def markdown(results: list[dict]) -> str:
                 nums.append("diagonal: " + ", ".join(f"{i}: {fmt(c)}" for i, c in v.items()))
             elif k == "upward_minus_downward":
                 nums.append("; ".join(f"{p}: {fmt(c)}" for p, c in v.items()))
-            elif k == "spearman" and v:
-                nums.append(
-                    f"drop by i: {', '.join(f'{i}: {d:.1f}' for i, d in v['drop_by_i'].items())}; "
-                    f"rho = {v['rho']:.2f}, p = {v['p']:.3f}"
-                )
             elif isinstance(v, float):
                 nums.append(f"{k}: {v:.1f}")
             elif isinstance(v, list):
                 nums.append(f"{k}: {v}")
         lines.append(f"| {r['claim']} | {r['test']} | {'; '.join(nums)} | {r['verdict']} |")
+    explored = [(r["claim"], k, v) for r in results for k, v in r["exploratory"].items() if v is not None]
+    if explored:
+        lines += ["", "Exploratory (no outcome; 95 % intervals):"]
+        for claim, k, v in explored:
+            if isinstance(v, dict) and "rho" in v:
+                drops = ", ".join(f"{i}: {d:.1f}" for i, d in v["drop_by_i"].items())
+                lines.append(f"- {claim}: {k}: drop by i {drops}; rho = {v['rho']:.2f}, p = {v['p']:.3f}")
+            else:
+                lines.append(f"- {claim}: {k}: {fmt({x: y for x, y in v.items() if x != 'ci_family'})}")
     return "\n".join(lines)
 
 
@@ -343,15 +430,23 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         m = Matrix.load(args.folder / "transfer" / "transfer.json")
-        results = claims(m)
-        curve = noise_curve(args.folder / "noise_diagonal") if (args.folder / "noise_diagonal").is_dir() else {}
+        has_diagonal = (args.folder / "noise_diagonal").is_dir()
+        results = claims(m, diagonal_matrix(args.folder / "noise_diagonal") if has_diagonal else None)
+        curve = noise_curve(args.folder / "noise_diagonal") if has_diagonal else {}
     except (FileNotFoundError, ValueError, KeyError) as exc:
         print(f"boxpush: error: {exc}", file=sys.stderr)
         return 2
     out = args.out or args.folder / "claims.json"
     out.write_text(
         json.dumps(
-            {"train_sizes": m.train_sizes, "claims": results, "diagonal_noise_curve": curve}, indent=1, default=float
+            {
+                "train_sizes": m.train_sizes,
+                "family_confidence": FAMILY_CONFIDENCE,
+                "claims": results,
+                "diagonal_noise_curve": curve,
+            },
+            indent=1,
+            default=float,
         )
         + "\n"
     )
