@@ -17,7 +17,7 @@ stamp "train: algo = qmix, vdn, iql x n = 8, 4 (longest first), 10 replicas x 1,
 python train.py -m experiment=study env.n_agents=8,4 algo=qmix,vdn,iql train.n_seeds=10 seed=0 \
     hydra/launcher=local hydra.sweep.dir=$SWEEP 'hydra.sweep.subdir=n${env.n_agents}_${algo.name}'
 stamp "final scores, intervals, differences to IQL"
-python -m boxpush.analysis.baselines $SWEEP --out "$OUT"
+python -m boxpush.studies.baselines $SWEEP --out "$OUT"
 stamp "learning curves"
 for n in 4 8; do
     python plot.py curves $SWEEP/n${n}_iql $SWEEP/n${n}_vdn $SWEEP/n${n}_qmix --out "$OUT/curves_n$n.png"

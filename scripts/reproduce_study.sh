@@ -46,7 +46,7 @@ part() {
             hydra/launcher=local hydra.sweep.dir=$SWEEPS/paper_fig4 ;;
     fig4-report)
         stamp "Fig. 4 numbers with intervals over replicas, the earlier study beside it"
-        python -m boxpush.analysis.ablation $SWEEPS/paper_fig4 --then docs/reproduction/fig4_curves.csv \
+        python -m boxpush.studies.ablation $SWEEPS/paper_fig4 --then docs/reproduction/fig4_curves.csv \
             --out docs/reproduction/paper_length ;;
     fig5a) fig5_sizes 10,9 ;;
     fig5b) fig5_sizes 8,7 ;;
@@ -81,7 +81,7 @@ part() {
             python plot.py curves $SWEEPS/paper_fig5 --out "$OUT/curves_n$sizes.png"
         fi
         stamp "the seven claims by their tests stated in docs/reproduction.md"
-        python -m boxpush.analysis.fig5_claims "$OUT" | tee "$OUT/claims.md" ;;
+        python -m boxpush.studies.fig5_claims "$OUT" | tee "$OUT/claims.md" ;;
     sensitivity)  # two single runs, one per core (a multirun over both keys would train their product)
         mkdir -p $SWEEPS/paper_sensitivity
         python train.py $PAPER_SIZES env.n_agents=8 env.on_wall=continue \
@@ -100,7 +100,7 @@ part() {
             python -m boxpush.analysis.training_table "$run" --out "$OUT/$name/training.csv"
         done
         stamp "each variant's headline numbers against the Fig. 5 study's n = 8"
-        python -m boxpush.analysis.sensitivity docs/reproduction/paper_fig5 on_wall_continue=$OUT/on_wall_continue \
+        python -m boxpush.studies.sensitivity docs/reproduction/paper_fig5 on_wall_continue=$OUT/on_wall_continue \
             no_beta=$OUT/no_beta --size 8 --out $OUT/sensitivity.json | tee $OUT/sensitivity.md ;;
     short)
         OUT=docs/reproduction
@@ -118,7 +118,7 @@ part() {
         python plot.py curves $SWEEPS/fig4/n8_s0_full_j0 $SWEEPS/fig4/n8_s0_no_rotation_j1 --out "$OUT/fig4.png"
         python plot.py curves $SWEEPS/fig5 --out "$OUT/curves_all_sizes.png"
         python plot.py trajectory $SWEEPS/fig4/n8_s0_full_j0 --out "$OUT/fig3.png"
-        python -m boxpush.analysis.report --runs $SWEEPS/fig4 $SWEEPS/fig5 --ablation $SWEEPS/fig4 --transfer "$OUT" \
+        python -m boxpush.studies.report --runs $SWEEPS/fig4 $SWEEPS/fig5 --ablation $SWEEPS/fig4 --transfer "$OUT" \
             --out "$OUT" | tee "$OUT/report.txt" ;;
     *)
         echo "reproduce_study.sh: unknown part '$1' (fig4, fig4-report, fig5a, fig5b, fig5c, fig5d, fig5e, fig5-report, sensitivity, sensitivity-report, short)" >&2

@@ -36,7 +36,7 @@ for p in "$@"; do
     n10) train 10 ;;
     report)
         stamp "the study's numbers into docs/rewards/"
-        python -m boxpush.analysis.rewards "$SWEEP" --out docs/rewards --pivotal 4 8 10 ;;
+        python -m boxpush.studies.rewards "$SWEEP" --out docs/rewards --pivotal 4 8 10 ;;
     *) echo "unknown part: $p (all, n4, n8, n10, report)" >&2; exit 2 ;;
     esac
     stamp "part $p done"

@@ -36,14 +36,14 @@ for p in "$@"; do
         stamp "the study's numbers into docs/tasks/"
         sweeps=()
         for n in 4 8; do [ -d "$SWEEPS/tasks_n$n" ] && sweeps+=("$SWEEPS/tasks_n$n"); done
-        python -m boxpush.analysis.tasks "${sweeps[@]}" --out docs/tasks
+        python -m boxpush.studies.tasks "${sweeps[@]}" --out docs/tasks
         if [ -d "$SWEEPS/tasks_n4/l_n4" ] && [ -d "$SWEEPS/tasks_n8/l_n8" ]; then
             stamp "the team-size matrix on the L (trained n = 4 and 8, tested at 2 to 10)"
             python evaluate.py "sources=[$SWEEPS/tasks_n4/l_n4,$SWEEPS/tasks_n8/l_n8]" "test_sizes=[2,4,6,8,10]" \
                 "noise=[0.0,0.1]" episodes=100 output_dir=docs/tasks/l_sizes
         fi
         if [ -d "$SWEEPS/tasks_quick_n4" ]; then
-            python -m boxpush.analysis.tasks "$SWEEPS/tasks_quick_n4" --out docs/tasks/quick \
+            python -m boxpush.studies.tasks "$SWEEPS/tasks_quick_n4" --out docs/tasks/quick \
                 --transfer-episodes 0 --no-videos
         fi ;;
     *) echo "unknown part: $p (n4, n8, quick, report)" >&2; exit 2 ;;

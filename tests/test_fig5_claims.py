@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from boxpush.analysis.fig5_claims import FAMILY_CONFIDENCE, Matrix, claims, diagonal_matrix, group, linear_ci, main
 from boxpush.stats import cluster_bootstrap_ci
+from boxpush.studies.fig5_claims import FAMILY_CONFIDENCE, Matrix, claims, diagonal_matrix, group, linear_ci, main
 
 SIZES = list(range(1, 11))
 

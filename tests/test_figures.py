@@ -110,7 +110,7 @@ def test_plot_refuses_a_folder_without_runs(tmp_path):
 def test_report_quotes_the_runs_and_the_transfer_matrix(two_runs, tmp_path):
     import json
 
-    from boxpush.analysis.report import main as report
+    from boxpush.studies.report import main as report
 
     # a hand-made matrix: sizes 1..3, noise 0 and 0.1
     mean = [[[90, 80, 70], [60, 95, 85], [50, 40, 99]], [[80, 70, 60], [50, 90, 80], [45, 38, 98]]]
@@ -232,13 +232,13 @@ def test_video_failure_is_one_clear_line_and_leaves_no_partial_mp4(tmp_path, mon
 
 
 def test_baselines_table_and_replica_rows_recompute_from_the_records(two_runs, tmp_path):
-    """``python -m boxpush.analysis.baselines``: each replica's row holds its final score and the means of its
+    """``python -m boxpush.studies.baselines``: each replica's row holds its final score and the means of its
     last ``--window`` episodes as episodes.csv has them (the box's angular speed included), and the run's
     row is the mean over its replicas."""
     import csv
     import json
 
-    from boxpush.analysis import baselines
+    from boxpush.studies import baselines
 
     out = tmp_path / "baselines"
     assert baselines.main([*map(str, two_runs), "--out", str(out), "--window", "5"]) == 0

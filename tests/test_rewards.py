@@ -339,7 +339,7 @@ def test_new_reward_designs_sweep_and_evaluate_from_the_command_line(tmp_path):
     assert json.loads((tmp_path / "m" / "transfer.json").read_text())["mean"]
     report = tmp_path / "report"
     out = helpers.run_script(
-        "-m", "boxpush.analysis.rewards", str(sweep), "--out", str(report), "--transfer-size", "0", "--pivotal", "3"
+        "-m", "boxpush.studies.rewards", str(sweep), "--out", str(report), "--transfer-size", "0", "--pivotal", "3"
     )
     assert out.returncode == 0, out.stderr[-3000:]
     study = list(csv.DictReader((report / "study.csv").read_text().splitlines()))
@@ -360,7 +360,7 @@ def test_new_reward_designs_sweep_and_evaluate_from_the_command_line(tmp_path):
 
 
 def test_the_study_verdicts_follow_the_pre_stated_rule():
-    from boxpush.analysis.rewards import MARGIN, verdict
+    from boxpush.studies.rewards import MARGIN, verdict
 
     assert MARGIN == 10.0
     assert verdict(0.5, 20.0) == "better" and verdict(-20.0, -0.5) == "worse"

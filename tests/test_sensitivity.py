@@ -9,8 +9,8 @@ import pytest
 from scipy import stats
 
 from boxpush.analysis.inference import difference
-from boxpush.analysis.sensitivity import main
 from boxpush.analysis.training_table import FIELDS
+from boxpush.studies.sensitivity import main
 
 TEST_SIZES = list(range(1, 11))
 

@@ -30,7 +30,7 @@ def test_fewer_than_two_values_have_no_standard_error():
 
 
 def test_training_logs_figures_and_report_share_it():
-    from boxpush.analysis import report
+    from boxpush.studies import report
     from boxpush.analysis.curves import curve_stats
     from boxpush.training import logging
 

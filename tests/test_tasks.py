@@ -258,7 +258,7 @@ def test_train_py_trains_and_records_a_task(tiny_study, name):
 def test_the_study_report_gives_each_task_its_row_and_the_task_transfer_matrix(tiny_study, tmp_path):
     import csv
 
-    from boxpush.analysis import tasks
+    from boxpush.studies import tasks
 
     folder, _ = tiny_study
     assert tasks.main([str(folder), "--out", str(tmp_path), "--transfer-episodes", "2"]) == 0

@@ -25,7 +25,7 @@ import numpy as np
 from ..training.layout import RESULT_FILE
 from .cli import expand_runs
 from .inference import bootstrap_ci
-from .report import training_rows
+from .runs import training_rows
 
 FIELDS = (
     "run",

@@ -1,6 +1,6 @@
 """IQL against VDN and QMIX: final greedy scores with intervals over replicas, and each method's cost.
 
-    python -m boxpush.analysis.baselines SWEEP_OR_RUNS... --out DIR [--window 100]
+    python -m boxpush.studies.baselines SWEEP_OR_RUNS... --out DIR [--window 100]
 
 For every finished run (team size n, algorithm): the final greedy score (20 test episodes per replica after
 training) as the mean over replicas with a 95 % percentile-bootstrap interval, the training return of the
@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .cli import expand_runs
-from .curves import read_records, run_info
-from .inference import bootstrap_ci, difference
-from .report import training_rows
+from ..analysis.cli import expand_runs
+from ..analysis.curves import read_records, run_info
+from ..analysis.inference import bootstrap_ci, difference
+from ..analysis.runs import training_rows
 
 
 def rows_by_method(runs: list[Path], window: int) -> list[dict]:

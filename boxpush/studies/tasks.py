@@ -1,7 +1,7 @@
 """The task study's numbers: each task's final greedy score with an interval over replicas, how its training
 episodes ended, the task transfer matrix (teams trained on task A tested on task B), and a GIF per task.
 
-    python -m boxpush.analysis.tasks SWEEP [SWEEP ...] --out docs/tasks [--transfer-episodes 40]
+    python -m boxpush.studies.tasks SWEEP [SWEEP ...] --out docs/tasks [--transfer-episodes 40]
 
 SWEEP folders hold train.py jobs (one per task and team size, ``result.json`` in each). Writes
 ``study.csv`` (one row per task and size), ``replicas.csv`` (every replica's final score), ``study.png``,
@@ -210,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"task transfer at n = {n} ({args.transfer_episodes} episodes per cell):")
             task_transfer(rows, n, args.transfer_episodes, args.out)
     if not args.no_videos:
-        from .episode import video
+        from ..analysis.episode import video
 
         for r in rows:
             gif = args.out / f"{r['task']}_n{r['n_agents']}.gif"

@@ -1,6 +1,6 @@
 """Fig. 4's rotation-reward ablation with inference over replicas, and the earlier, shorter study beside it.
 
-    python -m boxpush.analysis.ablation SWEEP_OR_RUNS... --out DIR [--then OLD_FIG4_CURVES_CSV] [--window 100]
+    python -m boxpush.studies.ablation SWEEP_OR_RUNS... --out DIR [--then OLD_FIG4_CURVES_CSV] [--window 100]
 
 Reads one n-agent run with R_rot and one without (``train.py`` run folders, or a sweep holding both), and
 writes into ``--out``:
@@ -29,10 +29,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .cli import expand_runs
-from .curves import read_records, smooth
-from .inference import bootstrap_ci, difference
-from .report import ablation, training_rows
+from ..analysis.cli import expand_runs
+from ..analysis.curves import read_records, smooth
+from ..analysis.inference import bootstrap_ci, difference
+from ..analysis.runs import training_rows
+from .report import ablation
 
 # (curve label, preset, term): the paper's Fig. 4 panels
 PANELS = (

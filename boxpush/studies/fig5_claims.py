@@ -1,6 +1,6 @@
 """Fig. 5's seven claims tested on a transfer matrix, with intervals over trained replicas.
 
-    python -m boxpush.analysis.fig5_claims FIG5_DIR [--out FIG5_DIR/claims.json]
+    python -m boxpush.studies.fig5_claims FIG5_DIR [--out FIG5_DIR/claims.json]
 
 ``FIG5_DIR`` is the folder ``scripts/reproduce_study.sh fig5-report`` writes: ``transfer/transfer.json`` (the
 matrix at noise 0 and 0.1) and, optionally, ``noise_diagonal/n*/transfer.json`` (the diagonal's noise curve,
@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from .inference import CONFIDENCE
+from ..analysis.inference import CONFIDENCE
 
 RESAMPLES = 4_000
 
@@ -421,7 +421,7 @@ def markdown(results: list[dict]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
-        prog="python -m boxpush.analysis.fig5_claims",
+        prog="python -m boxpush.studies.fig5_claims",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )

@@ -1,6 +1,6 @@
 """How much one open choice of the world moves the headline numbers of one team size, with replica-level intervals.
 
-    python -m boxpush.analysis.sensitivity BASELINE_DIR NAME=VARIANT_DIR [NAME=VARIANT_DIR ...] [--size 8]
+    python -m boxpush.studies.sensitivity BASELINE_DIR NAME=VARIANT_DIR [NAME=VARIANT_DIR ...] [--size 8]
            [--out JSON]
 
 Each folder holds ``transfer/transfer.json`` (``evaluate.py``'s matrix, holding the row of training size
@@ -30,8 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..analysis.inference import bootstrap_ci, difference
 from .fig5_claims import Matrix, fmt, linear_ci
-from .inference import bootstrap_ci, difference
 
 SAME = ("test_sizes", "noise", "episodes", "seed", "rotation_weight", "score")  # and the row's kept replicas
 STATISTICS = ("N_i^i", "upward mean (j > i)", "downward mean (j < i)", "row change, 10 % random actions")
@@ -171,7 +171,7 @@ def markdown(result: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
-        prog="python -m boxpush.analysis.sensitivity",
+        prog="python -m boxpush.studies.sensitivity",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )

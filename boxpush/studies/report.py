@@ -1,6 +1,6 @@
 """The numbers behind ``docs/reproduction.md``: each of the paper's claims measured on finished sweeps.
 
-    python -m boxpush.analysis.report --runs SWEEP [SWEEP ...] [--ablation SWEEP] --transfer TRANSFER_DIR --out DIR
+    python -m boxpush.studies.report --runs SWEEP [SWEEP ...] [--ablation SWEEP] --transfer TRANSFER_DIR --out DIR
 
 Reads the training runs of the sweeps (``episodes.csv``, ``result.json``) and one ``evaluate.py`` output
 folder (``transfer.json``; trained with R_rot), and writes into ``--out``:
@@ -31,59 +31,10 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from ..analysis.cli import expand_runs
+from ..analysis.curves import read_records, smooth
+from ..analysis.runs import training_rows
 from ..stats import mean_and_se, standard_error
-from ..training.layout import RESULT_FILE
-from .cli import expand_runs
-from .curves import read_records, run_info, smooth
-
-
-def training_rows(runs: list[Path], window: int) -> list[dict]:
-    rows = []
-    for run in runs:
-        result_path = run / RESULT_FILE
-        if not result_path.exists():
-            raise FileNotFoundError(f"{run} has not finished (no result.json)")
-        result = json.loads(result_path.read_text())
-        info = run_info(run)
-        rec = read_records(run)
-        last_mean, last_se = mean_and_se(rec["total"][:, -window:].mean(1))
-        spin = rec["angular_speed"][:, -window:]  # the box's mean |ω| per episode (NaN: a run from before it)
-        rows.append(
-            {
-                "run": run.name,
-                "n_agents": info["n_agents"],
-                "rotation": info["rotation"],
-                "replicas": len(result["final_scores"]),
-                "episodes": result["episodes"],
-                "env_steps": result["env_steps"],
-                "wall_seconds": result.get("wall_seconds_this_session"),
-                "final_score_mean": result["final_score_mean"],
-                "final_score_se": result["final_score_se"],
-                "final_scores": result["final_scores"],
-                "final_success_mean": result["final_success_mean"],
-                "train_return_last_mean": last_mean,
-                "train_return_last_se": last_se,
-                "train_score_last_mean": float(rec["score"][:, -window:].mean()),
-                "length_last_mean": float(rec["length"][:, -window:].mean()),
-                "angular_speed_last_mean": float(spin.mean()) if np.isfinite(spin).all() else None,
-                "replica_steps_per_second": (
-                    replica_steps(result) / result["wall_seconds_this_session"]
-                    if result.get("wall_seconds_this_session")
-                    else None
-                ),
-                "_dir": run,
-            }
-        )
-    return sorted(rows, key=lambda r: (r["n_agents"], -r["rotation"]))
-
-
-def replica_steps(result: dict) -> int:
-    """Replica-steps a run computed in its last session. Results from before finished replicas could retire
-    (no ``replica_steps_this_session``) stepped in lockstep: every group step was one step of every replica
-    (and results older still, without ``env_steps_this_session``, are taken as never resumed)."""
-    if "replica_steps_this_session" in result:
-        return result["replica_steps_this_session"]
-    return result.get("env_steps_this_session", result["env_steps"]) * len(result["final_scores"])
 
 
 def ablation(rows: list[dict], size: int, window: int) -> tuple[dict, list[dict]]:
@@ -214,7 +165,7 @@ def fmt(ms, digits: int = 1) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
-        prog="python -m boxpush.analysis.report",
+        prog="python -m boxpush.studies.report",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )

@@ -2,7 +2,7 @@
 with intervals over replicas, the pre-stated comparison against the paper's shared reward, learning curves,
 and the transfer row (networks trained at one size tested on other team sizes) of each design.
 
-    python -m boxpush.analysis.rewards SWEEP [SWEEP ...] --out docs/rewards [--transfer-size 8]
+    python -m boxpush.studies.rewards SWEEP [SWEEP ...] --out docs/rewards [--transfer-size 8]
 
 SWEEP folders hold train.py jobs (one per reward preset and team size). Writes into --out: ``study.csv``
 (one row per design and size), ``replicas.csv`` (every replica's final score and greedy episode length),
@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..analysis.curves import read_records
+from ..analysis.inference import bootstrap_ci, difference, holm
 from ..training.sweep import job_config
-from .curves import read_records
-from .inference import bootstrap_ci, difference, holm
 from .tasks import job_summary, study_jobs
 
 BASELINE = "full"  # the paper's reward, which every other design is compared with
