@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+CONFIDENCE = 0.95  # the level of every interval boxpush reports (a family of tests widens it: studies/fig5_claims.py)
+
 
 def _scalar_or_array(x: np.ndarray):
     return float(x) if x.ndim == 0 else x
@@ -36,7 +38,7 @@ def standard_error(x, axis: int | None = None):
 
 
 def cluster_bootstrap_ci(
-    values, clusters, confidence: float = 0.95, resamples: int = 4_000, seed: int = 0
+    values, clusters, confidence: float = CONFIDENCE, resamples: int = 4_000, seed: int = 0
 ) -> tuple[float, float]:
     """Interval of the mean of ``values`` when the values come in ``clusters`` (a transfer cell: its episodes,
     clustered by the kept replica that played them).

@@ -30,8 +30,8 @@ def test_fewer_than_two_values_have_no_standard_error():
 
 
 def test_training_logs_figures_and_report_share_it():
-    from boxpush.studies import report
     from boxpush.analysis.curves import curve_stats
+    from boxpush.studies import report
     from boxpush.training import logging
 
     one = torch.tensor([42.0])

@@ -22,7 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
-from ..stats import mean_and_se  # noqa: E402
+from ..stats import CONFIDENCE, mean_and_se  # noqa: E402
 from ..training.layout import RESULT_FILE  # noqa: E402
 
 
@@ -107,7 +107,9 @@ def curve_stats(values: np.ndarray, window: int = 1, ci: str = "se") -> tuple[np
     if ci == "bootstrap" and s.shape[0] > 1:
         from scipy.stats import bootstrap
 
-        res = bootstrap((s,), np.mean, axis=0, confidence_level=0.95, n_resamples=999, random_state=0, vectorized=True)
+        res = bootstrap(
+            (s,), np.mean, axis=0, confidence_level=CONFIDENCE, n_resamples=999, random_state=0, vectorized=True
+        )
         return mean, res.confidence_interval.low, res.confidence_interval.high
     return mean, mean - se, mean + se  # NaN for one replica: no band (matplotlib leaves NaN undrawn)
 

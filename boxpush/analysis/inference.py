@@ -11,7 +11,8 @@ import math
 import numpy as np
 from scipy import optimize, stats
 
-CONFIDENCE = 0.95
+from ..stats import CONFIDENCE
+
 POWER = 0.8
 RESAMPLES = 10_000
 

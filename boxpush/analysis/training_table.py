@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..evaluation.schema import kept_replicas
 from ..training.layout import RESULT_FILE
 from .cli import expand_runs
 from .inference import bootstrap_ci
@@ -51,7 +52,7 @@ FIELDS = (
 def table_row(row: dict) -> dict:
     scores = np.asarray(row["final_scores"], float)
     low, high = bootstrap_ci(scores)
-    best = np.sort(scores)[::-1][: max(1, len(scores) // 2)]
+    best = np.sort(scores)[::-1][: kept_replicas(len(scores))]  # the replicas the transfer matrix keeps
     return {
         "run": row["run"],
         "n_agents": row["n_agents"],

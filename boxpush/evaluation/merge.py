@@ -14,6 +14,7 @@ import numpy as np
 import torch
 
 from ..training.checkpoint import split_task
+from .schema import kept_replicas
 from .sources import EvaluationError, world_of
 
 
@@ -93,7 +94,7 @@ def plan_rows(p: dict, top_k_rule: int | None, earlier: list[dict], log=print) -
             if i in origin:
                 raise EvaluationError(f"add_rows_from: training size {i} is in both {origin[i]} and {where}")
             available, kept = q["replicas_available"][str(i)], q["top_k"][str(i)]
-            expected = max(1, available // 2) if top_k_rule is None else top_k_rule
+            expected = kept_replicas(available, top_k_rule)
             if kept != expected:
                 raise EvaluationError(
                     f"add_rows_from: {where} keeps {kept} of {available} replicas of size {i}; "

@@ -9,6 +9,12 @@ from ..env.task import task_names
 from ..errors import require
 
 
+def kept_replicas(trained: int, top_k: int | None = None) -> int:
+    """How many of a training size's ``trained`` replicas a matrix keeps: ``top_k``, or by default half of
+    them, at least one (the paper keeps 50 of 100)."""
+    return max(1, trained // 2) if top_k is None else top_k
+
+
 @dataclass
 class TransferConfig:
     sources: list = field(default_factory=list)

@@ -19,6 +19,7 @@ from ..env.task import TaskConfig
 from ..errors import BoxpushError
 from ..learners.qnet import PARAM_NAMES
 from ..training.checkpoint import FINAL, CheckpointError, load_final
+from .schema import kept_replicas
 
 KEPT_FORMAT = "boxpush.kept_networks/1"
 KEPT_NAME = re.compile(r"kept_networks_n(\d+)\.pt")  # one file per training team size
@@ -194,7 +195,7 @@ def top_k(pool: Pool, k: int | None) -> torch.Tensor:
     A published file holds the best replicas already, in rank order, so the replicas kept from it are the
     ones kept from the runs it was written from."""
     R = len(pool.scores)
-    k = max(1, pool.available // 2) if k is None else k
+    k = kept_replicas(pool.available, k)
     if k > R:
         held = f"holds only the {R} best of {pool.available}" if pool.available > R else f"has only {R}"
         raise EvaluationError(f"top_k={k} but training team size {pool.n_agents} {held} replicas")

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from ..analysis.inference import CONFIDENCE
+from ..stats import CONFIDENCE
 
 RESAMPLES = 4_000
 
