@@ -64,10 +64,36 @@ def cluster_bootstrap_ci(
         return (float("nan"), float("nan"))
     size = np.bincount(which, minlength=K).astype(np.float64)
     total = np.bincount(which, weights=x, minlength=K)
-    picks = np.random.default_rng(seed).integers(K, size=(resamples, K))  # [B, K] clusters drawn
-    means = total[picks].sum(1) / size[picks].sum(1)
+    var = cluster_bootstrap_variance(
+        size[None], total[None, None], np.ones((1, 1)), resamples, np.random.default_rng(seed)
+    )
     from scipy import stats  # here: importing scipy.stats costs every train.py start about a second
 
-    half = stats.t.ppf(1 - (1 - confidence) / 2, K - 1) * np.sqrt(K / (K - 1)) * means.std(ddof=1)
+    half = stats.t.ppf(1 - (1 - confidence) / 2, K - 1) * np.sqrt(var)
     centre = x.mean()
     return float(centre - half), float(centre + half)
+
+
+def cluster_bootstrap_variance(
+    count: np.ndarray, total: np.ndarray, weights: np.ndarray, resamples: int, rng: np.random.Generator
+) -> float:
+    """The cluster-bootstrap variance of Σ weights · cell means over cells that share K clusters (a row of
+    a transfer matrix: its kept replicas), scaled by K/(K − 1) for the bootstrap's small-K bias.
+
+    ``count [J, K]``: the values each cluster has in each of J cells; ``total [P, J, K]``: their sums, at P
+    levels (noise) that share the counts; ``weights [P, J]``. Each resample draws K clusters with
+    replacement, each with all its values in every cell (what :func:`cluster_bootstrap_ci` does for one
+    cell, and ``studies/fig5_claims.py`` for a statistic over many rows, one row at a time). NaN when fewer
+    than half the resamples define every weighted cell (clusters without values in it)."""
+    K = count.shape[-1]
+    picks = rng.integers(K, size=(resamples, K))  # [B, K] clusters drawn
+    c = count[:, picks].sum(-1)  # [J, B]
+    s = total[:, :, picks].sum(-1)  # [P, J, B]
+    cell = np.divide(s, c, out=np.full(s.shape, np.nan), where=c > 0)
+    stat = np.einsum("pj,pjb->b", weights, np.where(weights[..., None] != 0, cell, 0.0))
+    # a resample that drew only clusters without a value in a weighted cell leaves it undefined (about
+    # K·(1 − 1/K)^M per cell with M values: 1e-9 at M = 100); such resamples are left out
+    stat = stat[np.isfinite(stat)]
+    if len(stat) < resamples // 2:
+        return float("nan")
+    return float(stat.var(ddof=1) * K / (K - 1))

@@ -5,19 +5,19 @@
 ``FIG5_DIR`` is the folder ``scripts/reproduce_study.sh fig5-report`` writes: ``transfer/transfer.json`` (the
 matrix at noise 0 and 0.1) and, optionally, ``noise_diagonal/n*/transfer.json`` (the diagonal's noise curve,
 reported as a description). Writes every number and verdict to ``--out`` and prints them as a Markdown table.
-The tests are the ones stated before the numbers in docs/reproduction.md ("Fig. 5 at the paper's schedule").
+The tests are the ones stated in docs/reproduction.md ("Fig. 5 at the paper's schedule"; amended 2026-12-21):
+one primary test per claim, read from Bonferroni intervals over the seven (``FAMILY_CONFIDENCE``).
 
 **Intervals over groups of cells.** Every statistic here is a fixed linear combination of cell means (a
 mean over a group of cells, or a difference of two such means), each cell weighing the same. The unit of
 replication is a kept replica, and the rows of the matrix (training sizes i) share no replica, so the
 statistic's variance is the sum of one term per row. Each row's term comes from a cluster bootstrap of that
 row alone (its kept replicas drawn with replacement, each with the episodes it played in every cell of the
-row and at every noise level, as ``stats.cluster_bootstrap_ci`` does for one cell), scaled by K/(K − 1) for the
-bootstrap's small-K bias. The interval is the statistic ± t_df · SE with Welch–Satterthwaite's df from the
+row and at every noise level: ``stats.cluster_bootstrap_variance``, which ``stats.cluster_bootstrap_ci`` uses
+for one cell), scaled by K/(K − 1) for the bootstrap's small-K bias. The interval is the statistic ± t_df · SE with Welch–Satterthwaite's df from the
 per-row terms (K − 1 each): for one cell this is the method of the cell's interval in transfer.json (up to the
 bootstrap's draws and that file's clipping to 0-100), and for equal episode counts it is the Welch t-interval
-over replica means. Written here because no library bootstraps
-clusters that are shared across several statistics.
+over replica means. (No library bootstraps clusters shared by several cells; hence ``boxpush/stats.py``.)
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from ..stats import CONFIDENCE
+from ..stats import CONFIDENCE, cluster_bootstrap_variance
 
 RESAMPLES = 4_000
 
@@ -109,17 +109,10 @@ def linear_ci(
             return {"value": point, "ci95": (math.nan, math.nan), "se": math.nan, "df": math.nan}
         count = count[:, kept]
         total = np.nan_to_num(m.replica_mean[:, r][..., kept]) * count  # [P, J, K] score sums
-        picks = rng.integers(K, size=(resamples, K))
-        c = count[:, picks].sum(-1)  # [J, B]
-        s = total[:, :, picks].sum(-1)  # [P, J, B]
-        cell = np.divide(s, c, out=np.full(s.shape, np.nan), where=c > 0)
-        contrib = np.einsum("pj,pjb->b", w, np.where(w[..., None] != 0, cell, 0.0))
-        # a resample that drew only replicas without an episode in a weighted cell leaves it undefined (about
-        # K·(1 − 1/K)^M per cell with M episodes: 1e-9 at M = 100); such resamples are left out
-        contrib = contrib[np.isfinite(contrib)]
-        if len(contrib) < resamples // 2:
+        var = cluster_bootstrap_variance(count, total, w, resamples, rng)
+        if not math.isfinite(var):
             return {"value": point, "ci95": (math.nan, math.nan), "se": math.nan, "df": math.nan}
-        var_terms.append(contrib.var(ddof=1) * K / (K - 1))
+        var_terms.append(var)
         dfs.append(K - 1)
     u = np.array(var_terms)
     se = float(np.sqrt(u.sum()))
