@@ -1,6 +1,6 @@
 # evaluate.py: the transfer matrix. Keys are documented in conf/evaluate/default.yaml.
 defaults:
-  - transfer_schema   # typed schema (boxpush/evaluation/transfer.py): unknown keys and bad values fail at start-up
+  - transfer_schema   # typed schema (boxpush/evaluation/schema.py): unknown keys and bad values fail at start-up
   - evaluate: default
   - override hydra/help: evaluate   # evaluate.py --help (conf/hydra/help/evaluate.yaml)
   - _self_

@@ -14,8 +14,10 @@ from boxpush.training.trainer import Trainer
 
 
 def config(backend: str):
-    cfg = helpers.short_run_config(seeds=2, episodes=10)
-    train = replace(cfg.train, log_every_steps=10, eval_every_steps=40)
+    # checkpoints between logging steps (every 20 and 25 steps): the window of episodes that ended since the
+    # last logging step must survive a resume
+    cfg = helpers.short_run_config(seeds=2, episodes=10, checkpoint_every=20)
+    train = replace(cfg.train, log_every_steps=25, eval_every_steps=40)
     return replace(cfg, train=train, logger=LoggerConfig(backend=backend))
 
 

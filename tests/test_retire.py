@@ -185,6 +185,19 @@ def test_a_checkpoint_of_another_release_is_refused_in_one_line_and_left_as_it_i
     ckpt.save_checkpoint(state, run)  # the same release's checkpoint resumes
     resumed = Trainer(config(retire=False, checkpoint_every=30), run, log=lambda *_: None)
     assert resumed.step == 30 and len(resumed.run()["final_scores"]) == 4
+    # a finished run, its checkpoints deleted, whose run.json lacks a group of this release (as those from
+    # before logger= do)
+    import json
+
+    for name in (ckpt.CHECKPOINT, ckpt.PREVIOUS):
+        (run / name).unlink(missing_ok=True)
+    recorded = json.loads((run / "run.json").read_text())
+    del recorded["config"]["logger"]
+    (run / "run.json").write_text(json.dumps(recorded))
+    with pytest.raises(
+        CheckpointError, match=r"holds a run of another boxpush release \(its configuration has no logger.backend"
+    ):
+        Trainer(config(retire=False, checkpoint_every=30), run, log=lambda *_: None)
 
 
 def test_episode_records_hold_the_box_mean_angular_speed_of_each_episode(tmp_path):

@@ -409,3 +409,23 @@ def test_teams_are_tested_on_the_task_named_and_a_pool_mixing_tasks_is_refused(t
         )
     with pytest.raises(ConfigError, match="test_task must be a task of conf/task/"):
         TransferConfig(sources=["x"], test_task="u")
+
+
+def test_a_cell_of_the_published_fig5_matrix_recomputes_from_its_committed_networks():
+    """docs/reproduction/paper_fig5/: the matrix's row 1 was evaluated from the published kept networks
+    (networks/kept_networks_n1.pt), so evaluate.py recomputes its cell N_1^1 at noise 0 from that file alone,
+    under the committed protocol (100 episodes, seed 0). On the machine that evaluated it the numbers agree
+    exactly; another CPU may round the networks' float32 products differently, which can flip a near-tied
+    greedy action and so change an episode's score, hence the tolerance of 3 points (3 of 100 episodes)."""
+    folder = ROOT / "docs" / "reproduction" / "paper_fig5"
+    committed = json.loads((folder / "transfer" / "transfer.json").read_text())
+    p = committed["protocol"]
+    published = folder / "networks" / "kept_networks_n1.pt"
+    assert p["rows_from"]["1"] == "evaluated" and any("kept_networks_n1.pt" in s for s in committed["sources"])
+    res = evaluate_transfer(
+        TransferConfig(sources=[str(published)], test_sizes=[1], noise=[0.0], episodes=p["episodes"], seed=p["seed"]),
+        log=lambda *_: None,
+    )
+    cell = committed["mean"][p["noise"].index(0.0)][p["train_sizes"].index(1)][p["test_sizes"].index(1)]
+    assert res["protocol"]["top_k"] == {"1": p["top_k"]["1"]}
+    assert abs(res["mean"][0, 0, 0].item() - cell) <= 3.0, (res["mean"][0, 0, 0].item(), cell)

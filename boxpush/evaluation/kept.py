@@ -22,7 +22,7 @@ from pathlib import Path
 import torch
 
 from ..errors import BoxpushError
-from ..training.checkpoint import atomic_save
+from ..training.checkpoint import FINAL, atomic_save
 from .sources import KEPT_FORMAT, EvaluationError, kept_file_name, load_pools, top_k
 
 DTYPES = {"float16": torch.float16, "float32": torch.float32}
@@ -40,16 +40,21 @@ def export_kept(
     if dtype not in DTYPES:
         raise EvaluationError(f"dtype must be one of {', '.join(DTYPES)}, got {dtype!r}")
     pools, _ = load_pools(sources, rotation_weight)
-    chosen = {i: top_k(pool, k) for i, pool in pools.items()}  # every size checked before a file is written
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
-    for i, pool in pools.items():
-        kept = chosen[i]
-        params = {name: p[kept].to(DTYPES[dtype]) for name, p in pool.params.items()}
-        overflow = [name for name, p in params.items() if not torch.isfinite(p).all()]
+    chosen, converted = {}, {}
+    for i, pool in pools.items():  # every size converted and checked before a file is written
+        chosen[i] = top_k(pool, k)
+        converted[i] = {name: p[chosen[i]].to(DTYPES[dtype]) for name, p in pool.params.items()}
+        overflow = [name for name, p in converted[i].items() if not torch.isfinite(p).all()]
         if overflow:  # float16 stops at 65,504
             raise EvaluationError(f"training size {i}: {', '.join(overflow)} do not fit {dtype}; use --dtype float32")
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise EvaluationError(f"cannot write to {out}: {exc.strerror or exc}") from None
+    written = []
+    for i, pool in pools.items():
+        kept, params = chosen[i], converted[i]
         path = out / kept_file_name(i)
         atomic_save(
             {
@@ -65,7 +70,7 @@ def export_kept(
                 "replicas_available": pool.available,
                 "top_k": k,  # the rule they were kept by (None: half)
                 # the run folder and replica each came from (no machine's absolute paths)
-                "origins": [[Path(pool.origins[r][0]).parent.name, int(pool.origins[r][1])] for r in kept.tolist()],
+                "origins": [[run_name(pool.origins[r][0]), int(pool.origins[r][1])] for r in kept.tolist()],
                 # their places among the replicas trained, which label the cell intervals' bootstrap clusters:
                 # the same labels as from the runs, so the same intervals
                 "trained_index": pool.trained_index[kept].clone(),
@@ -79,6 +84,12 @@ def export_kept(
         )
         written.append(path)
     return written
+
+
+def run_name(origin: str) -> str:
+    """The run folder's name of a replica's origin: a final_networks.pt's folder, or the run a published
+    file already names."""
+    return Path(origin).parent.name if Path(origin).name == FINAL else origin
 
 
 def main(argv: list[str] | None = None) -> int:

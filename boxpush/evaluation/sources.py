@@ -95,7 +95,7 @@ def load_pools(sources: list, rotation_weight: float | None = None) -> tuple[dic
     for s in sources:
         found = find_network_files(Path(s))
         if not found:
-            raise EvaluationError(f"no trained runs (no {FINAL}) under {s}")
+            raise EvaluationError(f"no trained runs (no {FINAL} or kept_networks_n<i>.pt) under {s}")
         files += found
     files = sorted(set(Path(f).resolve() for f in files))
     loaded = []
@@ -170,7 +170,12 @@ def load_pools(sources: list, rotation_weight: float | None = None) -> tuple[dic
             )
         params = {k: torch.cat([d["params"][k] for _, d in items]) for k in PARAM_NAMES}
         scores = torch.cat([d["final_score"].double() for _, d in items])
-        origins = [(str(f), r) for f, d in items for r in range(d["n_seeds"])]
+        # each replica's (file, index), or, from a published file, the (run, index) it was trained as
+        origins = [
+            (o[0], int(o[1])) if "replicas_available" in d else (str(f), r)
+            for f, d in items
+            for r, o in enumerate(d.get("origins") or [None] * d["n_seeds"])
+        ]
         pools[i] = Pool(
             i,
             params,

@@ -5,7 +5,7 @@
 ``FIG5_DIR`` is the folder ``scripts/reproduce_study.sh fig5-report`` writes: ``transfer/transfer.json`` (the
 matrix at noise 0 and 0.1) and, optionally, ``noise_diagonal/n*/transfer.json`` (the diagonal's noise curve,
 reported as a description). Writes every number and verdict to ``--out`` and prints them as a Markdown table.
-The tests are the ones stated in docs/reproduction.md ("Fig. 5 at the paper's schedule"; amended 2026-12-21):
+The tests are the amended ones stated in docs/reproduction.md ("Fig. 5 at the paper's schedule"):
 one primary test per claim, read from Bonferroni intervals over the seven (``FAMILY_CONFIDENCE``).
 
 **Intervals over groups of cells.** Every statistic here is a fixed linear combination of cell means (a
@@ -134,7 +134,7 @@ def _tested(*stats) -> bool:
 
 HOLDS, FAILS, OPEN = "holds", "does not hold", "not established"
 UNTESTED = "not tested (cells missing from the matrix, or an interval undefined)"
-# The seven primary tests (docs/reproduction.md, amended 2026-12-21) share one family: each is decided on
+# The seven primary tests (docs/reproduction.md, as amended) share one family: each is decided on
 # its Bonferroni interval, at 1 - 0.05/7, so that the chance of any false "holds" or "does not hold" among
 # them is at most 5 %. The 95 % intervals are reported beside them.
 PRIMARY = 7
@@ -197,7 +197,7 @@ def slope_weights(m: Matrix, sizes: list[int], k_from: int, k_to: int) -> np.nda
 
 def claims(m: Matrix, diagonal: Matrix | None = None) -> list[dict]:
     """The seven claims, each with its numbers and an outcome by the primary test stated in
-    docs/reproduction.md (amended 2026-12-21): holds, does not hold, or not established, on the family's
+    docs/reproduction.md (as amended): holds, does not hold, or not established, on the family's
     Bonferroni interval. ``diagonal``: the diagonal under more random actions (:func:`diagonal_matrix`), where
     the noise claim is tested (at 0.3). The noise levels are found by value, not by position. Without every
     size 1-10 trained and tested, each outcome is marked "incomplete" with the sizes it rests on."""
@@ -426,23 +426,21 @@ def main(argv: list[str] | None = None) -> int:
         has_diagonal = (args.folder / "noise_diagonal").is_dir()
         results = claims(m, diagonal_matrix(args.folder / "noise_diagonal") if has_diagonal else None)
         curve = noise_curve(args.folder / "noise_diagonal") if has_diagonal else {}
-    except (FileNotFoundError, ValueError, KeyError) as exc:
+    except (OSError, ValueError, KeyError, TypeError) as exc:  # a missing or malformed file
         print(f"boxpush: error: {exc}", file=sys.stderr)
         return 2
     out = args.out or args.folder / "claims.json"
-    out.write_text(
-        json.dumps(
-            {
-                "train_sizes": m.train_sizes,
-                "family_confidence": FAMILY_CONFIDENCE,
-                "claims": results,
-                "diagonal_noise_curve": curve,
-            },
-            indent=1,
-            default=float,
-        )
-        + "\n"
-    )
+    payload = {
+        "train_sizes": m.train_sizes,
+        "family_confidence": FAMILY_CONFIDENCE,
+        "claims": results,
+        "diagonal_noise_curve": curve,
+    }
+    try:
+        out.write_text(json.dumps(payload, indent=1, default=float) + "\n")
+    except OSError as exc:
+        print(f"boxpush: error: cannot write {out}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     print(markdown(results))
     if curve:
         print("\ndiagonal under random actions (N_i^i, noise: value (interval)):")

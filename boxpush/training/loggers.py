@@ -20,8 +20,14 @@ from pathlib import Path
 
 from torchrl.record.loggers import CSVLogger, Logger, TensorboardLogger
 
+from ..errors import BoxpushError
 from .logging import command
 from .schema import LoggerConfig
+
+
+class LoggerError(BoxpushError, RuntimeError):
+    """The logger could not start (a tracker's own error: a bad URI, no login); the message says which."""
+
 
 TENSORBOARD_DIR = "tb"  # <run>/tb, as before the logger group existed: `tensorboard --logdir <run>/tb`
 CSV_DIR = "csv"  # <run>/csv/scalars/<tag>.csv
@@ -40,15 +46,21 @@ class _ResumableTensorboardLogger(TensorboardLogger):
         return SummaryWriter(log_dir=str(Path(self.log_dir) / self.exp_name), purge_step=self._purge_step)
 
 
+def _logged_at(row: str) -> int | None:
+    step = row.split(",", 1)[0]
+    return int(step) if step.isdigit() and row.endswith("\n") else None  # None: a row cut short by a kill
+
+
 def _cut_csv(folder: Path, step: int) -> None:
-    """Drop every row logged after ``step`` from TorchRL's CSV files under ``folder`` (rows: step,value)."""
+    """Drop every row logged after ``step`` from TorchRL's CSV files under ``folder`` (rows: step,value), and
+    a last row that a kill cut short."""
     for path in folder.rglob("*.csv"):
         rows = path.read_text().splitlines(keepends=True)
-        path.write_text("".join(r for r in rows if int(r.split(",", 1)[0]) <= step))
+        path.write_text("".join(r for r in rows if (s := _logged_at(r)) is not None and s <= step))
 
 
 def open_logger(cfg: LoggerConfig, run_dir: Path, name: str, resume_step: int | None) -> Logger:
-    """The logger of a run in ``run_dir`` (``name``: the run's name, for W&B and MLflow); ``resume_step``: the
+    """The logger of a run in ``run_dir`` (``name``: the run's name, W&B's run name); ``resume_step``: the
     env step of the checkpoint a resumed run goes on from. What was logged after it is dropped where the
     backend allows; what was logged at it stays (the checkpoint was written after that step's scalars)."""
     run_dir = Path(run_dir)
@@ -59,15 +71,24 @@ def open_logger(cfg: LoggerConfig, run_dir: Path, name: str, resume_step: int | 
         if resume_step is not None:
             _cut_csv(run_dir / CSV_DIR, resume_step)
         return CSVLogger(CSV_DIR, log_dir=str(run_dir))
-    if cfg.backend == "wandb":
-        from torchrl.record.loggers import WandbLogger
+    try:  # a tracker's own failure (a bad URI, no login, a server away) ends the start in one line
+        if cfg.backend == "wandb":
+            from torchrl.record.loggers import WandbLogger
 
-        return WandbLogger(name, offline=cfg.offline, save_dir=str(run_dir), project=cfg.project)
-    if cfg.backend == "mlflow":
-        from torchrl.record.loggers import MLFlowLogger
+            return WandbLogger(name, offline=cfg.offline, save_dir=str(run_dir), project=cfg.project)
+        if cfg.backend == "mlflow":
+            from torchrl.record.loggers import MLFlowLogger
 
-        return MLFlowLogger(cfg.project, tracking_uri=cfg.tracking_uri or (run_dir / "mlruns").resolve().as_uri())
+            return MLFlowLogger(cfg.project, tracking_uri=mlflow_uri(cfg, run_dir))
+    except Exception as exc:
+        raise LoggerError(f"logger={cfg.backend} could not start: {type(exc).__name__}: {str(exc)[:200]}") from exc
     raise ValueError(f"unknown logger backend {cfg.backend!r}")  # (the schema refuses it first)
+
+
+def mlflow_uri(cfg: LoggerConfig, run_dir: Path) -> str:
+    """MLflow's tracking URI: ``logger.tracking_uri``, else a SQLite store in the run folder (MLflow's file
+    store, ``mlruns/``, is deprecated and refused by recent releases)."""
+    return cfg.tracking_uri or f"sqlite:///{(Path(run_dir) / 'mlflow.db').resolve()}"
 
 
 def where(cfg: LoggerConfig, run_dir: Path) -> str:
@@ -78,7 +99,7 @@ def where(cfg: LoggerConfig, run_dir: Path) -> str:
         return f"scalars: {Path(run_dir) / CSV_DIR / 'scalars'}"
     if cfg.backend == "wandb":
         return f"W&B: {Path(run_dir) / 'wandb'}" + (" (upload with `wandb sync`)" if cfg.offline else "")
-    return f"MLflow: {cfg.tracking_uri or (Path(run_dir) / 'mlruns').resolve().as_uri()} (`mlflow ui`)"
+    return f"MLflow: {mlflow_uri(cfg, run_dir)} (`mlflow ui --backend-store-uri {mlflow_uri(cfg, run_dir)}`)"
 
 
 def log_final(logger: Logger, hparams: dict, metrics: dict[str, float], step: int) -> None:

@@ -1,10 +1,11 @@
-"""What a run writes as it goes: per-episode records, TensorBoard scalars, the progress bar.
+"""What a run writes as it goes: per-episode records, the scalars (for the logger of ``loggers.py``), the
+progress bar.
 
 * ``episodes.csv``: one row per finished training episode of every replica (replica, episode, step, length,
   each reward term, the team's return, return minus R_rot, the least and greatest of the agents' own returns,
   score, success, wall). Figures are drawn from it.
-* TensorBoard (``tb/``): ``train/*`` episode statistics, ``eval/*`` periodic greedy scores, ``time/*``
-  throughput, against env steps. Each ``X`` is the mean over replicas and ``X_se`` its standard error
+* Scalars (TensorBoard's ``tb/`` by default): ``train/*`` episode statistics, ``eval/*`` periodic greedy
+  scores, ``time/*`` throughput, against env steps. Each ``X`` is the mean over replicas and ``X_se`` its standard error
   (each replica first averages its own episodes of the logging window), so one curve summarises S runs;
   ``X_se`` is left out of a window in which fewer than two replicas report (one value has no spread; a NaN
   would break TensorBoard's curve, where a gap does not), e.g. once all but one replica retired.
@@ -181,6 +182,17 @@ class Scalars:
     def reset(self) -> None:
         self.sums = torch.zeros(self.S, len(self.keys), dtype=torch.float64)
         self.counts = torch.zeros(self.S, dtype=torch.float64)
+
+    def state_dict(self) -> dict:
+        """The open window (episodes since the last flush): a checkpoint between two logging steps keeps it, so
+        the resumed run's next point averages the same episodes as an uninterrupted run's."""
+        return {"keys": self.keys, "sums": self.sums.clone(), "counts": self.counts.clone()}
+
+    def load_state_dict(self, state: dict) -> None:
+        if tuple(state["keys"]) != self.keys:
+            raise ValueError(f"the saved window holds other columns ({state['keys']})")
+        self.sums.copy_(state["sums"])
+        self.counts.copy_(state["counts"])
 
     def add(self, replicas: torch.Tensor, episodes: dict[str, torch.Tensor]) -> None:
         """k episodes that finished in ``replicas [k]``: ``episodes`` maps column names to values ``[k]``."""

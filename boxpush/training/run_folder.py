@@ -53,6 +53,24 @@ def config_diffs(saved: dict, current: dict) -> list[str]:
     return diffs
 
 
+def refuse_other_configuration(run_dir: Path, diffs: list[str]) -> None:
+    """The one-line refusal of a folder whose run has another configuration (``config_diffs``); a run whose
+    configuration lacks keys of this release was written by another release, which no setting matches."""
+    if not diffs:
+        return
+    absent = [d.split(":")[0] for d in diffs if ": absent ->" in d]
+    if absent:
+        raise ckpt.CheckpointError(
+            f"{run_dir} holds a run of another boxpush release (its configuration has no "
+            f"{', '.join(absent[:4])}{' …' if len(absent) > 4 else ''}); its files stay as they are; "
+            "choose a new run folder, or resume it with that release"
+        )
+    raise ckpt.CheckpointError(
+        f"{run_dir} holds a run with another configuration ({'; '.join(diffs)}); "
+        "resume with the original settings or choose a new run folder"
+    )
+
+
 def read_run_file(run_dir: Path) -> dict | None:
     """A run folder's ``run.json`` (None if absent or unreadable)."""
     try:
@@ -115,12 +133,7 @@ def check_folder_without_checkpoint(run_dir: Path, cfg: RunConfig) -> dict | Non
                 f"{run_dir} holds files but no boxpush run of its own ({shown}); choose an empty or new run folder"
             )
         return None
-    diffs = config_diffs(run["config"], asdict(cfg))
-    if diffs:
-        raise ckpt.CheckpointError(
-            f"{run_dir} holds a run with another configuration ({'; '.join(diffs)}); "
-            "resume with the original settings or choose a new run folder"
-        )
+    refuse_other_configuration(run_dir, config_diffs(run["config"], asdict(cfg)))
     result_file = run_dir / RESULT_FILE
     if result_file.exists() or (run_dir / ckpt.FINAL).exists():
         if readable_json(result_file) and (run_dir / ckpt.FINAL).exists():

@@ -52,7 +52,14 @@ from .greedy_evaluation import evaluate_greedy
 from .layout import RESULT_FILE
 from .logging import EpisodeRecords, Scalars, flatten_config, mean_and_se
 from .resources import require_memory, training_memory
-from .run_folder import check_folder_without_checkpoint, concrete_update, config_diffs, readable_json, write_run_file
+from .run_folder import (
+    check_folder_without_checkpoint,
+    concrete_update,
+    config_diffs,
+    readable_json,
+    refuse_other_configuration,
+    write_run_file,
+)
 
 # the env's per-step info summed over each episode, in the order of the accumulator's columns (``acc``;
 # checkpoints store them with these names, ``acc_keys``)
@@ -149,11 +156,18 @@ class Trainer:
             if resumed is not None:
                 self._restore(resumed)
             write_run_file(self.run_dir, self.cfg, meta, self.update_choice)
-            self.logger = loggers.open_logger(cfg.logger, self.run_dir, cfg.name, self.step if resumed else None)
+            # (a finished run only reports its result: no tracker run is opened for it)
+            self.logger = (
+                None
+                if self.finished_result is not None
+                else loggers.open_logger(cfg.logger, self.run_dir, cfg.name, self.step if resumed else None)
+            )
         except BaseException:
             self.records.close()
             raise
         self.scalars = Scalars(self.logger, S)
+        if resumed is not None:
+            self.scalars.load_state_dict(resumed["scalars"])
         self.resumed = resumed is not None
         self._saved_at = self.step if self.resumed else None
         self._last_checkpoint = self.resumed_from  # the newest readable one
@@ -190,15 +204,11 @@ class Trainer:
             "env": self.env.world_state(),
             "torch_rng": torch.get_rng_state(),
             "records": self.records.sync(),
+            "scalars": self.scalars.state_dict(),
         }
 
     def _restore(self, state: dict) -> None:
-        diffs = config_diffs(state["config"], asdict(self.cfg))
-        if diffs:
-            raise ckpt.CheckpointError(
-                f"{self.run_dir} holds a run with another configuration ({'; '.join(diffs)}); "
-                "resume with the original settings or choose a new run folder"
-            )
+        refuse_other_configuration(self.run_dir, config_diffs(state["config"], asdict(self.cfg)))
         self.step, self.updates = state["step"], state["updates"]
         self.steps_spent = bool(self.cfg.train.env_steps) and self.step >= self.cfg.train.env_steps
         self.episodes.copy_(state["episodes"])
@@ -288,7 +298,8 @@ class Trainer:
         finally:  # whatever stops the run, keep the TensorBoard events and records written so far
             self._restore_handlers()
             torch.set_flush_denormal(self._flushed_before)
-            self.logger.close()
+            if self.logger is not None:
+                self.logger.close()
             self.records.close()
             self._lock.release()
 

@@ -1,4 +1,4 @@
-# TorchRL's CSVLogger: one file per tag, <run>/scalars/<tag>.csv (rows: step,value).
+# TorchRL's CSVLogger: one file per tag, <run>/csv/scalars/<tag>.csv (rows: step,value).
 defaults:
   - tensorboard
   - _self_

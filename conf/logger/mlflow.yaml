@@ -1,4 +1,4 @@
-# MLflow (pip install mlflow): <run>/mlruns unless logger.tracking_uri names a server.
+# MLflow (pip install mlflow): <run>/mlflow.db (SQLite) unless logger.tracking_uri names a server.
 defaults:
   - tensorboard
   - _self_

@@ -6,7 +6,7 @@ env_steps: 0                 # a budget in env steps instead (0: none): at this 
 eval_every_steps: 10000      # greedy evaluation every this many env steps (0: never)
 eval_episodes: 10            # greedy test episodes per replica in each periodic evaluation
 final_eval_episodes: 20      # greedy test episodes per replica for the final score
-log_every_steps: 1000        # TensorBoard scalars and progress-bar statistics every this many env steps
+log_every_steps: 1000        # scalars (the logger of conf/logger/) and progress-bar statistics every this many env steps
 checkpoint_every_steps: 10000  # atomic checkpoint every this many env steps (0: only at the end)
 threads: 1                   # torch intra-op threads (0: torch's default); 1 is fastest for these small nets
 flush_denormal: true         # flush subnormal floats (< 1.2e-38) to 0: decaying Adam moments become subnormal and

@@ -5,7 +5,7 @@ template: |
 
   One run trains train.n_seeds replicas of an env.n_agents-agent team side by side and writes its folder
   outputs/runs/<date>/<time>_<token>_<experiment>_n<agents>_<reward>_s<seed>/: run.json, episodes.csv,
-  tb/ (TensorBoard), checkpoint.pt, final_networks.pt and result.json (the final greedy score).
+  tb/ (TensorBoard; see logger=), checkpoint.pt, final_networks.pt and result.json (the final greedy score).
 
   == Config groups (group=option) ==
     experiment       quick (default) | paper | paper_small | study | study_sizes   a named protocol
