@@ -73,7 +73,16 @@ def test_train_help_names_its_groups_with_their_options_and_keys_that_exist():
     text = help_of("train.py")
     assert text.startswith("train.py: train a team of dueling-DQN agents")
     groups = groups_of(text)
-    assert set(groups) == {"experiment", "task", "reward", "env", "algo", "train", "logger", "hydra/launcher"}  # not evaluate/
+    assert set(groups) == {
+        "experiment",
+        "task",
+        "reward",
+        "env",
+        "algo",
+        "train",
+        "logger",
+        "hydra/launcher",
+    }  # not evaluate/
     for group, opts in groups.items():
         assert opts == options(group), f"conf/hydra/help/train.yaml lists other {group} options than conf/{group}/"
     defaults = {
