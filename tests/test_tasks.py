@@ -387,14 +387,20 @@ def old_env_config(**values) -> dict:
     return {**old, **values}
 
 
-def test_a_run_saved_before_the_task_layer_resumes_as_the_t():
-    from boxpush.training.run_folder import config_diffs
+def test_a_run_saved_before_the_task_layer_is_refused_as_another_release(tmp_path):
+    """Such a run's configuration holds the T's bodies among its env keys and has no task group: no setting
+    of this release matches it, so the refusal names the release, not a setting to change."""
+    from boxpush.training.checkpoint import CheckpointError
+    from boxpush.training.run_folder import config_diffs, refuse_other_configuration
 
     current = {"env": asdict(EnvConfig()), "task": asdict(task_preset("t")), "seed": 0}
-    assert config_diffs({"env": old_env_config(), "seed": 0}, current) == []
-    assert config_diffs({"env": old_env_config(start_jitter_px=0.0), "seed": 0}, current) == [
-        f"task.start: {asdict(task_preset('t').start) | {'jitter_px': 0.0}!r} -> {asdict(task_preset('t').start)!r}"
-    ]
+    diffs = config_diffs({"env": old_env_config(), "seed": 0}, current)
+    assert "task.name: absent -> 't'" in diffs
+    with pytest.raises(
+        CheckpointError, match=r"holds a run of another boxpush release \(its configuration has no task\."
+    ):
+        refuse_other_configuration(tmp_path, diffs)
+    refuse_other_configuration(tmp_path, config_diffs(current, current))  # the same configuration: no refusal
 
 
 def test_a_moving_targets_poses_go_through_a_checkpoint(tmp_path):
