@@ -162,34 +162,34 @@ def load_pools(sources: list, rotation_weight: float | None = None) -> tuple[dic
         by_size.setdefault(int(data["n_agents"]), []).append((f, data))
     pools = {}
     for i, items in sorted(by_size.items()):
-        published = [f for f, d in items if "replicas_available" in d]
-        if published and len(items) > 1:  # the best of each file need not be the best of their union
+        first = items[0][1]
+        published = "replicas_available" in first  # (load_kept's mark)
+        if len(items) > 1 and any("replicas_available" in d for _, d in items):
+            # the best of each file need not be the best of their union
             raise EvaluationError(
-                f"training team size {i} is in {len(items)} sources, one of them published kept networks "
-                f"({published[0]}); a published file is a size's whole pool: give it alone"
+                f"training team size {i} is in {len(items)} sources, one of them published kept networks; "
+                "a published file is a size's whole pool: give it alone"
             )
         params = {k: torch.cat([d["params"][k] for _, d in items]) for k in PARAM_NAMES}
         scores = torch.cat([d["final_score"].double() for _, d in items])
-        # each replica's (file, index), or, from a published file, the (run, index) it was trained as
-        origins = [
-            (o[0], int(o[1])) if "replicas_available" in d else (str(f), r)
-            for f, d in items
-            for r, o in enumerate(d.get("origins") or [None] * d["n_seeds"])
-        ]
+        if published:  # the run and replica each was trained as, its place among those trained
+            origins = [(run, int(r)) for run, r in first["origins"]]
+            available, trained_index = first["replicas_available"], first["trained_index"]
+        else:  # each replica's file and index there
+            origins = [(str(f), r) for f, d in items for r in range(d["n_seeds"])]
+            available, trained_index = len(scores), torch.arange(len(scores))
         pools[i] = Pool(
             i,
             params,
             scores,
             origins,
-            items[0][1]["architecture"],
+            first["architecture"],
             layout_ref[1],
-            items[0][1]["env"],
-            items[0][1]["task"],
-            items[0][1]["reward"],
-            int(items[0][1].get("replicas_available", len(scores))),
-            items[0][1]["trained_index"]
-            if len(items) == 1 and "trained_index" in items[0][1]
-            else torch.arange(len(scores)),
+            first["env"],
+            first["task"],
+            first["reward"],
+            int(available),
+            trained_index,
         )
     return pools, [str(f) for f in files]
 
