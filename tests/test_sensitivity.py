@@ -15,14 +15,18 @@ from boxpush.studies.sensitivity import main
 TEST_SIZES = list(range(1, 11))
 
 
-def folder(path, rows, shift=0.0, seed=0, K=5, episodes=20, scores=None, **protocol):
+def folder(path, rows, shift=0.0, seed=0, K=5, episodes=20, scores=None, spread=3.0, **protocol):
     """A fig5-report-like folder: transfer/transfer.json with the given training sizes, each kept replica k
-    scoring 50 + 3·j/10 + its own offset (+ ``shift``) in every cell, and optionally a training.csv."""
+    scoring 50 + 3·j/10 + its own offset (SD ``spread``; + ``shift``) in every cell, and optionally a
+    training.csv."""
     rng = np.random.default_rng(seed)
     P, I, J = 2, len(rows), len(TEST_SIZES)
     base = 50 + 3 * np.array(TEST_SIZES) / 10
     replica_mean = (
-        base[None, None, :, None] + shift + rng.normal(0, 3, size=(1, I, 1, K)) + rng.normal(0, 1, size=(P, I, J, K))
+        base[None, None, :, None]
+        + shift
+        + rng.normal(0, spread, size=(1, I, 1, K))
+        + rng.normal(0, spread / 3, size=(P, I, J, K))
     )
     replica_mean[1] -= 2.0  # 10 % random actions cost 2 points in every cell
     data = {
@@ -101,3 +105,31 @@ def test_a_baseline_without_replica_scores_or_another_protocol(tmp_path, capsys)
     seven, _ = folder(tmp_path / "seven", [7])
     assert main([str(base), f"v={seven}"]) == 2 and "no row of training size 8" in capsys.readouterr().err
     assert main([str(base), str(var)]) == 2 and "NAME=FOLDER" in capsys.readouterr().err
+
+
+def test_moves_nothing_holds_fails_or_is_not_established_by_the_margin(tmp_path):
+    """The stated test: every difference's 99 % interval inside ±5 (holds), one wholly outside (does not
+    hold), else not established; without the baseline's replica scores it cannot hold."""
+    steady = [90.0, 91, 89, 90, 92, 88, 90, 91, 89, 90]
+    base, _ = folder(tmp_path / "base", [8], spread=0.5, K=10, scores=steady)
+    same, _ = folder(tmp_path / "same", [8], spread=0.5, K=10, seed=1, scores=steady[::-1])
+    far, _ = folder(tmp_path / "far", [8], shift=-20.0, spread=0.5, K=10, seed=2, scores=[s - 20 for s in steady])
+    out = tmp_path / "s.json"
+    assert main([str(base), f"same={same}", f"far={far}", "--out", str(out)]) == 0
+    res = json.loads(out.read_text())["variants"]
+    same_test, far_test = res["same"]["moves_nothing"], res["far"]["moves_nothing"]
+    assert same_test["outcome"] == "holds" and same_test["family_confidence"] == pytest.approx(0.99)
+    for s, v in res["same"]["numbers"].items():
+        lo, hi = v["variant_minus_baseline"]["ci_family"]
+        assert -5 < lo < hi < 5, s
+        if "ci95" in v["variant_minus_baseline"]:  # the 99 % interval is the wider
+            lo95, hi95 = v["variant_minus_baseline"]["ci95"]
+            assert lo <= lo95 and hi95 <= hi, s
+    assert far_test["outcome"] == "does not hold"
+    assert {"N_i^i", "upward mean (j > i)", "final greedy score, all replicas"} <= set(far_test["moved_beyond_margin"])
+    assert "row change, 10 % random actions" not in far_test["moved_beyond_margin"]  # -20 in both noise levels
+    # the same world without the baseline's replica scores: four intervals inside, the fifth missing
+    bare, _ = folder(tmp_path / "bare", [8], spread=0.5, K=10)
+    assert main([str(bare), f"same={same}", "--out", str(out)]) == 0
+    test = json.loads(out.read_text())["variants"]["same"]["moves_nothing"]
+    assert test["outcome"] == "not established" and test["not_tested"] == ["final greedy score, all replicas"]

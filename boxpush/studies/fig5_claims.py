@@ -141,10 +141,15 @@ PRIMARY = 7
 FAMILY_CONFIDENCE = 1 - (1 - CONFIDENCE) / PRIMARY
 
 
-def family_interval(v: dict) -> tuple[float, float]:
-    """``v``'s interval at the family's Bonferroni level (from the same SE and df as its 95 % interval)."""
-    half = stats.t.ppf(1 - (1 - FAMILY_CONFIDENCE) / 2, v["df"]) * v["se"]
+def interval_at(v: dict, confidence: float) -> tuple[float, float]:
+    """``v``'s interval at another level, from the same SE and df as its 95 % interval."""
+    half = stats.t.ppf(1 - (1 - confidence) / 2, v["df"]) * v["se"]
     return (v["value"] - half, v["value"] + half)
+
+
+def family_interval(v: dict) -> tuple[float, float]:
+    """``v``'s interval at the family's Bonferroni level."""
+    return interval_at(v, FAMILY_CONFIDENCE)
 
 
 def directional(v: dict, sign: int = 1, margin: float | None = None) -> str:

@@ -14,7 +14,12 @@ changed (``scripts/reproduce_study.sh sensitivity``). Per variant, beside the ba
   is the sum of the two rows' terms, with Welch–Satterthwaite's df;
 * the final greedy score of all replicas (``training.csv``): the mean with its bootstrap interval, and the
   difference with ``inference.difference`` (bootstrap interval, Welch's p, Hedges' g, the smallest
-  difference the design detects with 80 % power) where both folders record every replica's score.
+  difference the design detects with 80 % power) where both folders record every replica's score;
+* the test stated in docs/reproduction.md ("Sensitivity to open choices"): the variant **moves nothing** if
+  each of these five differences lies within ±``MARGIN`` points. Each difference is read from its interval
+  at 1 − 0.05/5 (``FAMILY_CONFIDENCE``: Bonferroni over the five): holds if every interval lies inside the
+  margin (two one-sided tests on each), does not hold if one lies wholly outside it (a move larger than the
+  margin), not established otherwise (also when a difference has no interval).
 
 A variant is tested in its own world (the world it was trained in), under the baseline's protocol (test sizes,
 noise levels, episodes, seed, C_r, score, and the row's kept and available replicas); another is refused. Writes every number to ``--out`` and prints a Markdown table.
@@ -25,16 +30,22 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from ..analysis.inference import bootstrap_ci, difference
-from .fig5_claims import Matrix, fmt, linear_ci
+from ..stats import CONFIDENCE
+from .fig5_claims import FAILS, HOLDS, OPEN, Matrix, fmt, interval_at, linear_ci
 
 SAME = ("test_sizes", "noise", "episodes", "seed", "rotation_weight", "score")  # and the row's kept replicas
 STATISTICS = ("N_i^i", "upward mean (j > i)", "downward mean (j < i)", "row change, 10 % random actions")
+FINAL = "final greedy score, all replicas"
+TESTED = (*STATISTICS, FINAL)  # the five differences of the "moves nothing" test
+MARGIN = 5.0  # points: a smaller move counts as none (the margin of Fig. 5's comparisons, docs/reproduction.md)
+FAMILY_CONFIDENCE = 1 - (1 - CONFIDENCE) / len(TESTED)
 
 
 def row_of(path: Path, size: int) -> tuple[Matrix, dict]:
@@ -121,10 +132,11 @@ def compare(baseline: Path, variants: dict[str, Path], size: int) -> dict:
         for s in STATISTICS:
             if wb[s] is None:
                 continue
+            d = linear_ci(m, wv[s] - wb[s])
             numbers[s] = {
                 "baseline": linear_ci(m, wb[s]),
                 "variant": linear_ci(m, wv[s]),
-                "variant_minus_baseline": linear_ci(m, wv[s] - wb[s]),
+                "variant_minus_baseline": {**d, "ci_family": interval_at(d, FAMILY_CONFIDENCE)},
             }
         scores = final_scores(folder, size)
         if scores is not None:
@@ -135,16 +147,41 @@ def compare(baseline: Path, variants: dict[str, Path], size: int) -> dict:
                     "ci95": bootstrap_ci(base_scores),
                     "replicas": len(base_scores),
                 }
-                entry["variant_minus_baseline"] = difference(scores, base_scores)
-            numbers["final greedy score, all replicas"] = entry
+                entry["variant_minus_baseline"] = {
+                    **difference(scores, base_scores),
+                    "ci_family": difference(scores, base_scores, confidence=FAMILY_CONFIDENCE)["ci95"],
+                }
+            numbers[FINAL] = entry
         a, b = base_protocol.get("world"), protocol.get("world")  # older matrices do not record it
-        changed = (
-            None
-            if a is None or b is None
-            else {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
-        )
-        out["variants"][name] = {"folder": str(folder), "world_changes": changed, "numbers": numbers}
+        # keys only one side records come from another release's record layout (the task was recorded as
+        # flat keys before the task layer), not from a change of the world: they are left out
+        changed = None if a is None or b is None else {k: (a[k], b[k]) for k in sorted(set(a) & set(b)) if a[k] != b[k]}
+        out["variants"][name] = {
+            "folder": str(folder),
+            "world_changes": changed,
+            "numbers": numbers,
+            "moves_nothing": moves_nothing(numbers),
+        }
     return out
+
+
+def moves_nothing(numbers: dict) -> dict:
+    """The stated test (module docstring) on one variant's differences."""
+    intervals = {
+        s: numbers[s]["variant_minus_baseline"]["ci_family"]
+        for s in TESTED
+        if s in numbers and "variant_minus_baseline" in numbers[s]
+    }
+    intervals = {s: iv for s, iv in intervals.items() if all(map(math.isfinite, iv))}
+    beyond = [s for s, (lo, hi) in intervals.items() if hi < -MARGIN or lo > MARGIN]
+    inside = len(intervals) == len(TESTED) and all(-MARGIN < lo and hi < MARGIN for lo, hi in intervals.values())
+    return {
+        "outcome": FAILS if beyond else HOLDS if inside else OPEN,
+        "margin": MARGIN,
+        "family_confidence": FAMILY_CONFIDENCE,
+        "moved_beyond_margin": beyond,
+        "not_tested": [s for s in TESTED if s not in intervals],
+    }
 
 
 def markdown(result: dict) -> str:
@@ -166,6 +203,16 @@ def markdown(result: dict) -> str:
                 d = {"value": d["difference"], "ci95": d["ci95"]}
             cells += [fmt(e.get("variant")), "n/a (baseline's replicas not recorded)" if d is None and e else fmt(d)]
         lines.append(f"| {s} | {fmt(base)} | " + " | ".join(cells) + " |")
+    lines.append("")
+    for n in names:
+        t = result["variants"][n]["moves_nothing"]
+        detail = [f"beyond ±{t['margin']:g}: {', '.join(t['moved_beyond_margin'])}"] if t["moved_beyond_margin"] else []
+        detail += [f"no interval: {', '.join(t['not_tested'])}"] if t["not_tested"] else []
+        lines.append(
+            f"- {n} moves nothing (every difference within ±{t['margin']:g} points on its "
+            f"{100 * t['family_confidence']:.0f} % interval): **{t['outcome']}**"
+            + (f" ({'; '.join(detail)})" if detail else "")
+        )
     return "\n".join(lines)
 
 
