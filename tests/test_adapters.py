@@ -191,13 +191,13 @@ def test_gymnasium_env_equals_torchrl_env_for_200_steps():
 
 # ---------------------------------------------------------------- the contract around the tests
 def test_spaces_follow_the_env_specs():
-    pz = parallel_env(n_agents=3, n_sectors=12, include_beta=False)
+    pz = parallel_env(n_agents=3, n_sectors=12, obs_scalars=["alpha", "omega", "v"])
     spec = pz.world.observation_spec["agents", "observation"]
     for agent in pz.possible_agents:
         space = pz.observation_space(agent)
         assert space.shape == (3 * 12 + 3,) == tuple(spec.shape[2:]) and space.dtype == np.float32
         assert pz.action_space(agent) == gymnasium.spaces.Discrete(pz.world.action_spec["agents", "action"].space.n)
-    gym_env = BoxPushGymEnv(include_beta=False)
+    gym_env = BoxPushGymEnv(obs_scalars=["alpha", "beta", "v"])
     assert gym_env.observation_space.shape == (75,) and gym_env.action_space == gymnasium.spaces.Discrete(6)
 
 

@@ -12,6 +12,7 @@ from torchrl.envs.utils import check_env_specs
 from boxpush.env import BoxPushEnv, ConfigError, EnvConfig, RewardConfig, geometry, reward_preset, task_preset
 from boxpush.env.episodes import run_episodes
 from boxpush.env.rewards import TERMS, reward_terms
+from boxpush.env.schema import OBS_SCALARS, recorded_env
 from boxpush.env.scripted import ScriptedTeam
 from boxpush.env.sensing import OBSTACLE, TARGET
 
@@ -44,7 +45,43 @@ def test_shapes_follow_the_contract():
     assert td["next", "info", "score"].shape == (3, 1)
     # every agent sees the same state and gets the same reward
     assert (td["agents", "observation"] == td["agents", "observation"][:, :1]).all()
-    assert BoxPushEnv(include_beta=False).observation_spec["agents", "observation"].shape[-1] == 75
+    assert BoxPushEnv(obs_scalars=["alpha", "omega", "v"]).observation_spec["agents", "observation"].shape[-1] == 75
+
+
+@pytest.mark.parametrize("dropped", ["alpha", "beta", "omega", "v"])
+def test_a_75_input_state_is_the_76_input_state_without_the_dropped_scalar(dropped):
+    kept = [x for x in OBS_SCALARS if x != dropped]
+    states = []
+    for scalars in (list(OBS_SCALARS), kept):
+        env = BoxPushEnv(batch_size=3, n_agents=2, seed=5, obs_scalars=scalars)
+        td = env.reset()
+        gen = torch.Generator().manual_seed(1)
+        for _ in range(4):  # a few pushes, so that ω and v are not 0
+            td["agents", "action"] = torch.randint(0, 6, (3, 2), generator=gen)
+            td = env.step(td)["next"]
+        states.append(td["agents", "observation"])
+    full, cut = states
+    keep = [i for i in range(full.shape[-1]) if i != 72 + OBS_SCALARS.index(dropped)]
+    assert cut.shape[-1] == 75 and torch.equal(cut, full[..., keep])
+    assert full[..., 72 + OBS_SCALARS.index(dropped)].abs().sum() > 0  # the dropped value carried something
+
+
+@pytest.mark.parametrize("scalars", [["alpha", "alpha"], ["gamma"], ["beta", "speed"]])
+def test_obs_scalars_outside_the_four_or_repeated_are_refused(scalars):
+    with pytest.raises(ConfigError, match="env.obs_scalars must list each of alpha, beta, omega, v at most once"):
+        EnvConfig(obs_scalars=scalars)
+
+
+def test_a_layout_recorded_with_include_beta_reads_as_its_scalars():
+    assert recorded_env({"n_sectors": 24, "include_beta": False}) == {
+        "n_sectors": 24,
+        "obs_scalars": ["alpha", "omega", "v"],
+    }
+    assert (
+        recorded_env({"include_beta": True})["obs_scalars"]
+        == list(OBS_SCALARS)
+        == EnvConfig().obs_layout()["obs_scalars"]
+    )
 
 
 def rollout(seed, steps=60):

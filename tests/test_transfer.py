@@ -128,7 +128,7 @@ def test_bad_sources_fail_clearly(tmp_path):
     with pytest.raises(EvaluationError, match="no trained runs"):
         evaluate_transfer(TransferConfig(sources=[str(empty)], test_sizes=[1]))
     fake_run(tmp_path / "a", 2, [50.0, 60.0])
-    fake_run(tmp_path / "b", 3, [50.0, 60.0], include_beta=False)
+    fake_run(tmp_path / "b", 3, [50.0, 60.0], obs_scalars=["alpha", "omega", "v"])
     with pytest.raises(EvaluationError, match="another observation layout"):
         evaluate_transfer(TransferConfig(sources=[str(tmp_path / "a"), str(tmp_path / "b")], test_sizes=[1]))
     with pytest.raises(EvaluationError, match=r"team size\(s\) \[4\]"):

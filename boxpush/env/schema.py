@@ -17,10 +17,11 @@ from ..errors import ConfigError, require
 
 REWARDS_DIR = Path(__file__).resolve().parents[2] / "conf" / "reward"  # the presets: one YAML file each
 
+OBS_SCALARS = ("alpha", "beta", "omega", "v")  # the scalars the state can hold after the sensor's one-hots
 OBS_LAYOUT_KEYS = (
     "obs_size",
     "n_sectors",
-    "include_beta",
+    "obs_scalars",
     "sensor_range",
     "angular_velocity_scale_deg",
     "velocity_scale",
@@ -36,7 +37,7 @@ class EnvConfig:
     substeps: int = 10
     sensor_range: float = 200.0
     n_sectors: int = 24
-    include_beta: bool = True
+    obs_scalars: list[str] = dataclasses.field(default_factory=lambda: list(OBS_SCALARS))
     on_wall: str = "end"
     max_steps: int = 150
     angular_velocity_scale_deg: float = 10.0
@@ -53,24 +54,36 @@ class EnvConfig:
             3 <= self.n_sectors <= 62,
             f"env.n_sectors must be in 3..62 (the sensor packs sectors into int64 bit masks), got {self.n_sectors}",
         )
+        unknown = [x for x in self.obs_scalars if x not in OBS_SCALARS]
+        require(
+            not unknown and len(set(self.obs_scalars)) == len(self.obs_scalars),
+            f"env.obs_scalars must list each of {', '.join(OBS_SCALARS)} at most once, got {list(self.obs_scalars)}",
+        )
         require(self.on_wall in ("end", "continue"), f"env.on_wall must be 'end' or 'continue', got {self.on_wall!r}")
         require(self.max_steps >= 1, f"env.max_steps must be >= 1, got {self.max_steps}")
         require(self.angular_velocity_scale_deg > 0, "env.angular_velocity_scale_deg must be positive")
         require(self.velocity_scale > 0, "env.velocity_scale must be positive")
 
-    # The observation layout is defined here and only here: 3 one-hot classes per sector, then these values in
-    # this order (env/sensing.py fills them by name; a trained network records obs_layout() and transfer compares it).
-    @property
-    def obs_scalars(self) -> tuple[str, ...]:
-        return ("alpha", "beta", "omega", "v") if self.include_beta else ("alpha", "omega", "v")
-
+    # The observation layout is defined here and only here: 3 one-hot classes per sector, then the values of
+    # obs_scalars in its order (env/sensing.py fills them by name; a trained network records obs_layout() and
+    # transfer compares it).
     @property
     def obs_size(self) -> int:
         return 3 * self.n_sectors + len(self.obs_scalars)
 
     def obs_layout(self) -> dict:
         """What a trained network's inputs depend on (recorded with it; evaluate.py refuses to mix layouts)."""
-        return {k: getattr(self, k) for k in OBS_LAYOUT_KEYS}
+        return {**{k: getattr(self, k) for k in OBS_LAYOUT_KEYS}, "obs_scalars": list(self.obs_scalars)}
+
+
+def recorded_env(record: dict) -> dict:
+    """An env config, world or observation layout as a file records it, in today's keys. Files written
+    before ``obs_scalars`` (the published networks, committed matrices and runs of 2026-12-21 and earlier)
+    record ``include_beta``, which meant the scalars (α, β, ω, v) when true and (α, ω, v) when false."""
+    if "include_beta" not in record:
+        return record
+    scalars = list(OBS_SCALARS) if record["include_beta"] else [x for x in OBS_SCALARS if x != "beta"]
+    return {**{k: v for k, v in record.items() if k != "include_beta"}, "obs_scalars": scalars}
 
 
 CREDITS = ("shared", "difference")  # how the team reward is turned into each agent's reward (env/credit.py)

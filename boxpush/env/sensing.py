@@ -8,8 +8,9 @@ obstacle boxes does, else *nothing*.
 The test is exact, not sampled by rays: every scene element is a line segment (4 wall faces, 4 edges per
 obstacle, 4 target edges); see :meth:`Sensor.sector_masks` for how a segment maps to the sectors it reaches.
 
-State vector (76 values; 75 with ``include_beta=False``): the 24 one-hot triples (nothing, obstacle,
-target), then α/π, β/π, ω / angular_velocity_scale, v_x / velocity_scale (the order: ``EnvConfig.obs_scalars``).
+State vector (3·n_sectors + len(``EnvConfig.obs_scalars``) values: 76 by default): the one-hot triples
+(nothing, obstacle, target), then those of α/π, β/π, ω / angular_velocity_scale, v_x / velocity_scale that
+``obs_scalars`` lists, in its order.
 """
 
 from __future__ import annotations

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..env.schema import recorded_env
 from ..training.checkpoint import split_task
 from .schema import kept_replicas
 from .sources import EvaluationError, world_of
@@ -20,7 +21,8 @@ from .sources import EvaluationError, world_of
 
 def recorded_world(world: dict) -> dict:
     """A protocol's ``world`` as :func:`world_of` writes it now (one written before the task layer held the
-    T's bodies among the env keys)."""
+    T's bodies among the env keys, or ``include_beta`` for ``obs_scalars``)."""
+    world = recorded_env(world)
     if "task" in world:
         return world
     return world_of(*split_task(world))
@@ -77,6 +79,8 @@ def plan_rows(p: dict, top_k_rule: int | None, earlier: list[dict], log=print) -
         recorded = all(key in q for key in ("world", "obs_layout"))
         if "world" in q:
             q = {**q, "world": recorded_world(q["world"])}
+        if "obs_layout" in q:
+            q = {**q, "obs_layout": recorded_env(q["obs_layout"])}
         for key in ("world", "obs_layout"):
             if key not in q:
                 log(f"add_rows_from: {where} does not record its {key} (an older file); its rows are taken as given")

@@ -14,7 +14,7 @@ from pathlib import Path
 import torch
 
 from ..env import EnvConfig, RewardConfig
-from ..env.schema import OBS_LAYOUT_KEYS
+from ..env.schema import OBS_LAYOUT_KEYS, recorded_env
 from ..env.task import TaskConfig
 from ..errors import BoxpushError
 from ..learners.qnet import PARAM_NAMES
@@ -102,6 +102,7 @@ def load_pools(sources: list, rotation_weight: float | None = None) -> tuple[dic
     for f in files:
         try:
             data = load_kept(f) if KEPT_NAME.fullmatch(f.name) else load_final(f)
+            data = {**data, "env": recorded_env(data["env"]), "obs_layout": recorded_env(data["obs_layout"])}
             EnvConfig(**data["env"]), TaskConfig(**data["task"]), RewardConfig(**data["reward"])  # edited by hand?
             (
                 [data["obs_layout"][k] for k in OBS_LAYOUT_KEYS],

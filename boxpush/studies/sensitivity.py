@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.inference import bootstrap_ci, difference
+from ..env.schema import recorded_env
 from ..stats import CONFIDENCE
 from .fig5_claims import FAILS, HOLDS, OPEN, Matrix, fmt, interval_at, linear_ci
 
@@ -152,9 +153,10 @@ def compare(baseline: Path, variants: dict[str, Path], size: int) -> dict:
                     "ci_family": difference(scores, base_scores, confidence=FAMILY_CONFIDENCE)["ci95"],
                 }
             numbers[FINAL] = entry
-        a, b = base_protocol.get("world"), protocol.get("world")  # older matrices do not record it
-        # keys only one side records come from another release's record layout (the task was recorded as
-        # flat keys before the task layer), not from a change of the world: they are left out
+        a, b = (None if q.get("world") is None else recorded_env(q["world"]) for q in (base_protocol, protocol))
+        # (older matrices do not record the world;) keys only one side records come from another release's
+        # record layout (the task was recorded as flat keys before the task layer), not from a change of the
+        # world: they are left out
         changed = None if a is None or b is None else {k: (a[k], b[k]) for k in sorted(set(a) & set(b)) if a[k] != b[k]}
         out["variants"][name] = {
             "folder": str(folder),

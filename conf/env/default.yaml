@@ -8,7 +8,8 @@ step_seconds: 1.0           # [paper] the world runs 1 s between pushes
 substeps: 10                # physics substeps per step; 10 keeps a box at 100+ px/s from tunnelling
 sensor_range: 200.0         # [paper] sensor radius around the box centre, px
 n_sectors: 24               # [paper] 24 equal sectors of 15°
-include_beta: true          # true: 76 inputs (72 sector one-hots + α, β, ω, v); false drops β: the paper's 75
+obs_scalars: [alpha, beta, omega, v]  # the scalars after the 72 sector one-hots, in this order: 76 inputs;
+                            # drop one for a 75-input variant (the paper's Table 2 says 75 but lists all four)
 on_wall: end                # end: a wall contact ends the episode (with R_col); continue: penalise and go on
 max_steps: 150              # step cap: the episode is truncated (no goal reward), ~5x a learned episode
 angular_velocity_scale_deg: 10.0  # ω enters the state as ω / (10 °/s)
