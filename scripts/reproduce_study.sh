@@ -21,9 +21,13 @@
 #               (curves_n<sizes>.png), the training table (training.csv: every replica's final score; rows of
 #               other sizes kept) and the claims' verdicts (claims.json, claims.md), into
 #               docs/reproduction/paper_fig5/ (a few minutes)
-#   sensitivity n = 8 with env.on_wall=continue and with env.include_beta=false, side by side (ran in 79 / 72 min)
+#   sensitivity n = 8 with env.on_wall=continue and with env.obs_scalars=[alpha,omega,v] (no β), side by side (ran in 79 / 72 min)
 #   sensitivity-report  each variant's row i = 8 of the matrix and its training table, and how far each moves
 #               the headline numbers from the Fig. 5 study's n = 8, into docs/reproduction/paper_sensitivity/
+#   inputs75a   the 75-input question at n = 8 (docs/reproduction.md): no α and no ω, side by side
+#   inputs75b   no v (the no-β run is the sensitivity part's)
+#   inputs75-report  each 75-input variant's row i = 8 and training table against the Fig. 5 study's n = 8,
+#               into docs/reproduction/paper_inputs75/ (needs fig5b's retrained n = 8 in fig5-report)
 # The earlier, shorter study (1,500 / 500 episodes, ε over 15,000 / 5,000 steps), as it was run in 2 h:
 #   short       its Fig. 4 and Fig. 5 sweeps, the transfer matrix, figures and report into docs/reproduction/
 set -euo pipefail
@@ -31,6 +35,13 @@ SWEEPS=outputs/sweeps
 t0=$(date +%s)
 stamp() { echo "[$(( $(date +%s) - t0 )) s] $*"; }
 PAPER_SIZES="experiment=paper train.episodes=8000 train.n_seeds=10 reward=full hydra/launcher=local"
+
+INPUTS75=(no_alpha "[beta,omega,v]" no_omega "[alpha,beta,v]" no_v "[alpha,beta,omega]")
+inputs75_run() {  # one 75-input variant of n = 8 in the background: NAME SCALARS
+    mkdir -p $SWEEPS/paper_inputs75
+    python train.py $PAPER_SIZES env.n_agents=8 "env.obs_scalars=$2" hydra.run.dir=$SWEEPS/paper_inputs75/n8_$1 \
+        > $SWEEPS/paper_inputs75/$1.log 2>&1 &
+}
 
 fig5_sizes() {  # one Fig. 5 part: the given team sizes, two jobs at a time, into the one Fig. 5 sweep folder
     stamp "Fig. 5 at the paper's schedule: team sizes $1, 10 replicas x 8,000 episodes each"
@@ -87,7 +98,7 @@ part() {
         python train.py $PAPER_SIZES env.n_agents=8 env.on_wall=continue \
             hydra.run.dir=$SWEEPS/paper_sensitivity/n8_on_wall_continue > $SWEEPS/paper_sensitivity/on_wall.log 2>&1 &
         on_wall=$!
-        python train.py $PAPER_SIZES env.n_agents=8 env.include_beta=false \
+        python train.py $PAPER_SIZES env.n_agents=8 'env.obs_scalars=[alpha,omega,v]' \
             hydra.run.dir=$SWEEPS/paper_sensitivity/n8_no_beta > $SWEEPS/paper_sensitivity/no_beta.log 2>&1 &
         no_beta=$!
         wait $on_wall; wait $no_beta ;;
@@ -102,6 +113,28 @@ part() {
         stamp "each variant's headline numbers against the Fig. 5 study's n = 8"
         python -m boxpush.studies.sensitivity docs/reproduction/paper_fig5 on_wall_continue=$OUT/on_wall_continue \
             no_beta=$OUT/no_beta --size 8 --out $OUT/sensitivity.json | tee $OUT/sensitivity.md ;;
+    inputs75a)
+        stamp "75 inputs at n = 8: no alpha and no omega, 10 replicas x 8,000 episodes each, side by side"
+        inputs75_run "${INPUTS75[0]}" "${INPUTS75[1]}"; a=$!
+        inputs75_run "${INPUTS75[2]}" "${INPUTS75[3]}"; b=$!
+        wait $a; wait $b ;;
+    inputs75b)
+        stamp "75 inputs at n = 8: no v, 10 replicas x 8,000 episodes"
+        inputs75_run "${INPUTS75[4]}" "${INPUTS75[5]}"; wait $! ;;
+    inputs75-report)
+        OUT=docs/reproduction/paper_inputs75
+        VARIANTS=(no_beta=docs/reproduction/paper_sensitivity/no_beta)
+        for name in no_alpha no_omega no_v; do
+            run=$SWEEPS/paper_inputs75/n8_$name
+            [ -f "$run/final_networks.pt" ] || { stamp "$name: not trained yet ($run), left out"; continue; }
+            stamp "$name: row i = 8 of the transfer matrix in its own world (noise 0 and 0.1), its training table"
+            python evaluate.py "sources=[$run]" "noise=[0.0,0.1]" output_dir="$OUT/$name/transfer"
+            python -m boxpush.analysis.training_table "$run" --out "$OUT/$name/training.csv"
+            VARIANTS+=("$name=$OUT/$name")
+        done
+        stamp "each 75-input variant against the Fig. 5 study's n = 8 (76 inputs)"
+        python -m boxpush.studies.sensitivity docs/reproduction/paper_fig5 "${VARIANTS[@]}" --size 8 \
+            --out $OUT/inputs75.json | tee $OUT/inputs75.md ;;
     short)
         OUT=docs/reproduction
         # train.retire_finished=false: the replicas step in lockstep to the end, as they did when this study was
@@ -121,7 +154,7 @@ part() {
         python -m boxpush.studies.report --runs $SWEEPS/fig4 $SWEEPS/fig5 --ablation $SWEEPS/fig4 --transfer "$OUT" \
             --out "$OUT" | tee "$OUT/report.txt" ;;
     *)
-        echo "reproduce_study.sh: unknown part '$1' (fig4, fig4-report, fig5a, fig5b, fig5c, fig5d, fig5e, fig5-report, sensitivity, sensitivity-report, short)" >&2
+        echo "reproduce_study.sh: unknown part '$1' (fig4, fig4-report, fig5a, fig5b, fig5c, fig5d, fig5e, fig5-report, sensitivity, sensitivity-report, inputs75a, inputs75b, inputs75-report, short)" >&2
         exit 2 ;;
     esac
 }
