@@ -8,7 +8,16 @@ import pytest
 from scipy import stats
 
 from boxpush.stats import cluster_bootstrap_ci
-from boxpush.studies.fig5_claims import FAMILY_CONFIDENCE, Matrix, claims, diagonal_matrix, group, linear_ci, main
+from boxpush.studies.fig5_claims import (
+    FAMILY_CONFIDENCE,
+    Matrix,
+    claims,
+    diagonal_matrix,
+    group,
+    linear_ci,
+    main,
+    transfer_model_weights,
+)
 
 SIZES = list(range(1, 11))
 
@@ -202,3 +211,32 @@ def test_a_replica_without_episodes_in_a_cell_leaves_the_interval_defined():
     m.replica_mean[:, 4, 4, 0] = np.nan
     got = linear_ci(m, group(m, [(5, 5)], 0))
     assert all(math.isfinite(b) for b in got["ci95"])
+
+
+def test_transfer_model_recovers_a_linear_matrix_and_controls_the_cell_mix():
+    """On cells that follow the model exactly, its coefficients come back; on a matrix where direction does
+    nothing but scores rise with i, the raw upward-minus-downward contrast is biased by the cell mix (upward
+    cells have small i) and the model's direction term is not."""
+    exact = lambda p, i, j: 50 + 20 * (j > i) - 5 * abs(i - j) + 3 * (j > i) * abs(i - j) + 2 * i
+    m = synthetic(exact, noise=(0.0,), K=6)
+    m.replica_mean[:] = (
+        m.replica_mean.mean(-1, keepdims=True) * 0
+        + np.array([[[exact(0, i, j) for j in SIZES] for i in SIZES]], float)[..., None]
+    )  # no replica spread: every statistic is exact
+    m = Matrix(m.noise, m.train_sizes, m.test_sizes, m.replica_mean.mean(-1), m.replica_mean, m.replica_episodes)
+    w = transfer_model_weights(m, 0)
+    coef = {k.split(": ", 1)[1]: float(np.sum(v * m.mean)) for k, v in w.items()}
+    assert coef["upward minus downward at equal distance |i - j| and equal i"] == pytest.approx(
+        20 + 3 * np.mean([abs(i - j) for i in SIZES for j in SIZES if i != j])  # at the mean distance
+    )
+    assert coef["per unit of distance |i - j| (downward)"] == pytest.approx(-5)
+    assert coef["upward's extra change per unit of distance"] == pytest.approx(3)
+    assert coef["per added training agent i (at equal direction and distance)"] == pytest.approx(2)
+    # direction does nothing, i does a lot: the raw contrast says upward loses, the model says no difference
+    by_size = synthetic(lambda p, i, j: 40 + 5 * i, noise=(0.0,), K=8, seed=3)
+    (res5,) = [r for r in claims(by_size) if r["claim"] == "upward beats downward"]
+    assert res5["numbers"]["upward_minus_downward"]["noise 0"]["value"] < -15
+    direction = res5["exploratory"]["model: upward minus downward at equal distance |i - j| and equal i"]
+    # (its interval covers 0 in 39 of 40 seeds of this matrix: not asserted, a 95 % interval misses 1 in 20)
+    assert abs(direction["value"]) < 2 and direction["ci95"][1] - direction["ci95"][0] < 6
+    assert transfer_model_weights(synthetic(exact, sizes=[1, 2]), 0) is None  # 2 cells cannot fit 5 terms

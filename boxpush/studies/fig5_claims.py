@@ -200,6 +200,45 @@ def slope_weights(m: Matrix, sizes: list[int], k_from: int, k_to: int) -> np.nda
     return w
 
 
+def transfer_model_weights(m: Matrix, noise: int) -> dict[str, np.ndarray] | None:
+    """Weights of each coefficient of a least-squares model of the transfer cells (exploratory): N_i^j over
+    the cells j != i, each weighing the same, on direction (upward: j > i), distance |i - j|, their
+    interaction, and the training size i, with distance and i centred on their means over those cells.
+    (The test size j = i ± |i - j| is fixed by the others, so it cannot enter as well.) Least squares with a
+    fixed design is a linear map of the cell means, so each coefficient gets ``linear_ci``'s replica-level
+    interval like every statistic here. None when the cells do not determine the model."""
+    cells = [
+        (a, b, i, j)
+        for a, i in enumerate(m.train_sizes)
+        for b, j in enumerate(m.test_sizes)
+        if i != j and np.isfinite(m.mean[noise, a, b])
+    ]
+    if not cells:
+        return None
+    up = np.array([j > i for _, _, i, j in cells], float)
+    dist = np.array([abs(i - j) for _, _, i, j in cells], float)
+    size = np.array([i for _, _, i, _ in cells], float)
+    dist, size = dist - dist.mean(), size - size.mean()
+    X = np.column_stack([np.ones(len(cells)), up, dist, up * dist, size])
+    if np.linalg.matrix_rank(X) < X.shape[1]:
+        return None
+    H = np.linalg.pinv(X)  # [coefficients, cells]: beta = H @ cell means
+    names = (
+        "model: downward cell at the mean distance and mean i",
+        "model: upward minus downward at equal distance |i - j| and equal i",
+        "model: per unit of distance |i - j| (downward)",
+        "model: upward's extra change per unit of distance",
+        "model: per added training agent i (at equal direction and distance)",
+    )
+    out = {}
+    for name, h in zip(names, H):
+        w = m.zeros()
+        for (a, b, _, _), x in zip(cells, h):
+            w[noise, a, b] = x
+        out[name] = w
+    return out
+
+
 def claims(m: Matrix, diagonal: Matrix | None = None) -> list[dict]:
     """The seven claims, each with its numbers and an outcome by the primary test stated in
     docs/reproduction.md (as amended): holds, does not hold, or not established, on the family's
@@ -295,6 +334,14 @@ def claims(m: Matrix, diagonal: Matrix | None = None) -> list[dict]:
         "upward mean minus downward mean at noise 0 above 0 (does not hold: below 0, or within ±5)",
         {"upward_minus_downward": ud},
         UNTESTED if not _tested(ud["noise 0"]) else directional(ud["noise 0"], margin=5),
+        {
+            **{
+                f"row {i}: upward minus downward": ci(contrast(up([i]), down([i])))
+                for i in I
+                if any(j > i for j in J) and any(j < i for j in J)
+            },
+            **{name: ci(w) for name, w in (transfer_model_weights(m, k0) or {}).items()},
+        },
     )
 
     # 6. larger teams resist random actions better: tested where the noise moves scores, at 30 %
