@@ -157,7 +157,8 @@ def test_report_quotes_the_runs_and_the_transfer_matrix(two_runs, tmp_path):
         last = smooth(rec["total"], 5)[:, -1]
         assert abl[preset]["total"]["final"][0] == pytest.approx(last.mean())
         result = json.loads((run / "result.json").read_text())
-        assert abl[preset]["final_greedy"][0] == pytest.approx(result["final_score_mean"])
+        # (the mean of the replicas' scores as result.json stores them: rounded to 4 decimals)
+        assert abl[preset]["final_greedy"][0] == pytest.approx(result["final_score_mean"], abs=1e-3)
     rows = (out / "fig4_curves.csv").read_text().splitlines()
     assert len(rows) == 1 + abl["episodes"] and "full_total_mean" in rows[0]
     assert len((out / "training_summary.csv").read_text().splitlines()) == 3

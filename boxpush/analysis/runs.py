@@ -30,6 +30,7 @@ def training_rows(runs: list[Path], window: int) -> list[dict]:
                 "run": run.name,
                 "n_agents": info["n_agents"],
                 "rotation": info["rotation"],
+                "seed": result.get("seed"),  # (a result from before it was recorded: None)
                 "replicas": len(result["final_scores"]),
                 "episodes": result["episodes"],
                 "env_steps": result["env_steps"],

@@ -37,16 +37,46 @@ from ..analysis.runs import training_rows
 from ..stats import mean_and_se, standard_error
 
 
-def ablation(rows: list[dict], size: int, window: int) -> tuple[dict, list[dict]]:
-    """Fig. 4 numbers and curves for team size ``size``: one run with C_r > 0 and one with C_r = 0."""
-    with_rot = [r for r in rows if r["n_agents"] == size and r["rotation"] > 0]
-    without = [r for r in rows if r["n_agents"] == size and r["rotation"] == 0]
-    if len(with_rot) != 1 or len(without) != 1:
+def ablation_runs(rows: list[dict], size: int) -> dict[str, list[dict]]:
+    """The runs of team size ``size`` with C_r > 0 ("full") and with C_r = 0 ("no_rotation"). A preset may
+    have several runs, each with its own seed, whose replicas are pooled (a study trained in parts); two runs
+    of one preset with the same seed would hold the same replicas twice and are refused."""
+    out = {
+        "full": [r for r in rows if r["n_agents"] == size and r["rotation"] > 0],
+        "no_rotation": [r for r in rows if r["n_agents"] == size and r["rotation"] == 0],
+    }
+    if not out["full"] or not out["no_rotation"]:
         raise ValueError(
-            f"the ablation needs exactly one run of n={size} with R_rot and one without; "
-            f"found {len(with_rot)} and {len(without)}"
+            f"the ablation needs a run of n={size} with R_rot and one without; "
+            f"found {len(out['full'])} and {len(out['no_rotation'])}"
         )
-    recs = {"full": read_records(with_rot[0]["_dir"]), "no_rotation": read_records(without[0]["_dir"])}
+    for preset, runs in out.items():
+        seeds = [r["seed"] for r in runs]
+        if len(runs) > 1 and (None in seeds or len(set(seeds)) < len(seeds)):
+            raise ValueError(
+                f"the {preset} runs of n={size} ({', '.join(r['run'] for r in runs)}) have seeds {seeds}: "
+                "runs pooled into one preset need distinct recorded seeds"
+            )
+    return out
+
+
+def pooled_records(runs: list[dict]) -> dict[str, np.ndarray]:
+    """The episode records ``[R, E]`` of several runs' replicas, one after another (E: the shortest run's)."""
+    recs = [read_records(r["_dir"]) for r in runs]
+    E = min(rec["total"].shape[1] for rec in recs)
+    return {k: np.concatenate([rec[k][:, :E] for rec in recs]) for k in recs[0]}
+
+
+def pooled_scores(runs: list[dict]) -> np.ndarray:
+    """Every replica's final greedy score, in the order of :func:`pooled_records`."""
+    return np.concatenate([np.asarray(r["final_scores"], float) for r in runs])
+
+
+def ablation(rows: list[dict], size: int, window: int) -> tuple[dict, list[dict]]:
+    """Fig. 4 numbers and curves for team size ``size``: the runs with C_r > 0 and those with C_r = 0
+    (:func:`ablation_runs`)."""
+    run_rows = ablation_runs(rows, size)
+    recs = {p: pooled_records(runs) for p, runs in run_rows.items()}
     E = min(r["total"].shape[1] for r in recs.values())
     if E < max(window, 4):
         raise ValueError(f"the ablation runs have {E} episodes, fewer than the window ({window}) or 4")
@@ -76,14 +106,14 @@ def ablation(rows: list[dict], size: int, window: int) -> tuple[dict, list[dict]
         q["last_third_drop"] = mean_and_se(tail.max(1) - tail[:, -1])
         q["replicas"] = R
         out[p] = q
-    run_rows = {"full": with_rot[0], "no_rotation": without[0]}
-    for p, row in run_rows.items():
-        out[p]["final_greedy"] = (row["final_score_mean"], row["final_score_se"])
+    greedy = {p: pooled_scores(runs) for p, runs in run_rows.items()}
+    for p, scores in greedy.items():
+        out[p]["final_greedy"] = mean_and_se(scores)
     fr = lambda p, k: smoothed[p][k][:, -1]
     out["welch_total_minus_rotation_vs_no_rotation"] = _welch(
         fr("full", "total_minus_rotation"), fr("no_rotation", "total")
     )
-    out["welch_final_greedy"] = _welch(run_rows["full"]["final_scores"], run_rows["no_rotation"]["final_scores"])
+    out["welch_final_greedy"] = _welch(greedy["full"], greedy["no_rotation"])
     out["ratio_no_rotation_to_full"] = float(
         fr("no_rotation", "total").mean() / fr("full", "total_minus_rotation").mean()
     )

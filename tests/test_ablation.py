@@ -1,0 +1,147 @@
+"""Fig. 4's ablation at the paper's length: replicas pooled over runs of one preset, the stated tests' outcomes,
+a mid-training dip seen by the stability test, and every replica's binned curve."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from boxpush.analysis.curves import smooth
+from boxpush.studies.ablation import FAMILY_CONFIDENCE, drawdown, main
+from boxpush.training.logging import COLUMNS
+from boxpush.training.run_folder import RUN_FORMAT
+
+E, WINDOW = 200, 10
+
+
+def fake_run(path, rotation, seed, total, rot, greedy):
+    """A finished run folder as train.py leaves it, with the given per-replica curves ``[R, E]`` of R_tot and
+    R_rot (R_tot − R_rot follows) and final greedy scores."""
+    path.mkdir(parents=True)
+    R = len(total)
+    with open(path / "episodes.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS)
+        w.writeheader()
+        for k in range(R):
+            for e in range(E):
+                row = {c: 0 for c in COLUMNS}
+                row.update(
+                    replica=k,
+                    episode=e + 1,
+                    step=20 * (e + 1),
+                    length=20,
+                    rotation=rot[k, e],
+                    total=total[k, e],
+                    total_minus_rotation=total[k, e] - rot[k, e],
+                    agent_return_min=total[k, e],
+                    agent_return_max=total[k, e],
+                    score=total[k, e],
+                )
+                w.writerow(row)
+    config = {"env": {"n_agents": 8}, "reward": {"rotation": rotation}, "algo": {"name": "iql"}}
+    (path / "run.json").write_text(json.dumps({"format": RUN_FORMAT, "config": config}))
+    result = {
+        "seed": seed,
+        "episodes": E,
+        "env_steps": 20 * E,
+        "replica_steps_this_session": 20 * E * R,
+        "final_scores": list(greedy),
+        "final_score_mean": float(np.mean(greedy)),
+        "final_score_se": float(np.std(greedy, ddof=1) / np.sqrt(R)),
+        "final_success_mean": 1.0,
+        "wall_seconds_this_session": 10.0,
+    }
+    (path / "result.json").write_text(json.dumps(result))
+    return path
+
+
+def curves(level, R, seed, dip=0.0):
+    """R learning curves rising to ``level`` by mid-training, with a dip of ``dip`` points at 70-80 % of it."""
+    rng = np.random.default_rng(seed)
+    e = np.arange(E)
+    base = level * np.minimum(1, e / (E / 2))
+    base = base - dip * ((e >= 0.7 * E) & (e < 0.8 * E))
+    total = base[None] + rng.normal(0, 1.0, (R, E))
+    rot = np.where(e < E / 4, -0.3 * np.sin(np.pi * e / (E / 4)), 0.0)[None] + rng.normal(0, 0.005, (R, E))
+    return total, rot
+
+
+def study(tmp_path, full_level=99.0, no_rot_level=99.0, dip=0.0, seeds=((0, 1), (0, 1))):
+    runs = []
+    for preset, rotation, level, preset_seeds in (
+        ("full", 0.1, full_level, seeds[0]),
+        ("no_rotation", 0.0, no_rot_level, seeds[1]),
+    ):
+        for part, s in enumerate(preset_seeds):
+            total, rot = curves(level, 4, seed=10 * s + (rotation > 0), dip=dip if rotation > 0 else 0.0)
+            greedy = level - np.abs(np.random.default_rng(s).normal(0, 2, 4))
+            runs.append(
+                fake_run(tmp_path / f"{preset}_part{part}", rotation, s, total, rot if rotation else 0 * rot, greedy)
+            )
+    return runs
+
+
+def run_main(tmp_path, runs):
+    out = tmp_path / "out"
+    rc = main([*map(str, runs), "--out", str(out), "--window", str(WINDOW), "--bin-episodes", "50"])
+    return rc, out
+
+
+def test_replicas_of_runs_with_their_own_seeds_are_pooled_and_every_curve_is_kept(tmp_path):
+    runs = study(tmp_path)
+    rc, out = run_main(tmp_path, runs)
+    assert rc == 0
+    res = json.loads((out / "fig4_inference.json").read_text())
+    assert res["replicas"] == {"full": 8, "no_rotation": 8} and res["family_confidence"] == pytest.approx(1 - 0.05 / 3)
+    pooled = []
+    for run in runs[:2]:
+        rows = list(csv.DictReader(open(run / "episodes.csv")))
+        pooled += [[float(r["total"]) for r in rows if int(r["replica"]) == k] for k in range(4)]
+    final = smooth(np.array(pooled), WINDOW)[:, -1]
+    assert res["(a) R_tot with R_rot"]["mean"] == pytest.approx(final.mean(), abs=1e-3)
+    lo95, hi95 = res["(a) R_tot with R_rot"]["ci95"]
+    lo, hi = res["(a) R_tot with R_rot"]["ci_family"]
+    assert lo <= lo95 < hi95 <= hi  # the family's interval is the wider
+    binned = list(csv.DictReader(open(out / "fig4_replica_curves.csv")))
+    assert len(binned) == 2 * 8 * (E // 50)
+    first = [r for r in binned if r["preset"] == "full" and r["seed"] == "0" and r["replica"] == "0"][0]
+    assert float(first["total"]) == pytest.approx(np.mean(pooled[0][:50]), abs=1e-3)
+    # the levels, a steady curve and no difference: (a) and (b) hold, the ablation has no effect (within ±5)
+    assert res["outcomes"] == {
+        "(a) converges to almost 100 and stays stable": "holds",
+        "(b) R_rot first falls, then rises to about 0": "holds",
+        "(c)/(d) without R_rot the reward reaches only about 80 % of the full capacity": "does not hold",
+    }
+
+
+def test_a_mid_training_dip_fails_stability_that_each_replicas_end_does_not_see(tmp_path):
+    rc, out = run_main(tmp_path, study(tmp_path, dip=30.0))
+    assert rc == 0
+    res = json.loads((out / "fig4_inference.json").read_text())
+    fall = res["(a) stability: the mean curve's largest fall below its running best over the last half"]
+    assert fall["value"] == pytest.approx(30, abs=3) and fall["ci_family"][0] > 10
+    # the 8-replica study's measure, each replica's end against its best of the last third, misses it
+    assert res["each replica's drop below its own best of the last third"]["mean"] < 5
+    assert res["outcomes"]["(a) converges to almost 100 and stays stable"] == "does not hold"
+
+
+def test_the_ablation_holds_for_a_20_point_effect(tmp_path):
+    rc, out = run_main(tmp_path, study(tmp_path, full_level=99.0, no_rot_level=79.0))
+    assert rc == 0
+    res = json.loads((out / "fig4_inference.json").read_text())
+    d = res["(c) - (d): training return without the rotation term"]
+    assert d["difference"] == pytest.approx(20, abs=1.5) and d["ci_family"][0] > 0
+    assert res["outcomes"]["(c)/(d) without R_rot the reward reaches only about 80 % of the full capacity"] == "holds"
+    assert FAMILY_CONFIDENCE == pytest.approx(0.98333, abs=1e-4)
+
+
+def test_two_runs_of_one_preset_with_one_seed_are_refused(tmp_path, capsys):
+    rc, _ = run_main(tmp_path, study(tmp_path, seeds=((0, 0), (0,))))
+    assert rc == 2
+    assert "runs pooled into one preset need distinct recorded seeds" in capsys.readouterr().err
+
+
+def test_drawdown():
+    assert drawdown(np.array([1.0, 2, 3])) == 0
+    assert drawdown(np.array([5.0, 2, 4, 1, 6])) == 4
