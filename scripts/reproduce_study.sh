@@ -9,6 +9,8 @@
 # Paper-length parts (Table 2 as written: ε annealed over 250,000 steps):
 #   fig4        n = 8, 8 replicas x 16,000 episodes, with and without R_rot (2 jobs side by side; ran in 84 min)
 #   fig4-report the ablation's numbers and figure into docs/reproduction/paper_length/
+#   fig4b       the same with seed 1: 8 more replicas per arm, independent of fig4's (Fig. 4 with 16 per arm)
+#   fig4-16-report  the 16-replica ablation (fig4 and fig4b pooled) into docs/reproduction/paper_length_16/
 #   fig5a       team sizes 10, 9; 10 replicas x 8,000 episodes each            (ran in 58 min)
 #   fig5b       team sizes 8, 7                                                (ran in 71 min)
 #   fig5c       team sizes 6, 5                                                (ran in 46 min)
@@ -55,6 +57,14 @@ part() {
         stamp "Fig. 4 at the paper's length: 8 agents x 8 replicas x 16,000 episodes, with and without R_rot"
         python train.py -m experiment=paper env.n_agents=8 train.n_seeds=8 reward=full,no_rotation \
             hydra/launcher=local hydra.sweep.dir=$SWEEPS/paper_fig4 ;;
+    fig4b)
+        stamp "Fig. 4, second part: 8 agents x 8 more replicas (seed 1) x 16,000 episodes, with and without R_rot"
+        python train.py -m experiment=paper env.n_agents=8 train.n_seeds=8 seed=1 reward=full,no_rotation \
+            hydra/launcher=local hydra.sweep.dir=$SWEEPS/paper_fig4 ;;
+    fig4-16-report)
+        stamp "Fig. 4 with 16 replicas per arm (seeds 0 and 1 pooled): the stated tests' numbers and outcomes"
+        python -m boxpush.studies.ablation $SWEEPS/paper_fig4 --then docs/reproduction/fig4_curves.csv \
+            --out docs/reproduction/paper_length_16 ;;
     fig4-report)
         stamp "Fig. 4 numbers with intervals over replicas, the earlier study beside it"
         python -m boxpush.studies.ablation $SWEEPS/paper_fig4 --then docs/reproduction/fig4_curves.csv \
@@ -154,7 +164,7 @@ part() {
         python -m boxpush.studies.report --runs $SWEEPS/fig4 $SWEEPS/fig5 --ablation $SWEEPS/fig4 --transfer "$OUT" \
             --out "$OUT" | tee "$OUT/report.txt" ;;
     *)
-        echo "reproduce_study.sh: unknown part '$1' (fig4, fig4-report, fig5a, fig5b, fig5c, fig5d, fig5e, fig5-report, sensitivity, sensitivity-report, inputs75a, inputs75b, inputs75-report, short)" >&2
+        echo "reproduce_study.sh: unknown part '$1' (fig4, fig4-report, fig4b, fig4-16-report, fig5a, fig5b, fig5c, fig5d, fig5e, fig5-report, sensitivity, sensitivity-report, inputs75a, inputs75b, inputs75-report, short)" >&2
         exit 2 ;;
     esac
 }
