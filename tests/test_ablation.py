@@ -145,3 +145,25 @@ def test_two_runs_of_one_preset_with_one_seed_are_refused(tmp_path, capsys):
 def test_drawdown():
     assert drawdown(np.array([1.0, 2, 3])) == 0
     assert drawdown(np.array([5.0, 2, 4, 1, 6])) == 4
+
+
+def test_pooled_parts_must_be_alike_but_for_the_seed(tmp_path, capsys):
+    runs = study(tmp_path)
+    result = json.loads((runs[1] / "result.json").read_text())
+    (runs[1] / "result.json").write_text(json.dumps({**result, "episodes": E + 1}))
+    rc, _ = run_main(tmp_path, runs)
+    assert rc == 2 and "differ in episodes" in capsys.readouterr().err
+
+
+def test_a_real_effect_under_the_margin_is_not_the_papers(tmp_path):
+    """A 2-point difference whose interval lies inside (0, 5): R_rot helps, but by far less than the paper's
+    20 points, so the claim does not hold (the stated precedence)."""
+    rc, out = run_main(tmp_path, study(tmp_path, full_level=99.0, no_rot_level=97.0))
+    assert rc == 0
+    res = json.loads((out / "fig4_inference.json").read_text())
+    lo, hi = res["(c) - (d): training return without the rotation term"]["ci_family"]
+    assert 0 < lo < hi < 5
+    assert (
+        res["outcomes"]["(c)/(d) without R_rot the reward reaches only about 80 % of the full capacity"]
+        == "does not hold"
+    )

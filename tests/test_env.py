@@ -1,6 +1,7 @@
 """The world: TorchRL contract, physics numbers of the paper, the T score, contacts, sensor, rewards."""
 
 import math
+from dataclasses import asdict
 
 import numpy as np
 import pytest
@@ -448,3 +449,16 @@ def test_a_world_loaded_right_after_a_wall_ended_its_episode_steps_like_the_orig
         out_copy, td_copy = copy.step_and_maybe_reset(td_copy)
         assert np.array_equal(env.physics.position, copy.physics.position)
         assert torch.equal(out["next", "agents", "observation"], out_copy["next", "agents", "observation"])
+
+
+def test_a_run_recorded_with_include_beta_resumes_under_obs_scalars():
+    """A run folder written before obs_scalars records include_beta: true is today's default, false is β
+    dropped; the resume check compares them as such, not as another release."""
+    from boxpush.training.run_folder import config_diffs
+
+    current = {"env": asdict(EnvConfig()), "seed": 0}
+    old = {k: v for k, v in asdict(EnvConfig()).items() if k != "obs_scalars"}
+    assert config_diffs({"env": {**old, "include_beta": True}, "seed": 0}, current) == []
+    assert config_diffs({"env": {**old, "include_beta": False}, "seed": 0}, current) == [
+        "env.obs_scalars: ['alpha', 'omega', 'v'] -> ['alpha', 'beta', 'omega', 'v']"
+    ]

@@ -226,7 +226,7 @@ def test_transfer_model_recovers_a_linear_matrix_and_controls_the_cell_mix():
     m = Matrix(m.noise, m.train_sizes, m.test_sizes, m.replica_mean.mean(-1), m.replica_mean, m.replica_episodes)
     w = transfer_model_weights(m, 0)
     coef = {k.split(": ", 1)[1]: float(np.sum(v * m.mean)) for k, v in w.items()}
-    assert coef["upward minus downward at equal distance |i - j| and equal i"] == pytest.approx(
+    assert coef["upward minus downward at the mean distance |i - j| and equal i"] == pytest.approx(
         20 + 3 * np.mean([abs(i - j) for i in SIZES for j in SIZES if i != j])  # at the mean distance
     )
     assert coef["per unit of distance |i - j| (downward)"] == pytest.approx(-5)
@@ -236,7 +236,7 @@ def test_transfer_model_recovers_a_linear_matrix_and_controls_the_cell_mix():
     by_size = synthetic(lambda p, i, j: 40 + 5 * i, noise=(0.0,), K=8, seed=3)
     (res5,) = [r for r in claims(by_size) if r["claim"] == "upward beats downward"]
     assert res5["numbers"]["upward_minus_downward"]["noise 0"]["value"] < -15
-    direction = res5["exploratory"]["model: upward minus downward at equal distance |i - j| and equal i"]
+    direction = res5["exploratory"]["model: upward minus downward at the mean distance |i - j| and equal i"]
     # (its interval covers 0 in 39 of 40 seeds of this matrix: not asserted, a 95 % interval misses 1 in 20)
     assert abs(direction["value"]) < 2 and direction["ci95"][1] - direction["ci95"][0] < 6
     assert transfer_model_weights(synthetic(exact, sizes=[1, 2]), 0) is None  # 2 cells cannot fit 5 terms

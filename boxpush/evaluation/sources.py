@@ -102,7 +102,6 @@ def load_pools(sources: list, rotation_weight: float | None = None) -> tuple[dic
     for f in files:
         try:
             data = load_kept(f) if KEPT_NAME.fullmatch(f.name) else load_final(f)
-            data = {**data, "env": recorded_env(data["env"]), "obs_layout": recorded_env(data["obs_layout"])}
             EnvConfig(**data["env"]), TaskConfig(**data["task"]), RewardConfig(**data["reward"])  # edited by hand?
             (
                 [data["obs_layout"][k] for k in OBS_LAYOUT_KEYS],
@@ -257,6 +256,8 @@ def load_kept(path: Path) -> dict:
         raise CheckpointError(f"{path} is a damaged boxpush kept-networks file (origins or trained_index)")
     return {
         **data,
+        "env": recorded_env(data["env"]),
+        "obs_layout": recorded_env(data["obs_layout"]),
         "params": {k: v.float() for k, v in data["params"].items()},  # stored in float16 to be small
         "n_seeds": R,
     }

@@ -172,7 +172,9 @@ def outcomes(out: dict) -> dict:
         else OPEN
     )
     d_lo, d_hi = out["(c) - (d): training return without the rotation term"]["ci_family"]
-    c = HOLDS if d_lo > 0 else FAILS if d_hi < 0 or (-ABLATION_MARGIN < d_lo and d_hi < ABLATION_MARGIN) else OPEN
+    # an interval inside ±5 does not hold even above 0: an effect under 5 points is not the paper's 20
+    within = -ABLATION_MARGIN < d_lo and d_hi < ABLATION_MARGIN
+    c = FAILS if d_hi < 0 or within else HOLDS if d_lo > 0 else OPEN
     return {
         "(a) converges to almost 100 and stays stable": a,
         "(b) R_rot first falls, then rises to about 0": b,

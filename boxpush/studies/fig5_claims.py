@@ -225,7 +225,7 @@ def transfer_model_weights(m: Matrix, noise: int) -> dict[str, np.ndarray] | Non
     H = np.linalg.pinv(X)  # [coefficients, cells]: beta = H @ cell means
     names = (
         "model: downward cell at the mean distance and mean i",
-        "model: upward minus downward at equal distance |i - j| and equal i",
+        "model: upward minus downward at the mean distance |i - j| and equal i",
         "model: per unit of distance |i - j| (downward)",
         "model: upward's extra change per unit of distance",
         "model: per added training agent i (at equal direction and distance)",

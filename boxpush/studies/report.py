@@ -51,12 +51,21 @@ def ablation_runs(rows: list[dict], size: int) -> dict[str, list[dict]]:
             f"found {len(out['full'])} and {len(out['no_rotation'])}"
         )
     for preset, runs in out.items():
+        if len(runs) == 1:
+            continue
+        names = ", ".join(r["run"] for r in runs)
         seeds = [r["seed"] for r in runs]
-        if len(runs) > 1 and (None in seeds or len(set(seeds)) < len(seeds)):
+        if None in seeds or len(set(seeds)) < len(seeds):
             raise ValueError(
-                f"the {preset} runs of n={size} ({', '.join(r['run'] for r in runs)}) have seeds {seeds}: "
+                f"the {preset} runs of n={size} ({names}) have seeds {seeds}: "
                 "runs pooled into one preset need distinct recorded seeds"
             )
+        for key in ("rotation", "episodes", "replicas"):  # parts of one study: alike but for the seed
+            if len({r[key] for r in runs}) > 1:
+                raise ValueError(
+                    f"the {preset} runs of n={size} ({names}) differ in {key} ({[r[key] for r in runs]}): "
+                    "only parts of one study, alike but for the seed, are pooled"
+                )
     return out
 
 

@@ -15,7 +15,7 @@ changed (``scripts/reproduce_study.sh sensitivity``). Per variant, beside the ba
 * the final greedy score of all replicas (``training.csv``): the mean with its bootstrap interval, and the
   difference with ``inference.difference`` (bootstrap interval, Welch's p, Hedges' g, the smallest
   difference the design detects with 80 % power) where both folders record every replica's score;
-* the test stated in docs/reproduction.md ("Sensitivity to open choices"): the variant **moves nothing** if
+* the test stated in docs/reproduction.md ("Sensitivity to two open choices", as amended): the variant **moves nothing** if
   each of these five differences lies within ±``MARGIN`` points. Each difference is read from its interval
   at 1 − 0.05/5 (``FAMILY_CONFIDENCE``: Bonferroni over the five): holds if every interval lies inside the
   margin (two one-sided tests on each), does not hold if one lies wholly outside it (a move larger than the
@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.inference import bootstrap_ci, difference
-from ..env.schema import recorded_env
+from ..evaluation.merge import recorded_world
 from ..stats import CONFIDENCE
 from .fig5_claims import FAILS, HOLDS, OPEN, Matrix, fmt, interval_at, linear_ci
 
@@ -153,11 +153,14 @@ def compare(baseline: Path, variants: dict[str, Path], size: int) -> dict:
                     "ci_family": difference(scores, base_scores, confidence=FAMILY_CONFIDENCE)["ci95"],
                 }
             numbers[FINAL] = entry
-        a, b = (None if q.get("world") is None else recorded_env(q["world"]) for q in (base_protocol, protocol))
-        # (older matrices do not record the world;) keys only one side records come from another release's
-        # record layout (the task was recorded as flat keys before the task layer), not from a change of the
-        # world: they are left out
-        changed = None if a is None or b is None else {k: (a[k], b[k]) for k in sorted(set(a) & set(b)) if a[k] != b[k]}
+        # in today's record layout (older matrices record the T among the env keys, and include_beta), or None
+        # where a matrix predates the world's record
+        a, b = (None if q.get("world") is None else recorded_world(q["world"]) for q in (base_protocol, protocol))
+        changed = (
+            None
+            if a is None or b is None
+            else {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
+        )
         out["variants"][name] = {
             "folder": str(folder),
             "world_changes": changed,
@@ -202,7 +205,7 @@ def markdown(result: dict) -> str:
             e = result["variants"][n]["numbers"].get(s, {})
             d = e.get("variant_minus_baseline")
             if d is not None and "difference" in d:  # inference.difference of two groups of replicas
-                d = {"value": d["difference"], "ci95": d["ci95"]}
+                d = {"value": d["difference"], "ci95": d["ci95"], "ci_family": d["ci_family"]}
             cells += [fmt(e.get("variant")), "n/a (baseline's replicas not recorded)" if d is None and e else fmt(d)]
         lines.append(f"| {s} | {fmt(base)} | " + " | ".join(cells) + " |")
     lines.append("")

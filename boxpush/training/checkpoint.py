@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..env.schema import recorded_env
 from ..errors import BoxpushError
 
 CHECKPOINT = "checkpoint.pt"
@@ -323,6 +324,7 @@ def load_final(path: Path) -> dict:
         bad = ["params"]
     if bad:
         raise CheckpointError(f"{path} is a damaged boxpush final-networks file (missing or wrong: {', '.join(bad)})")
+    data["env"], data["obs_layout"] = recorded_env(data["env"]), recorded_env(data["obs_layout"])
     if "task" not in data:
         data["env"], data["task"] = split_task(data["env"])
     return data

@@ -14,6 +14,7 @@ from dataclasses import asdict, replace
 from pathlib import Path
 
 from ..config import RunConfig
+from ..env.schema import recorded_env
 from ..learners import auto_update
 from . import checkpoint as ckpt
 from .layout import RESULT_FILE, RUN_FILE
@@ -40,7 +41,9 @@ HYDRA_OWN = {".hydra", ".lock", ".boxpush-hydra"}  # what Hydra, the lock and th
 
 def config_diffs(saved: dict, current: dict) -> list[str]:
     """``key: saved -> current`` for every setting that differs, except those that may change (a key the
-    saved run did not have, from another release, differs from every value)."""
+    saved run did not have, from another release, differs from every value; ``include_beta`` reads as the
+    ``obs_scalars`` it meant: ``env.recorded_env``)."""
+    saved = {**saved, "env": recorded_env(saved.get("env", {}))}
     was = lambda g, k: saved.get(g, {}).get(k, ABSENT)
     diffs = [
         f"{g}.{k}: {was(g, k)!r} -> {current[g][k]!r}"
