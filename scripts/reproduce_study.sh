@@ -67,7 +67,8 @@ part() {
             --out docs/reproduction/paper_length_16 ;;
     fig4-report)
         stamp "Fig. 4 numbers with intervals over replicas, the earlier study beside it"
-        python -m boxpush.studies.ablation $SWEEPS/paper_fig4 --then docs/reproduction/fig4_curves.csv \
+        # seed 0's runs only: fig4b's seed-1 runs share the sweep folder, and fig4-16-report pools both
+        python -m boxpush.studies.ablation $SWEEPS/paper_fig4/n8_s0_* --then docs/reproduction/fig4_curves.csv \
             --out docs/reproduction/paper_length ;;
     fig5a) fig5_sizes 10,9 ;;
     fig5b) fig5_sizes 8,7 ;;
