@@ -96,11 +96,13 @@ part() {
                 output_dir="$OUT/noise_diagonal/n$i"
             rm -f "$OUT/noise_diagonal/n$i"/*.png  # a 1 x 1 matrix's figures show one number each: the claims table has them
         done
-        # the curves need each run's episodes.csv: named by the sizes trained on this machine
-        sizes=$(for run in $SWEEPS/paper_fig5/n*_s0_full; do [ -f "$run/episodes.csv" ] || continue; i=${run##*/n}; echo "${i%%_*}"; done | sort -n | paste -sd_)
-        if [ -n "$sizes" ]; then
+        # the curves need each run's episodes.csv: the finished runs on this machine (a part still training
+        # is left out), named by their sizes
+        finished=$(for run in $SWEEPS/paper_fig5/n*_s0_full; do [ -f "$run/result.json" ] && echo "$run"; done | sort -V)
+        if [ -n "$finished" ]; then
+            sizes=$(for run in $finished; do i=${run##*/n}; echo "${i%%_*}"; done | paste -sd_)
             stamp "learning curves of sizes ${sizes//_/, }"
-            python plot.py curves $SWEEPS/paper_fig5 --out "$OUT/curves_n$sizes.png"
+            python plot.py curves $finished --out "$OUT/curves_n$sizes.png"
         fi
         stamp "the seven claims by their tests stated in docs/reproduction.md"
         python -m boxpush.studies.fig5_claims "$OUT" | tee "$OUT/claims.md" ;;
