@@ -98,7 +98,7 @@ part() {
         done
         # the curves need each run's episodes.csv: the finished runs on this machine (a part still training
         # is left out), named by their sizes
-        finished=$(for run in $SWEEPS/paper_fig5/n*_s0_full; do [ -f "$run/result.json" ] && echo "$run"; done | sort -V)
+        finished=$(for run in $SWEEPS/paper_fig5/n*_s0_full; do if [ -f "$run/result.json" ]; then echo "$run"; fi; done | sort -V)
         if [ -n "$finished" ]; then
             sizes=$(for run in $finished; do i=${run##*/n}; echo "${i%%_*}"; done | paste -sd_)
             stamp "learning curves of sizes ${sizes//_/, }"
