@@ -65,20 +65,26 @@ def drawdown(curve: np.ndarray) -> float:
     return float(np.max(np.maximum.accumulate(curve) - curve))
 
 
-def mean_curve_ci(curves: np.ndarray, statistic, confidence: float, seed: int = 0) -> dict:
-    """``statistic`` of the mean curve over replicas (``curves`` ``[R, E]``), with a percentile bootstrap
-    interval over replicas (each resample draws R whole curves with replacement)."""
-    value = statistic(curves.mean(0))
+def mean_curve_ci(curves: np.ndarray, statistic, seed: int = 0) -> dict:
+    """``statistic`` of the mean curve over replicas (``curves`` ``[R, E]``), with percentile bootstrap
+    intervals over replicas (each resample draws R whole curves with replacement) at 95 % and at the family's
+    level, both read from one bootstrap distribution."""
     res = stats.bootstrap(
         (np.arange(len(curves)),),
         lambda idx: statistic(curves[idx.astype(int)].mean(0)),
         vectorized=False,
-        confidence_level=confidence,
         n_resamples=CURVE_RESAMPLES,
         method="percentile",
         random_state=np.random.default_rng(seed),
     )
-    return {"value": float(value), "ci": (float(res.confidence_interval.low), float(res.confidence_interval.high))}
+    interval = lambda c: tuple(
+        float(q) for q in np.percentile(res.bootstrap_distribution, [50 * (1 - c), 50 * (1 + c)])
+    )
+    return {
+        "value": float(statistic(curves.mean(0))),
+        "ci95": interval(CONFIDENCE),
+        "ci_family": interval(FAMILY_CONFIDENCE),
+    }
 
 
 def _with_family(x: np.ndarray) -> dict:
@@ -120,18 +126,10 @@ def inference(rows: list[dict], size: int, window: int) -> dict:
     last_half = lambda c: drawdown(c[E // 2 :])
     # the first window - 1 points average fewer episodes: the fall is measured from the first full window
     fall = lambda c: float(c[window - 1] - c[window - 1 :].min())
-    stability = {c: mean_curve_ci(total, last_half, c) for c in (CONFIDENCE, FAMILY_CONFIDENCE)}
-    first_fall = {c: mean_curve_ci(rot, fall, c) for c in (CONFIDENCE, FAMILY_CONFIDENCE)}
-    out["(a) stability: the mean curve's largest fall below its running best over the last half"] = {
-        "value": stability[CONFIDENCE]["value"],
-        "ci95": stability[CONFIDENCE]["ci"],
-        "ci_family": stability[FAMILY_CONFIDENCE]["ci"],
-    }
-    out["(b) R_rot's fall from its first value to its minimum"] = {
-        "value": first_fall[CONFIDENCE]["value"],
-        "ci95": first_fall[CONFIDENCE]["ci"],
-        "ci_family": first_fall[FAMILY_CONFIDENCE]["ci"],
-    }
+    out["(a) stability: the mean curve's largest fall below its running best over the last half"] = mean_curve_ci(
+        total, last_half
+    )
+    out["(b) R_rot's fall from its first value to its minimum"] = mean_curve_ci(rot, fall)
     tail = total[:, 2 * E // 3 :]  # descriptive, as in the 8-replica study: each replica's drop from its best
     out["each replica's drop below its own best of the last third"] = _with_family(tail.max(1) - tail[:, -1])
     diff = {
