@@ -13,7 +13,6 @@ from omegaconf import DictConfig, OmegaConf
 
 from ..errors import BoxpushError, ConfigError
 from .layout import FAILED_FILE
-from .logging import command
 
 HYDRA_COPY = ".boxpush-hydra"  # the .hydra/ files of the start that the run's own files belong to
 
@@ -120,9 +119,6 @@ def _train_from_hydra(cfg: DictConfig) -> dict:
     from hydra.types import RunMode
 
     from ..config import to_run_config
-    from .checkpoint import RunLocked, no_space
-    from .resources import ResourceError
-    from .trainer import Trainer
 
     hc = HydraConfig.get()
     run_dir = Path(hc.runtime.output_dir)
@@ -133,6 +129,13 @@ def _train_from_hydra(cfg: DictConfig) -> dict:
         if single:
             remove_unused_run_folder(run_dir)
         fail(f"bad configuration: {exc}")
+    # torch, torchrl and pymunk (about 5 s of imports) only once the configuration is accepted: a typo is
+    # refused in about a second
+    from .checkpoint import RunLocked, no_space
+    from .logging import command
+    from .resources import ResourceError
+    from .trainer import Trainer
+
     overrides = [o for o in hc.overrides.task if not o.startswith("hydra.run.dir=")]
     print(f"boxpush: {versions()}")
     resume = " ".join(

@@ -23,7 +23,6 @@ from hydra.experimental.callback import Callback
 from omegaconf import OmegaConf
 
 from .layout import FAILED_FILE, RESULT_FILE, RUN_FILE
-from .run_folder import read_run_file
 
 RESULT_KEYS = ("final_score_mean", "final_score_se", "final_scores", "final_success_mean", "env_steps", "networks")
 FIELDS = (
@@ -57,6 +56,9 @@ def finished_jobs(sweeps) -> list[Path]:
 def job_config(job: Path) -> tuple[dict, str]:
     """(configuration, reward preset) of a job: from the run's own ``run.json`` where it has one, since
     Hydra rewrites ``.hydra/`` at every start, also a refused one."""
+    # imported here: this module is Hydra's callback, loaded at every start, and run_folder imports torch
+    from .run_folder import read_run_file
+
     run = read_run_file(job)
     if run is not None:
         return run["config"], str(run.get("choices", {}).get("reward", "?"))
