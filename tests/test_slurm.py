@@ -43,8 +43,9 @@ SMALL = [
 # update); checkpoints only when stopped and at the end, so a resume at a step after 0 proves that the
 # signal's own checkpoint was used
 LONG = [*SMALL, "train.episodes=900", "train.checkpoint_every_steps=0"]
-# the pre-empted job: requeued a few seconds after its training loop starts, so it need not be LONG
-REQUEUED = [*SMALL, "train.episodes=300", "train.checkpoint_every_steps=0"]
+# the pre-empted job: requeued 4 s after its training loop starts, so it need not be LONG (200 episodes
+# took about 40 s of training on one core of an AVX2 EPYC beside other work)
+REQUEUED = [*SMALL, "train.episodes=200", "train.checkpoint_every_steps=0"]
 SLURM = [
     "hydra/launcher=slurm",
     "hydra.launcher.partition=debug",

@@ -76,8 +76,10 @@ def test_bad_values_are_refused_when_the_config_is_built(override, message):
 def test_killed_run_resumes_to_identical_parameters_and_records(tmp_path):
     """SIGKILL at three moments, one of them half way through writing a checkpoint, then resume each time."""
     whole, broken = tmp_path / "whole", tmp_path / "broken"
-    # long enough that each kill lands before the run ends (the native update runs 1,000+ steps/s here)
-    args = [*TINY, "train.episodes=120", "train.checkpoint_every_steps=150"]
+    # long enough that each kill lands before the run ends: the last one comes at most 2 checkpoints and
+    # 1.5 s after the start of its attempt, about 1,800 steps on a machine running 1,000 steps/s (90
+    # episodes are about 3,500 steps)
+    args = [*TINY, "train.episodes=90", "train.checkpoint_every_steps=150"]
     train(*args, f"hydra.run.dir={whole}")
     total_steps = json.loads((whole / "result.json").read_text())["env_steps"]
     assert total_steps > 2500
