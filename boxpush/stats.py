@@ -87,8 +87,12 @@ def cluster_bootstrap_variance(
     than half the resamples define every weighted cell (clusters without values in it)."""
     K = count.shape[-1]
     picks = rng.integers(K, size=(resamples, K))  # [B, K] clusters drawn
-    c = count[:, picks].sum(-1)  # [J, B]
-    s = total[:, :, picks].sum(-1)  # [P, J, B]
+    # a resample's sums weigh each cluster by how often it was drawn: two products instead of gathering
+    # [J, B, K] copies (half the time of fig5_claims); the same sums up to float rounding
+    rows = np.arange(resamples)[:, None] * K
+    drawn = np.bincount((rows + picks).ravel(), minlength=resamples * K).reshape(resamples, K).astype(np.float64)
+    c = count @ drawn.T  # [J, B]
+    s = total @ drawn.T  # [P, J, B]
     cell = np.divide(s, c, out=np.full(s.shape, np.nan), where=c > 0)
     stat = np.einsum("pj,pjb->b", weights, np.where(weights[..., None] != 0, cell, 0.0))
     # a resample that drew only clusters without a value in a weighted cell leaves it undefined (about
