@@ -19,7 +19,6 @@ from omegaconf.errors import OmegaConfBaseException
 
 from ..errors import BoxpushError, ConfigError
 from ..training.entry import remove_unused_run_folder
-from .transfer import evaluate_transfer
 
 
 def fail(message: str, code: int = 2):
@@ -111,6 +110,9 @@ def evaluate_from_hydra(cfg: DictConfig) -> dict:
         fail(f"bad configuration: {exc}")
     except OmegaConfBaseException as exc:  # omegaconf's own checks (types, missing values); a bug is no config error
         fail(f"bad configuration: {str(exc).splitlines()[0]}")
+    # torch and the env (about 5 s of imports) only once the configuration is accepted, as in train.py
+    from .transfer import evaluate_transfer
+
     out = Path(tcfg.output_dir) if tcfg.output_dir else Path(HydraConfig.get().runtime.output_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
