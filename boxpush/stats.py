@@ -88,7 +88,7 @@ def cluster_bootstrap_variance(
     K = count.shape[-1]
     picks = rng.integers(K, size=(resamples, K))  # [B, K] clusters drawn
     # a resample's sums weigh each cluster by how often it was drawn: two products instead of gathering
-    # [J, B, K] copies (half the time of fig5_claims); the same sums up to float rounding
+    # [J, B, K] copies; the same sums up to float rounding
     rows = np.arange(resamples)[:, None] * K
     drawn = np.bincount((rows + picks).ravel(), minlength=resamples * K).reshape(resamples, K).astype(np.float64)
     c = count @ drawn.T  # [J, B]

@@ -110,7 +110,7 @@ def evaluate_from_hydra(cfg: DictConfig) -> dict:
         fail(f"bad configuration: {exc}")
     except OmegaConfBaseException as exc:  # omegaconf's own checks (types, missing values); a bug is no config error
         fail(f"bad configuration: {str(exc).splitlines()[0]}")
-    # torch and the env (about 5 s of imports) only once the configuration is accepted, as in train.py
+    # torch and the env only once the configuration is accepted, as in train.py
     from .transfer import evaluate_transfer
 
     out = Path(tcfg.output_dir) if tcfg.output_dir else Path(HydraConfig.get().runtime.output_dir)

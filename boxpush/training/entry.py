@@ -129,8 +129,8 @@ def _train_from_hydra(cfg: DictConfig) -> dict:
         if single:
             remove_unused_run_folder(run_dir)
         fail(f"bad configuration: {exc}")
-    # torch, torchrl and pymunk (about 5 s of imports) only once the configuration is accepted: a typo is
-    # refused in about a second
+    # torch, torchrl and pymunk only once the configuration is accepted: a typo is refused without their
+    # imports (docs/benchmarks.md, "The test suite")
     from .checkpoint import RunLocked, no_space
     from .logging import command
     from .resources import ResourceError
