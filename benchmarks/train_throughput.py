@@ -19,6 +19,9 @@ For each (n agents, S replicas), one thread:
              targets; no env, no replay, no TorchRL): what each loop would reach if acting, stepping the
              worlds and storing cost nothing.
 
+With ``--device cuda`` (a GPU, ``train.device``) it prints instead, per config, the fused loop and the
+bare fused update on that device beside the CPU's native and fused ones (the worlds stay on the CPU).
+
 It prints agent-updates/s (counted over all replicas), replica-steps/s, the speed-ups over the naive loop,
 and the share of this machine's float32 matmul peak (a 2048² matmul, measured here with the same thread
 count) that a column reaches, counting 2.68 MFLOP per agent-update (forward + backward of (76, 64, 128, 6)
@@ -28,7 +31,8 @@ peak / 2.68 MFLOP agent-updates per second.
 Each column is timed in ``--repeats`` rounds interleaved with the other columns, and its best round is
 reported: this VM's speed drifts by 10-30 % within seconds, and the best round is the least disturbed.
 
-Usage: ``python benchmarks/train_throughput.py [--configs 8x16 8x32] [--seconds 3] [--repeats 3] [--threads 1]``
+Usage: ``python benchmarks/train_throughput.py [--configs 8x16 8x32] [--seconds 3] [--repeats 3] [--threads 1]
+[--device cuda]``
 """
 
 from __future__ import annotations
@@ -128,21 +132,25 @@ class NaiveLearners:
                 tgt.load_state_dict(net.state_dict())
 
 
-def calls_per_second(fn, seconds: float) -> float:
-    """Rate of ``fn`` over at least ``seconds`` (and 3 calls)."""
+def calls_per_second(fn, seconds: float, device: str = "cpu") -> float:
+    """Rate of ``fn`` over at least ``seconds`` (and 3 calls); on a GPU, until its queued work is done."""
+    sync = torch.cuda.synchronize if torch.device(device).type == "cuda" else lambda: None
+    sync()
     count, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds or count < 3:
         fn()
         count += 1
+    sync()
     return count / (time.perf_counter() - t0)
 
 
-def bare(S: int, n: int, update: str):
+def bare(S: int, n: int, update: str, device: str = "cpu"):
     """The ``update`` alone (forward, backward, Adam step as training runs it) on a fixed minibatch."""
     cfg = IQLConfig(update=update)
-    learners = IQLearners(cfg, (S, n), OBS)
+    learners = IQLearners(cfg, (S, n), OBS, device=device)
     G, B = S * n, cfg.batch_size
     x, action, y = torch.randn(G, B, OBS), torch.randint(0, ACTIONS, (G, B)), torch.randn(G, B)
+    x, action, y = x.to(device), action.to(device), y.to(device)
     rows = torch.arange(G * B).view(G, B)
 
     def one_update():
@@ -193,7 +201,7 @@ def peer(S: int, n: int):
     return one_update
 
 
-def training_step(S: int, n: int, kind: str):
+def training_step(S: int, n: int, kind: str, device: str = "cpu"):
     """One full training step (act, env, store, update) of the ``kind`` loop, its memory already filled
     past ``learning_starts``."""
     cfg = IQLConfig(update="fused" if kind == "naive" else kind)
@@ -210,7 +218,7 @@ def training_step(S: int, n: int, kind: str):
             if learners.size >= cfg.learning_starts:
                 learners.update()
     else:
-        learners = IQLearners(cfg, (S, n), OBS)
+        learners = IQLearners(cfg, (S, n), OBS, device=device)
 
         def one_step():
             nonlocal td
@@ -231,10 +239,14 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=3.0, help="timed seconds per column, over all rounds")
     ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds per column; the best counts")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--device", help="time the fused loop and update on this device (cuda) beside the CPU's instead")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.set_flush_denormal(True)  # as training does (train.flush_denormal): subnormal Adam moments cost up to 4x
     torch.manual_seed(0)
+    if args.device:
+        print(machine_summary())
+        return device_table(args)
     peak = matmul_peak(2.0)
     flop = agent_update_flop()
     print(machine_summary())
@@ -268,6 +280,47 @@ def main() -> None:
             f"| {n} | {S} | {cell('native')} | {cell('fused')} | {cell('autograd')} | {cell('naive')} | "
             f"{x_naive('native')} | {x_naive('fused')} | {x_naive('autograd')} | {pct('native')} | "
             f"{updates['peer']:,.0f} | {updates['bare native']:,.0f} | {updates['bare fused']:,.0f} | {pct('bare native')} |",
+            flush=True,
+        )
+
+
+def device_table(args) -> None:
+    """The fused loop and bare update on ``args.device`` beside the CPU's native and fused ones."""
+    from boxpush.learners.registry import DeviceError, learner_device
+
+    try:
+        device = str(learner_device(args.device))
+    except DeviceError as exc:
+        raise SystemExit(f"train_throughput.py: {exc}") from None
+    name = torch.cuda.get_device_name(device) if device.startswith("cuda") else device
+    print(f"device: {name}; the worlds step on the CPU. agent-updates/s (replica-steps/s)")
+    print(
+        f"| n | S | CPU native loop | CPU fused loop | {device} fused loop | {device} × best CPU loop "
+        f"| CPU bare native update | CPU bare fused update | {device} bare fused update |"
+    )
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for spec in args.configs:
+        n, S = (int(x) for x in spec.split("x"))
+        steps = {
+            "native": (training_step(S, n, "native"), "cpu"),
+            "fused": (training_step(S, n, "fused"), "cpu"),
+            "device": (training_step(S, n, "fused", device), device),
+            "bare native": (bare(S, n, "native"), "cpu"),
+            "bare fused": (bare(S, n, "fused"), "cpu"),
+            "bare device": (bare(S, n, "fused", device), device),
+        }
+        for fn, _ in steps.values():
+            fn()
+        rate = {kind: 0.0 for kind in steps}
+        for _ in range(args.repeats):  # interleaved rounds, the best counts (as in the CPU table)
+            for kind, (fn, on) in steps.items():
+                rate[kind] = max(rate[kind], calls_per_second(fn, args.seconds / args.repeats, on))
+        cell = lambda k: f"{rate[k] * S * n:,.0f} ({rate[k] * S:,.0f})"
+        bare_cell = lambda k: f"{rate[k] * S * n:,.0f}"
+        print(
+            f"| {n} | {S} | {cell('native')} | {cell('fused')} | {cell('device')} | "
+            f"{rate['device'] / max(rate['native'], rate['fused']):.2f}x | {bare_cell('bare native')} | "
+            f"{bare_cell('bare fused')} | {bare_cell('bare device')} |",
             flush=True,
         )
 

@@ -88,6 +88,11 @@ class RunConfig:
             f"reward.credit={self.reward.credit} gives each agent its own reward, which only independent learners "
             f"(algo=iql) learn from; algo={self.algo.name} learns a joint value from the team reward",
         )
+        require(
+            self.train.device == "cpu" or getattr(self.algo, "update", None) != "native",
+            f"algo.update=native is compiled CPU code; with train.device={self.train.device} use algo.update=auto "
+            "(the fused update there) or fused",
+        )
         budget, eps_steps = self.train.env_steps, getattr(self.algo, "eps_steps", 0)
         require(
             not budget or budget >= eps_steps,

@@ -77,3 +77,24 @@ def test_kernel_ab_times_two_kernel_sources_beside_the_fused_update():
     (row,) = [line for line in out.splitlines() if line.startswith("| 2 | 2 |")]
     times = [float(c) for c in row.strip("|").split("|")[2:]]
     assert len(times) == 3 and all(t > 0 for t in times), row
+
+
+def test_ab_lockstep_compares_a_checkout_with_itself_pair_by_pair():
+    out = run(
+        "benchmarks/ab_lockstep.py", ".", ".", "--config", "2x1", "--pairs", "3", "--burst", "0.2", "--warmup", "1"
+    )
+    rates = re.findall(r"^(old|new): steps/s median ([\d.]+), range ([\d.]+)-([\d.]+) over 3 bursts$", out, re.M)
+    assert [r[0] for r in rates] == ["old", "new"] and all(float(x) > 0 for r in rates for x in r[1:]), out[-800:]
+    ratio = re.search(r"^new / old: ([\d.]+) \(95 % interval ([\d.]+)-([\d.]+), 3 pairs", out, re.M)
+    assert ratio and float(ratio.group(2)) <= float(ratio.group(1)) <= float(ratio.group(3)), out[-800:]
+    assert re.search(r"^(new is|not established)", out, re.M), out[-800:]
+
+
+def test_train_throughput_device_table_runs_with_the_cpu_as_the_device():
+    out = run(
+        "benchmarks/train_throughput.py", "--device", "cpu", "--configs", "2x2", "--seconds", "0.2", "--repeats", "1"
+    )
+    (row,) = [line for line in out.splitlines() if line.startswith("| 2 | 2 |")]
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert len(cells) == 9 and "cpu fused loop" in out, out[-800:]
+    assert all(float(re.sub(r"[,x]|\s*\(.*\)", "", c)) > 0 for c in cells[2:]), row

@@ -128,9 +128,12 @@ def choose(group_size: int, obs_size: int, hidden, n_actions: int, batch_size: i
     return entry["choice"], why
 
 
-def resolve(cfg: IQLConfig, group_size: int, obs_size: int) -> tuple[str, str]:
-    """The update ``cfg.update`` names for ``group_size`` networks here, and why: ``auto`` is the faster of
-    ``native`` and ``fused`` (:func:`choose`), any other name is taken as set."""
+def resolve(cfg: IQLConfig, group_size: int, obs_size: int, device: str = "cpu") -> tuple[str, str]:
+    """The update ``cfg.update`` names for ``group_size`` networks on ``device`` here, and why: ``auto`` is
+    the faster of ``native`` and ``fused`` (:func:`choose`) on the CPU and ``fused`` on a GPU (the kernel is
+    CPU code), any other name is taken as set."""
+    if cfg.update == "auto" and str(device) != "cpu":
+        return "fused", f"the learners are on {device}, and the native kernel runs on the CPU only"
     if cfg.update == "auto":
         return choose(group_size, obs_size, cfg.hidden, N_ACTIONS, cfg.batch_size)
     return cfg.update, "set by algo.update"

@@ -67,7 +67,8 @@ class FusedDQNUpdate:
             return self._buffers[key]
         h1, h2 = self.qnet.hidden
         head = 1 + self.qnet.n_actions
-        e = lambda *shape: torch.empty(*shape, dtype=dtype)
+        device = self.qnet.w1.device
+        e = lambda *shape: torch.empty(*shape, dtype=dtype, device=device)
         if part == "backward":
             ws = {
                 "d_va": e(G, B, head),
@@ -124,7 +125,7 @@ class FusedDQNUpdate:
             raise ValueError("double DQN targets depend on the online network and cannot be stored")
         S, n = self.qnet.group_shape
         m, G = next_obs.shape[0], S * n
-        out = torch.empty(m, S, n, dtype=reward.dtype)
+        out = torch.empty(m, S, n, dtype=reward.dtype, device=reward.device)
         for lo in range(0, m, chunk):  # chunks bound the [G, chunk, 128] activations for large groups
             hi = min(lo + chunk, m)
             x = next_obs[lo:hi].transpose(0, 1).unsqueeze(1).expand(S, n, hi - lo, next_obs.shape[-1])

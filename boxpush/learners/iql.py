@@ -14,6 +14,11 @@ Pipeline of one learner group (all agents of all replicas at once, no loop over 
   loss and its gradients come from one of the implementations in ``updates.py`` (``algo.update``: TorchRL's
   ``DQNLoss`` with autograd, the compiled native loop, or the fused PyTorch update; ``auto`` keeps the
   faster of the last two on this machine), which this class calls through one interface.
+
+Device (``train.device``): the networks, target networks, optimiser state, replay memory and update live on
+``device``; the env's worlds stay on the CPU, so :meth:`act`, :meth:`observe` and :meth:`update` take and
+return CPU tensors. The random draws (initial weights, exploration coins, replay indices) are made on the CPU
+whatever the device, so a seed draws the same numbers everywhere and only float rounding differs.
 """
 
 from __future__ import annotations
@@ -46,11 +51,19 @@ class IQLearners:
     """All agents of all replicas, ``group_shape = (S, n)``. Acting works on env tensordicts ``[S, n]``."""
 
     def __init__(
-        self, cfg: AlgoConfig, group_shape: tuple[int, int], obs_size: int, generator: torch.Generator | None = None
+        self,
+        cfg: AlgoConfig,
+        group_shape: tuple[int, int],
+        obs_size: int,
+        generator: torch.Generator | None = None,
+        device: torch.device | str = "cpu",
     ):
         self.cfg = cfg
         self.group_shape = tuple(group_shape)
-        self.qnet = StackedDuelingQNet(self.group_shape, obs_size, tuple(cfg.hidden), N_ACTIONS, generator)
+        self.device = torch.device(device)
+        # initialised on the CPU (the same weights on every device), then moved, before anything refers to them
+        qnet = StackedDuelingQNet(self.group_shape, obs_size, tuple(cfg.hidden), N_ACTIONS, generator)
+        self.qnet = qnet.to(self.device)
         self._build_acting()
         self.loss = self._build_loss()
         # HardUpdate copies when its counter passes the interval, i.e. on every (interval + 1)-th step():
@@ -58,7 +71,7 @@ class IQLearners:
         self.target_sync = HardUpdate(self.loss, value_network_update_interval=cfg.target_update_steps - 1)
         self.optimizer = self._build_optimizer()
         self.memory = TensorDictReplayBuffer(
-            storage=SharedObservationStorage(cfg.buffer_size),
+            storage=SharedObservationStorage(cfg.buffer_size, device=self.device),
             sampler=self._sampler(),
             batch_size=cfg.batch_size,
         )
@@ -93,7 +106,7 @@ class IQLearners:
 
     def _build_update(self) -> DQNUpdate:
         """The implementation of ``algo.update`` (``auto``: the faster of native and fused, timed once here)."""
-        kind = auto_update.resolve(self.cfg, math.prod(self.group_shape), self.qnet.obs_size)[0]
+        kind = auto_update.resolve(self.cfg, math.prod(self.group_shape), self.qnet.obs_size, self.device)[0]
         return IMPLEMENTATIONS[kind](self)
 
     @property
@@ -154,7 +167,10 @@ class IQLearners:
 
     def observe(self, step: TensorDictBase) -> None:
         """Store one env step (``env.step`` output with ``next``), advance ε and the target counter."""
-        slot = self.memory.extend(transition(step).unsqueeze(0))  # one item: this step of every replica
+        item = transition(step).unsqueeze(0)  # one item: this step of every replica
+        if self.device.type != "cpu":
+            item = item.to(self.device)
+        slot = self.memory.extend(item)
         self.env_steps += 1
         # EGreedyModule.step() subtracts a float32 decrement each call, which drifts (ε = 0.508 instead of
         # 0.505 after 125k steps) and misses the floor's step; setting ε from the step count is exact.
@@ -181,8 +197,8 @@ class IQLearners:
 
     def update(self, sample: TensorDictBase | None = None) -> torch.Tensor:
         """One gradient step of every agent (on ``sample``, default a fresh draw); returns the per-agent loss
-        ``[S, n]`` (detached)."""
-        return self.updater.update(sample)
+        ``[S, n]`` (detached, on the CPU)."""
+        return self.updater.update(sample).cpu()
 
     # ------------------------------------------------------------------ checkpointing
     def state_dict(self) -> dict:
@@ -213,7 +229,7 @@ class IQLearners:
                     out[k] = cut(v)
                 return out
             if isinstance(tree, torch.Tensor) and tree.ndim and tree.shape[0] == group[0]:
-                return tree.index_select(0, replicas)
+                return tree.index_select(0, replicas.to(tree.device))
             return tree
 
         state = self.state_dict()
@@ -224,7 +240,9 @@ class IQLearners:
                 TensorDict().load_state_dict(storage["_storage"], strict=False)[:, replicas].state_dict()
             )
         # a private generator: initialising the throwaway parameters must not advance the global RNG
-        sub = type(self)(self.cfg, (len(replicas), *group[1:]), self.qnet.obs_size, generator=torch.Generator())
+        sub = type(self)(
+            self.cfg, (len(replicas), *group[1:]), self.qnet.obs_size, generator=torch.Generator(), device=self.device
+        )
         sub.load_state_dict(state)
         return sub
 
@@ -235,4 +253,8 @@ class IQLearners:
         self.env_steps = state["env_steps"]
         self.target_sync.load_state_dict(state["target_sync"])
         self.memory.load_state_dict(state["memory"])
+        storage = self.memory.storage
+        if storage._storage is not None and storage._storage.device != self.device:
+            # an empty storage takes the saved tensors where they are (a checkpoint is read onto the CPU)
+            storage._storage = storage._storage.to(self.device)
         self.updater.loaded()

@@ -109,11 +109,12 @@ class JointQLearners(IQLearners):
         agents = ("agents", "chosen_action_value")
         if cfg.name == "vdn":
             mixer = TensorDictModule(
-                VDNMixer(n_agents=n, device="cpu"), in_keys=[agents], out_keys=["chosen_action_value"]
+                VDNMixer(n_agents=n, device=self.device), in_keys=[agents], out_keys=["chosen_action_value"]
             )
         else:
             mixer = TensorDictModule(
-                ReplicaMixers(S, n, self.qnet.obs_size, cfg.mixing_embed_dim),
+                # initialised on the CPU, as the agents' networks: moved before the loss copies its targets
+                ReplicaMixers(S, n, self.qnet.obs_size, cfg.mixing_embed_dim).to(self.device),
                 in_keys=[agents, "state"],
                 out_keys=["chosen_action_value"],
             )

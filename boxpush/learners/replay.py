@@ -127,8 +127,10 @@ class SharedObservationStorage(LazyTensorStorage):
         store = self._storage  # [steps, S]
         steps, S = store.batch_size
         _, n, batch = index.shape
-        rows = (index * S + torch.arange(S).view(S, 1, 1)).reshape(-1)  # into [steps · S]
-        cells = rows * n + torch.arange(n).view(1, n, 1).expand(S, n, batch).reshape(-1)  # into [steps · S · n]
+        index = index.to(store.device)  # (drawn on the CPU whatever the memory's device)
+        on = store.device
+        rows = (index * S + torch.arange(S, device=on).view(S, 1, 1)).reshape(-1)  # into [steps · S]
+        cells = rows * n + torch.arange(n, device=on).view(1, n, 1).expand(S, n, batch).reshape(-1)  # [steps · S · n]
         out = TensorDict(batch_size=[S, n, batch])
         for key in keys:
             x = store.get(key)
@@ -145,7 +147,8 @@ class SharedObservationStorage(LazyTensorStorage):
         holding ``keys`` (observations ``[S, batch, obs]``, actions and rewards ``[S, batch, n]``)."""
         store = self._storage  # [steps, S]
         steps, S = store.batch_size
-        rows = (index * S + torch.arange(S).view(S, 1)).reshape(-1)  # into [steps · S]
+        index = index.to(store.device)
+        rows = (index * S + torch.arange(S, device=store.device).view(S, 1)).reshape(-1)  # into [steps · S]
         out = TensorDict(batch_size=index.shape)
         for key in keys:
             x = store.get(key)

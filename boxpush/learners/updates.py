@@ -57,7 +57,8 @@ class DQNUpdate:
         self.learners = learners
 
     def greedy_actions(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.learners.qnet(obs).argmax(-1)
+        """Every agent's greedy action, on the observations' device (the networks may be on another)."""
+        return self.learners.qnet(obs.to(self.learners.device)).argmax(-1).to(obs.device)
 
     def stored(self, slot, target_copied: bool) -> None:
         pass

@@ -131,10 +131,18 @@ def _train_from_hydra(cfg: DictConfig) -> dict:
         fail(f"bad configuration: {exc}")
     # torch, torchrl and pymunk only once the configuration is accepted: a typo is refused without their
     # imports (docs/benchmarks.md, "The test suite")
+    from ..learners.registry import DeviceError, learner_device
     from .checkpoint import RunLocked, no_space
     from .logging import command
     from .resources import ResourceError
     from .trainer import Trainer
+
+    try:  # (before the resume hint: a run on a device this machine lacks is not one to resume here)
+        learner_device(run_cfg.train.device)
+    except DeviceError as exc:
+        if single:
+            remove_unused_run_folder(run_dir)
+        fail(str(exc))
 
     overrides = [o for o in hc.overrides.task if not o.startswith("hydra.run.dir=")]
     print(f"boxpush: {versions()}")

@@ -26,6 +26,8 @@ MAY_CHANGE = {
     ("train", "checkpoint_every_steps"),
     ("train", "log_every_steps"),
     ("logger", "offline"),  # a W&B run written offline may go on online, or the reverse
+    # a run may move between a GPU and the CPU (its numbers then go on up to float rounding, not bit for bit)
+    ("train", "device"),
 }
 RUN_FORMAT = "boxpush.run/1"
 
@@ -97,19 +99,26 @@ def readable_json(path: Path) -> bool:
 
 def concrete_update(cfg: RunConfig, run_dir: Path) -> tuple[RunConfig, dict | None]:
     """``algo.update=auto`` made concrete: the update this run folder's run already used (a resume goes
-    on as it began, bit for bit), else
-    the one ``auto`` picks on this machine. Returns the config and the choice with its reason (None where
+    on as it began, bit for bit; a native run resumed on a GPU goes on fused), else the one ``auto`` picks
+    for this machine and ``train.device``. Returns the config and the choice with its reason (None where
     ``algo.update`` was not ``auto``), which run.json records (``update_choice``)."""
     if getattr(cfg.algo, "update", None) != "auto":
         return cfg, None
     run = read_run_file(run_dir)
     saved = None if run is None else run["config"].get("algo", {}).get("update")
-    if saved not in (None, "auto"):  # a resume goes on with it, and keeps the reason it was chosen for
+    if saved == "native" and cfg.train.device != "cpu":  # a CPU run resumed on a GPU: the kernel cannot go along
+        update = "fused"
+        choice = {
+            "auto": update,
+            "why": f"this run began with native on the CPU; on {cfg.train.device} it goes on fused",
+        }
+    elif saved not in (None, "auto"):  # a resume goes on with it, and keeps the reason it was chosen for
         update, previous = saved, run.get("update_choice") or {}
         why = previous.get("why") if previous.get("auto") == saved else None
         choice = {"auto": update, "why": why or f"this run folder's run began with {saved}"}
     else:
-        update, why = auto_update.resolve(cfg.algo, cfg.train.n_seeds * cfg.env.n_agents, cfg.env.obs_size)
+        group_size = cfg.train.n_seeds * cfg.env.n_agents
+        update, why = auto_update.resolve(cfg.algo, group_size, cfg.env.obs_size, cfg.train.device)
         choice = {"auto": update, "why": why}
     return replace(cfg, algo=replace(cfg.algo, update=update)), choice  # (re-validated: native must build here)
 

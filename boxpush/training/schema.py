@@ -4,9 +4,12 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 from ..errors import require
+
+DEVICE = re.compile(r"cpu|cuda(:\d+)?")  # where the learners may live (checked against the machine by the trainer)
 
 
 @dataclass
@@ -23,6 +26,7 @@ class TrainConfig:
     flush_denormal: bool = True
     progress: bool = True
     retire_finished: bool = True
+    device: str = "cpu"
 
     def __post_init__(self) -> None:
         require(self.n_seeds >= 1, f"train.n_seeds must be >= 1, got {self.n_seeds}")
@@ -41,6 +45,10 @@ class TrainConfig:
             f"train.checkpoint_every_steps must be >= 0 (0: off), got {self.checkpoint_every_steps}",
         )
         require(self.threads >= 0, f"train.threads must be >= 0 (0: torch's default), got {self.threads}")
+        require(
+            DEVICE.fullmatch(self.device) is not None,
+            f"train.device must be cpu, cuda or cuda:<index>, got {self.device!r}",
+        )
 
 
 LOGGERS = ("tensorboard", "csv", "wandb", "mlflow")  # TorchRL's loggers (torchrl.record.loggers)

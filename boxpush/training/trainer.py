@@ -45,7 +45,7 @@ from ..env import BoxPushEnv
 from ..env.boxpush_env import INFO_FLAGS, INFO_KEYS, INFO_MOTION
 from ..learners.iql import NumericalError
 from ..learners.qnet import PARAM_NAMES, StackedDuelingQNet
-from ..learners.registry import make_learners
+from ..learners.registry import learner_device, make_learners
 from . import checkpoint as ckpt
 from . import loggers
 from .greedy_evaluation import evaluate_greedy
@@ -100,7 +100,9 @@ class Trainer:
         of the replicas still training; an exception it raises stops the run there (the design search's pruner)."""
         self.cfg, self.run_dir, self.log = cfg, Path(run_dir), log
         self.on_evaluation = on_evaluation
-        # before anything is allocated or written: a run too large for this machine stops here
+        # before anything is allocated or written: a run too large for this machine, or on a device it lacks,
+        # stops here
+        learner_device(cfg.train.device)
         require_memory(
             training_memory(cfg),
             "this run",
@@ -134,7 +136,7 @@ class Trainer:
         self.S, self.n = S, n
         torch.manual_seed(cfg.seed)  # networks' init, exploration coins and replay sampling
         self.env = BoxPushEnv(cfg.env, cfg.run_reward, batch_size=S, seed=cfg.seed, task=cfg.task)
-        self.learners = make_learners(cfg.algo, (S, n), cfg.env.obs_size)
+        self.learners = make_learners(cfg.algo, (S, n), cfg.env.obs_size, device=cfg.train.device)
         self.live = torch.arange(S)  # the replica number of each env world / learner replica
         self.step = 0
         self.steps_spent = False  # the env-step budget (train.env_steps) is used up: every replica is frozen
@@ -142,7 +144,8 @@ class Trainer:
         self.episodes = torch.zeros(S, dtype=torch.int64)
         self.acc = torch.zeros(S, len(SUMMED), dtype=torch.float64)
         self.agent_acc = torch.zeros(S, n, dtype=torch.float64)  # each agent's own return (its reward's sum)
-        self.final = {k: torch.zeros_like(getattr(self.learners.qnet, k)) for k in PARAM_NAMES}
+        # each replica's networks as it finished, kept on the CPU (where the final evaluation and the files go)
+        self.final = {k: torch.zeros_like(getattr(self.learners.qnet, k), device="cpu") for k in PARAM_NAMES}
         self.final_step = torch.zeros(S, dtype=torch.int64)
         resumed, self.resumed_from, self._current_readable = found if found is not None else (None, None, True)
         fresh = resumed is None and self.finished_result is None
@@ -184,7 +187,7 @@ class Trainer:
         live = self.live
         rows = (self.episodes[live] < self.cfg.train.episodes).nonzero().squeeze(-1)
         for k in PARAM_NAMES:
-            self.final[k][live[rows]] = getattr(self.learners.qnet, k).detach()[rows]
+            self.final[k][live[rows]] = getattr(self.learners.qnet, k).detach()[rows.to(self.learners.device)].cpu()
         self.final_step[live[rows]] = self.step
         self.steps_spent = True
 
@@ -228,7 +231,11 @@ class Trainer:
             self.env = BoxPushEnv(cfg.env, cfg.run_reward, batch_size=len(self.live), task=cfg.task)
             # a private generator: initialising parameters that the checkpoint overwrites must not touch the RNG
             self.learners = make_learners(
-                cfg.algo, (len(self.live), self.n), cfg.env.obs_size, generator=torch.Generator()
+                cfg.algo,
+                (len(self.live), self.n),
+                cfg.env.obs_size,
+                generator=torch.Generator(),
+                device=cfg.train.device,
             )
         self.learners.load_state_dict(state["learners"])
         self.env.load_world_state(state["env"])
@@ -277,7 +284,9 @@ class Trainer:
             just_done = self.episodes[ended] == self.cfg.train.episodes
             newly, newly_rows = ended[just_done], rows[just_done]
             for k in PARAM_NAMES:  # snapshot replicas that just completed their budget
-                self.final[k][newly] = getattr(self.learners.qnet, k).detach()[newly_rows]
+                self.final[k][newly] = (
+                    getattr(self.learners.qnet, k).detach()[newly_rows.to(self.learners.device)].cpu()
+                )
             self.final_step[newly] = self.step
         self.acc[live[done]] = 0
         self.agent_acc[live[done]] = 0
@@ -439,7 +448,7 @@ class Trainer:
             self._log_scalars(bar)
         if tc.eval_every_steps and self.step % tc.eval_every_steps == 0:
             ev = evaluate_greedy(
-                self.learners.qnet,
+                self._qnet_on_cpu(),
                 cfg.env,
                 cfg.run_reward,
                 tc.eval_episodes,
@@ -484,6 +493,15 @@ class Trainer:
         self._recent, self._recent_score = recent, self._recent_score[-100 * S :]
 
     # ------------------------------------------------------------------ results
+    def _qnet_on_cpu(self) -> StackedDuelingQNet:
+        """The learners' online networks where the test worlds run: themselves, or a CPU copy."""
+        qnet = self.learners.qnet
+        if self.learners.device.type == "cpu":
+            return qnet
+        return StackedDuelingQNet.from_params(
+            {k: v.detach().cpu() for k, v in qnet.params().items()}, qnet.architecture()
+        )
+
     def final_qnet(self) -> StackedDuelingQNet:
         return StackedDuelingQNet.from_params(self.final, self.learners.qnet.architecture())
 

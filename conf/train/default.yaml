@@ -14,3 +14,6 @@ flush_denormal: true         # flush subnormal floats (< 1.2e-38) to 0: decaying
 progress: true               # tqdm progress bar (silent anyway when stderr is not a terminal)
 retire_finished: true        # a finished replica leaves the batch, so the run's tail costs only the live replicas;
                              # false: it keeps stepping in lockstep (how the runs in docs/reproduction.md were made)
+device: cpu                  # where the learners' networks, replay memories and updates live: cpu, or cuda / cuda:<index>
+                             # (a GPU: the fused update; the worlds stay on the CPU, and a seed's numbers differ from
+                             # the CPU's in float rounding). A run may resume on another device
