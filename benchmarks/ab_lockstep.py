@@ -52,9 +52,13 @@ def worker(config: str, kind: str, threads: int) -> None:
 
 
 def start(checkout: Path, args) -> subprocess.Popen:
+    """The worker of ``checkout``, building its loop (both workers build at once; :func:`ready` waits)."""
     env = {**os.environ, "PYTHONPATH": str(checkout)}
     cmd = [sys.executable, str(Path(__file__).resolve()), WORKER, args.config, args.kind, str(args.threads)]
-    proc = subprocess.Popen(cmd, cwd=checkout, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    return subprocess.Popen(cmd, cwd=checkout, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+
+
+def ready(proc: subprocess.Popen, checkout: Path) -> subprocess.Popen:
     if not reply(proc).get("ready"):
         raise SystemExit(f"ab_lockstep: the worker of {checkout} did not start (see its message above)")
     return proc
@@ -93,8 +97,10 @@ def main() -> None:
     from boxpush.learners.native import machine_summary
 
     print(f"{machine_summary()}; {args.config}, {args.kind} loop, {args.threads} thread(s)")
-    old, new = start(args.old.resolve(), args), start(args.new.resolve(), args)
+    old_dir, new_dir = args.old.resolve(), args.new.resolve()
+    old, new = start(old_dir, args), start(new_dir, args)
     try:
+        ready(old, old_dir), ready(new, new_dir)
         for _ in range(args.warmup):
             burst(old, args.burst), burst(new, args.burst)
         log_ratios, rates = [], {"old": [], "new": []}

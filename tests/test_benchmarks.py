@@ -81,7 +81,7 @@ def test_kernel_ab_times_two_kernel_sources_beside_the_fused_update():
 
 def test_ab_lockstep_compares_a_checkout_with_itself_pair_by_pair():
     out = run(
-        "benchmarks/ab_lockstep.py", ".", ".", "--config", "2x1", "--pairs", "3", "--burst", "0.2", "--warmup", "1"
+        "benchmarks/ab_lockstep.py", ".", ".", "--config", "2x1", "--pairs", "3", "--burst", "0.1", "--warmup", "1"
     )
     rates = re.findall(r"^(old|new): steps/s median ([\d.]+), range ([\d.]+)-([\d.]+) over 3 bursts$", out, re.M)
     assert [r[0] for r in rates] == ["old", "new"] and all(float(x) > 0 for r in rates for x in r[1:]), out[-800:]
