@@ -134,7 +134,7 @@ class NaiveLearners:
 
 def calls_per_second(fn, seconds: float, device: str = "cpu") -> float:
     """Rate of ``fn`` over at least ``seconds`` (and 3 calls); on a GPU, until its queued work is done."""
-    sync = torch.cuda.synchronize if torch.device(device).type == "cuda" else lambda: None
+    sync = (lambda: torch.cuda.synchronize(device)) if torch.device(device).type == "cuda" else lambda: None
     sync()
     count, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds or count < 3:

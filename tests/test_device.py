@@ -9,7 +9,7 @@ resumes on the CPU.
 from __future__ import annotations
 
 import json
-from dataclasses import replace
+from dataclasses import asdict, replace
 
 import helpers
 import pytest
@@ -20,7 +20,7 @@ from boxpush.config import ConfigError, register, to_run_config
 from boxpush.learners import auto_update, native
 from boxpush.learners.registry import DeviceError, learner_device, make_learners
 from boxpush.learners.schema import IQLConfig, QMIXConfig
-from boxpush.training.run_folder import concrete_update, write_run_file
+from boxpush.training.run_folder import concrete_update, config_diffs, write_run_file
 
 cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
 
@@ -76,6 +76,10 @@ def test_a_native_run_resumed_on_a_gpu_goes_on_fused_and_records_why(tmp_path):
     cfg, choice = concrete_update(run_config("train.device=cuda"), tmp_path)  # algo.update=auto, as it began
     assert cfg.algo.update == "fused" and cfg.train.device == "cuda"
     assert choice == {"auto": "fused", "why": "this run began with native on the CPU; on cuda it goes on fused"}
+    assert config_diffs(saved["config"], asdict(cfg)) == []  # its checkpoint's settings do not refuse the resume
+    assert config_diffs(saved["config"], asdict(replace(cfg, train=replace(cfg.train, device="cpu")))) == [
+        "algo.update: 'native' -> 'fused'"  # (on the CPU a native run goes on native: concrete_update)
+    ]
     if not native.unavailable_reason():  # the same folder on the CPU goes on as it began
         assert concrete_update(run_config(), tmp_path)[0].algo.update == "native"
 
@@ -88,7 +92,9 @@ def test_a_native_run_resumed_on_a_gpu_goes_on_fused_and_records_why(tmp_path):
 )
 def test_learners_on_a_gpu_update_as_on_the_cpu(cfg):
     """The same seed on both devices: the same initial weights and memory, the same replay draws (made on
-    the CPU), so the losses and weights after a few updates differ only by float rounding."""
+    the CPU), so the first update's gradients and the losses of five updates differ only by float rounding.
+    The weights after five Adam steps are compared more loosely: Adam's m / sqrt(v) turns a rounding-sized
+    difference in a near-zero gradient into one of up to about lr / 10 (a real error moves them by ~lr)."""
     on = {}
     for device in ("cpu", "cuda"):
         torch.manual_seed(0)
@@ -98,12 +104,16 @@ def test_learners_on_a_gpu_update_as_on_the_cpu(cfg):
             moved.load_state_dict(learners.state_dict())
             learners = moved
         torch.manual_seed(1)
-        losses = torch.stack([learners.update() for _ in range(5)])
-        assert losses.device.type == "cpu"
-        on[device] = losses, {k: v.detach().cpu() for k, v in learners.qnet.params().items()}
+        losses = [learners.update()]
+        grads = {k: v.grad.detach().cpu() for k, v in learners.qnet.params().items()}
+        losses += [learners.update() for _ in range(4)]
+        assert all(x.device.type == "cpu" for x in losses)
+        on[device] = torch.stack(losses), grads, {k: v.detach().cpu() for k, v in learners.qnet.params().items()}
     torch.testing.assert_close(on["cuda"][0], on["cpu"][0], rtol=1e-4, atol=1e-5)
     for k, v in on["cpu"][1].items():
-        torch.testing.assert_close(on["cuda"][1][k], v, rtol=1e-4, atol=1e-5)
+        torch.testing.assert_close(on["cuda"][1][k], v, rtol=1e-4, atol=1e-6)
+    for k, v in on["cpu"][2].items():
+        torch.testing.assert_close(on["cuda"][2][k], v, rtol=1e-4, atol=2e-4)
 
 
 @cuda
@@ -115,5 +125,7 @@ def test_a_run_trained_on_a_gpu_resumes_on_the_cpu_and_its_files_load_anywhere(t
     helpers.run_until_checkpoints(tmp_path / "run", 2, gpu)
     result = Trainer(cfg, tmp_path / "run", log=lambda *_: None).run()  # the same folder, on the CPU
     assert len(result["final_scores"]) == 2
-    final = torch.load(tmp_path / "run" / "final_networks.pt", map_location="cpu", weights_only=True)
-    assert all(v.device.type == "cpu" for v in final["params"].values())
+    Trainer(gpu, tmp_path / "on_gpu", log=lambda *_: None).run()  # a whole run on the GPU
+    for run in ("run", "on_gpu"):  # (loaded where they were saved: the files hold CPU tensors)
+        final = torch.load(tmp_path / run / "final_networks.pt", weights_only=True)
+        assert all(v.device.type == "cpu" for v in final["params"].values()), run

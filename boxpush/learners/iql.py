@@ -107,6 +107,8 @@ class IQLearners:
     def _build_update(self) -> DQNUpdate:
         """The implementation of ``algo.update`` (``auto``: the faster of native and fused, timed once here)."""
         kind = auto_update.resolve(self.cfg, math.prod(self.group_shape), self.qnet.obs_size, self.device)[0]
+        if kind == "native" and self.device.type != "cpu":  # (the kernel would read GPU memory as host memory)
+            raise ValueError(f"algo.update=native is compiled CPU code; the learners are on {self.device}")
         return IMPLEMENTATIONS[kind](self)
 
     @property
@@ -198,6 +200,8 @@ class IQLearners:
     def update(self, sample: TensorDictBase | None = None) -> torch.Tensor:
         """One gradient step of every agent (on ``sample``, default a fresh draw); returns the per-agent loss
         ``[S, n]`` (detached, on the CPU)."""
+        if sample is not None and self.device.type != "cpu":
+            sample = sample.to(self.device)
         return self.updater.update(sample).cpu()
 
     # ------------------------------------------------------------------ checkpointing

@@ -44,8 +44,12 @@ HYDRA_OWN = {".hydra", ".lock", ".boxpush-hydra"}  # what Hydra, the lock and th
 def config_diffs(saved: dict, current: dict) -> list[str]:
     """``key: saved -> current`` for every setting that differs, except those that may change (a key the
     saved run did not have, from another release, differs from every value; ``include_beta`` reads as the
-    ``obs_scalars`` it meant: ``env.recorded_env``)."""
+    ``obs_scalars`` it meant: ``env.recorded_env``; a native run's update as fused where it goes on on a
+    GPU)."""
     saved = {**saved, "env": recorded_env(saved.get("env", {}))}
+    algo, device = saved.get("algo", {}), current.get("train", {}).get("device", "cpu")
+    if algo.get("update") == "native" and current.get("algo", {}).get("update") == "fused" and device != "cpu":
+        saved["algo"] = {**algo, "update": "fused"}  # a native run goes on fused on a GPU (concrete_update)
     was = lambda g, k: saved.get(g, {}).get(k, ABSENT)
     diffs = [
         f"{g}.{k}: {was(g, k)!r} -> {current[g][k]!r}"
@@ -115,6 +119,9 @@ def concrete_update(cfg: RunConfig, run_dir: Path) -> tuple[RunConfig, dict | No
     elif saved not in (None, "auto"):  # a resume goes on with it, and keeps the reason it was chosen for
         update, previous = saved, run.get("update_choice") or {}
         why = previous.get("why") if previous.get("auto") == saved else None
+        began_on = run["config"].get("train", {}).get("device", "cpu")
+        if began_on != cfg.train.device:  # (the reason it was chosen there does not hold here)
+            why = f"this run began with {saved} on {began_on}"
         choice = {"auto": update, "why": why or f"this run folder's run began with {saved}"}
     else:
         group_size = cfg.train.n_seeds * cfg.env.n_agents
