@@ -258,7 +258,7 @@ class IQLearners:
         self.target_sync.load_state_dict(state["target_sync"])
         self.memory.load_state_dict(state["memory"])
         storage = self.memory.storage
-        if storage._storage is not None and storage._storage.device != self.device:
+        if storage._storage is not None and self.device.type != "cpu":
             # an empty storage takes the saved tensors where they are (a checkpoint is read onto the CPU)
             storage._storage = storage._storage.to(self.device)
         self.updater.loaded()
