@@ -11,11 +11,11 @@
 #   fig4-report the ablation's numbers and figure into docs/reproduction/paper_length/
 #   fig4b       the same with seed 1: 8 more replicas per arm, independent of fig4's (Fig. 4 with 16 per arm)
 #   fig4-16-report  the 16-replica ablation (fig4 and fig4b pooled) into docs/reproduction/paper_length_16/
-#   fig5a       team sizes 10, 9; 10 replicas x 8,000 episodes each            (ran in 58 min)
-#   fig5b       team sizes 8, 7                                                (ran in 71 min)
-#   fig5c       team sizes 6, 5                                                (ran in 46 min)
-#   fig5d       team sizes 4, 3                                                (ran in 48 min)
-#   fig5e       team sizes 2, 1                                                (ran in 27 min)
+#   fig5a       team sizes 10, 9; 10 replicas x 8,000 episodes each    (ran in 92 min, beside a third run)
+#   fig5b       team sizes 8, 7                                        (ran in 64 min)
+#   fig5c       team sizes 6, 5                                        (ran in 58 min)
+#   fig5d       team sizes 4, 3                                        (ran in 55 min)
+#   fig5e       team sizes 2, 1                                        (ran in 54 min; times of 2026-12-21, Zen 3)
 #   fig5-report the kept networks of the sizes trained here (top 5 of 10 replicas, float16) published into
 #               networks/kept_networks_n<i>.pt; the transfer matrix of every published size, evaluated from
 #               those files (noise 0 and 0.1; rows of sizes with no published file are kept from the committed
