@@ -3,9 +3,9 @@
 
 Writes into ``--out`` (default ``outputs/design/<study>/report/``): ``trials.csv`` (every trial: state,
 score, parameters, seed, budget, run folder, per-replica scores, where it was pruned, why it failed),
-``history.png`` (optimisation history), ``importances.png`` (fANOVA parameter importances), ``slice.png``
-(score against each parameter), ``contour.png`` (the two most important parameters) and, for two
-objectives, ``pareto.png``. The figures are Optuna's own (``optuna.visualization.matplotlib``).
+``history.png`` (optimisation history), ``importances.png`` (parameter importances by PED-ANOVA, Optuna's
+default evaluator), ``slice.png`` (score against each parameter), ``contour.png`` (the two most important
+parameters) and, for two objectives, ``pareto.png``. The figures are Optuna's own (``optuna.visualization.matplotlib``).
 """
 
 from __future__ import annotations
