@@ -1,7 +1,7 @@
 """Search designs (reward weights, team sizes, learner settings) with a persistent Optuna study.
 
     python design.py design=reward                     # one worker on this machine; run again to resume
-    python design.py -m design=reward worker=0,1       # two workers on one study (hydra/launcher=local)
+    python design.py -m design=reward worker=0,1       # two workers on one study, side by side (joblib)
     python design.py -m design=reward worker=0,1 hydra/launcher=slurm design.storage=journal
     python -m boxpush.design report outputs/design/reward_n8.db   # tables and figures of a study
 

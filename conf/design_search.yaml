@@ -5,6 +5,7 @@ defaults:
   - design: reward         # the search: reward (reward weights at n = 8 on the T) | joint (QMIX's learner settings)
   - override hydra/help: design         # design.py --help (conf/hydra/help/design.yaml)
   - override hydra/job_logging: stdout  # the worker prints; its trials log into their own folders
+  - override hydra/launcher: local      # `-m worker=0,1` runs its workers side by side (joblib); Hydra's basic launcher ran them one after the other
   - _self_
 
 worker: 0   # this worker's number: `-m worker=0,1` starts two workers on one study (each draws its own samples)
