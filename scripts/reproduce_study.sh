@@ -30,6 +30,9 @@
 #   inputs75b   no v (the no-β run is the sensitivity part's)
 #   inputs75-report  each 75-input variant's row i = 8 and training table against the Fig. 5 study's n = 8,
 #               into docs/reproduction/paper_inputs75/ (needs fig5b's retrained n = 8 in fig5-report)
+#   fig5v-a ... fig5v-e  the 75-input variant the 75-input question chose (no v: env.obs_scalars=[alpha,beta,omega])
+#               at the Fig. 5 protocol, sizes 10 and 9, 7 and 6, 5 and 4, 3 and 2, then 1 (n = 8 is inputs75b's
+#               run), into outputs/sweeps/paper_fig5_no_v/ (about 4 h of both cores in all)
 # The earlier, shorter study (1,500 / 500 episodes, ε over 15,000 / 5,000 steps), as it was run in 2 h:
 #   short       its Fig. 4 and Fig. 5 sweeps, the transfer matrix, figures and report into docs/reproduction/
 set -euo pipefail
@@ -43,6 +46,12 @@ inputs75_run() {  # one 75-input variant of n = 8 in the background: NAME SCALAR
     mkdir -p $SWEEPS/paper_inputs75
     python train.py $PAPER_SIZES env.n_agents=8 "env.obs_scalars=$2" hydra.run.dir=$SWEEPS/paper_inputs75/n8_$1 \
         > $SWEEPS/paper_inputs75/$1.log 2>&1 &
+}
+
+fig5_no_v_sizes() {  # one part of Fig. 5 with 75 inputs (no v): the given team sizes, two jobs at a time
+    stamp "Fig. 5 with 75 inputs (no v) at the paper's schedule: team sizes $1, 10 replicas x 8,000 episodes each"
+    python train.py -m $PAPER_SIZES "env.n_agents=$1" "env.obs_scalars=[alpha,beta,omega]" \
+        hydra.sweep.dir=$SWEEPS/paper_fig5_no_v 'hydra.sweep.subdir=n${env.n_agents}_s${seed}_no_v'
 }
 
 fig5_sizes() {  # one Fig. 5 part: the given team sizes, two jobs at a time, into the one Fig. 5 sweep folder
@@ -70,6 +79,11 @@ part() {
         # seed 0's runs only: fig4b's seed-1 runs share the sweep folder, and fig4-16-report pools both
         python -m boxpush.studies.ablation $SWEEPS/paper_fig4/n8_s0_* --then docs/reproduction/fig4_curves.csv \
             --out docs/reproduction/paper_length ;;
+    fig5v-a) fig5_no_v_sizes 10,9 ;;
+    fig5v-b) fig5_no_v_sizes 7,6 ;;
+    fig5v-c) fig5_no_v_sizes 5,4 ;;
+    fig5v-d) fig5_no_v_sizes 3,2 ;;
+    fig5v-e) fig5_no_v_sizes 1 ;;
     fig5a) fig5_sizes 10,9 ;;
     fig5b) fig5_sizes 8,7 ;;
     fig5c) fig5_sizes 6,5 ;;
@@ -167,7 +181,7 @@ part() {
         python -m boxpush.studies.report --runs $SWEEPS/fig4 $SWEEPS/fig5 --ablation $SWEEPS/fig4 --transfer "$OUT" \
             --out "$OUT" | tee "$OUT/report.txt" ;;
     *)
-        echo "reproduce_study.sh: unknown part '$1' (fig4, fig4-report, fig4b, fig4-16-report, fig5a, fig5b, fig5c, fig5d, fig5e, fig5-report, sensitivity, sensitivity-report, inputs75a, inputs75b, inputs75-report, short)" >&2
+        echo "reproduce_study.sh: unknown part '$1' (fig4, fig4-report, fig4b, fig4-16-report, fig5a, fig5b, fig5c, fig5d, fig5e, fig5-report, sensitivity, sensitivity-report, inputs75a, inputs75b, inputs75-report, fig5v-a ... fig5v-e, short)" >&2
         exit 2 ;;
     esac
 }
