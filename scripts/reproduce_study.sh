@@ -41,6 +41,7 @@ t0=$(date +%s)
 stamp() { echo "[$(( $(date +%s) - t0 )) s] $*"; }
 PAPER_SIZES="experiment=paper train.episodes=8000 train.n_seeds=10 reward=full hydra/launcher=local"
 
+NO_V=(no_v "env.obs_scalars=[alpha,beta,omega]")  # the 75-input variant at every size (parts fig5v-*)
 INPUTS75=(no_alpha "[beta,omega,v]" no_omega "[alpha,beta,v]" no_v "[alpha,beta,omega]")
 inputs75_run() {  # one 75-input variant of n = 8 in the background: NAME SCALARS
     mkdir -p $SWEEPS/paper_inputs75
@@ -48,16 +49,12 @@ inputs75_run() {  # one 75-input variant of n = 8 in the background: NAME SCALAR
         > $SWEEPS/paper_inputs75/$1.log 2>&1 &
 }
 
-fig5_no_v_sizes() {  # one part of Fig. 5 with 75 inputs (no v): the given team sizes, two jobs at a time
-    stamp "Fig. 5 with 75 inputs (no v) at the paper's schedule: team sizes $1, 10 replicas x 8,000 episodes each"
-    python train.py -m $PAPER_SIZES "env.n_agents=$1" "env.obs_scalars=[alpha,beta,omega]" \
-        hydra.sweep.dir=$SWEEPS/paper_fig5_no_v 'hydra.sweep.subdir=n${env.n_agents}_s${seed}_no_v'
-}
-
-fig5_sizes() {  # one Fig. 5 part: the given team sizes, two jobs at a time, into the one Fig. 5 sweep folder
-    stamp "Fig. 5 at the paper's schedule: team sizes $1, 10 replicas x 8,000 episodes each"
-    python train.py -m $PAPER_SIZES "env.n_agents=$1" hydra.sweep.dir=$SWEEPS/paper_fig5 \
-        'hydra.sweep.subdir=n${env.n_agents}_s${seed}_full'
+fig5_sizes() {  # one Fig. 5 part: SIZES [NAME OVERRIDE]: the given team sizes, two jobs at a time, into the
+    # Fig. 5 sweep folder (paper_fig5), or with NAME and a train.py OVERRIDE into paper_fig5_NAME
+    local sweep=$SWEEPS/paper_fig5 subdir='n${env.n_agents}_s${seed}_full' extra=()
+    [ -n "${2:-}" ] && { sweep=${sweep}_$2; subdir="n\${env.n_agents}_s\${seed}_$2"; extra=("$3"); }
+    stamp "Fig. 5 at the paper's schedule${2:+ ($2)}: team sizes $1, 10 replicas x 8,000 episodes each"
+    python train.py -m $PAPER_SIZES "env.n_agents=$1" "${extra[@]}" hydra.sweep.dir=$sweep "hydra.sweep.subdir=$subdir"
 }
 
 part() {
@@ -79,11 +76,11 @@ part() {
         # seed 0's runs only: fig4b's seed-1 runs share the sweep folder, and fig4-16-report pools both
         python -m boxpush.studies.ablation $SWEEPS/paper_fig4/n8_s0_* --then docs/reproduction/fig4_curves.csv \
             --out docs/reproduction/paper_length ;;
-    fig5v-a) fig5_no_v_sizes 10,9 ;;
-    fig5v-b) fig5_no_v_sizes 7,6 ;;
-    fig5v-c) fig5_no_v_sizes 5,4 ;;
-    fig5v-d) fig5_no_v_sizes 3,2 ;;
-    fig5v-e) fig5_no_v_sizes 1 ;;
+    fig5v-a) fig5_sizes 10,9 "${NO_V[@]}" ;;
+    fig5v-b) fig5_sizes 7,6 "${NO_V[@]}" ;;
+    fig5v-c) fig5_sizes 5,4 "${NO_V[@]}" ;;
+    fig5v-d) fig5_sizes 3,2 "${NO_V[@]}" ;;
+    fig5v-e) fig5_sizes 1 "${NO_V[@]}" ;;
     fig5a) fig5_sizes 10,9 ;;
     fig5b) fig5_sizes 8,7 ;;
     fig5c) fig5_sizes 6,5 ;;
