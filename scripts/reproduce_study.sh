@@ -33,6 +33,8 @@
 #   fig5v-a ... fig5v-e  the 75-input variant the 75-input question chose (no v: env.obs_scalars=[alpha,beta,omega])
 #               at the Fig. 5 protocol, sizes 10 and 9, 7 and 6, 5 and 4, 3 and 2, then 1 (n = 8 is inputs75b's
 #               run), into outputs/sweeps/paper_fig5_no_v/ (about 4 h of both cores in all)
+#   fig5v-report  the no-v diagonal (kept networks of the sizes trained, N_i^i at noise 0), Fig. 5's claim 1 on it
+#               and its difference to the Fig. 5 study's diagonal, into docs/reproduction/paper_fig5_no_v/
 # The earlier, shorter study (1,500 / 500 episodes, ε over 15,000 / 5,000 steps), as it was run in 2 h:
 #   short       its Fig. 4 and Fig. 5 sweeps, the transfer matrix, figures and report into docs/reproduction/
 set -euo pipefail
@@ -81,6 +83,24 @@ part() {
     fig5v-c) fig5_sizes 5,4 "${NO_V[@]}" ;;
     fig5v-d) fig5_sizes 3,2 "${NO_V[@]}" ;;
     fig5v-e) fig5_sizes 1 "${NO_V[@]}" ;;
+    fig5v-report)
+        OUT=docs/reproduction/paper_fig5_no_v
+        RUNS=()  # the sizes trained so far (n = 8 is the 75-input question's run); claim 1 says "incomplete" until all are
+        for run in $SWEEPS/paper_fig5_no_v $SWEEPS/paper_inputs75/n8_no_v; do [ -e "$run" ] && RUNS+=("$run"); done
+        # the kept networks are written outside docs/ (the Fig. 5 study's 7.5 MB are the published ones), in
+        # float16 as those are, so that both diagonals are evaluated from networks rounded alike
+        KEPT=$SWEEPS/paper_fig5_no_v_kept
+        stamp "no v: training table, kept networks (best 5 of 10, float16), the diagonal N_i^i at noise 0"
+        python -m boxpush.analysis.training_table "${RUNS[@]}" --out "$OUT/training.csv"
+        python -m boxpush.evaluation.kept "${RUNS[@]}" --out "$KEPT"
+        for kept in "$KEPT"/kept_networks_n*.pt; do
+            i=${kept##*_n}; i=${i%.pt}
+            python evaluate.py "sources=[$kept]" "train_sizes=[$i]" "test_sizes=[$i]" "noise=[0.0]" \
+                output_dir="$OUT/diagonal/n$i"
+            rm -f "$OUT/diagonal/n$i"/*.png  # a 1 x 1 matrix's figures show one number each
+        done
+        stamp "no v: claim 1 on its diagonal, and its diagonal minus the Fig. 5 study's"
+        python -m boxpush.studies.variant_diagonal docs/reproduction/paper_fig5 "$OUT" | tee "$OUT/diagonal.md" ;;
     fig5a) fig5_sizes 10,9 ;;
     fig5b) fig5_sizes 8,7 ;;
     fig5c) fig5_sizes 6,5 ;;
@@ -178,7 +198,7 @@ part() {
         python -m boxpush.studies.report --runs $SWEEPS/fig4 $SWEEPS/fig5 --ablation $SWEEPS/fig4 --transfer "$OUT" \
             --out "$OUT" | tee "$OUT/report.txt" ;;
     *)
-        echo "reproduce_study.sh: unknown part '$1' (fig4, fig4-report, fig4b, fig4-16-report, fig5a, fig5b, fig5c, fig5d, fig5e, fig5-report, sensitivity, sensitivity-report, inputs75a, inputs75b, inputs75-report, fig5v-a ... fig5v-e, short)" >&2
+        echo "reproduce_study.sh: unknown part '$1' (fig4, fig4-report, fig4b, fig4-16-report, fig5a, fig5b, fig5c, fig5d, fig5e, fig5-report, sensitivity, sensitivity-report, inputs75a, inputs75b, inputs75-report, fig5v-a ... fig5v-e, fig5v-report, short)" >&2
         exit 2 ;;
     esac
 }

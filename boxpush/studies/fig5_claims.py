@@ -90,13 +90,12 @@ def contrast(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray | None:
     return None if a is None or b is None else a - b
 
 
-def linear_ci(
-    m: Matrix, weights: np.ndarray, confidence: float = CONFIDENCE, resamples: int = RESAMPLES, seed: int = 0
-) -> dict:
-    """The statistic Σ weights · cell means with its replica-level interval (the module's docstring)."""
+def row_terms(m: Matrix, weights: np.ndarray, rng: np.random.Generator, resamples: int = RESAMPLES):
+    """The point value of Σ weights · cell means, and each row's variance term and degrees of freedom (K − 1)
+    (the module's docstring); None for the terms when a weighted row has fewer than 2 kept replicas or no
+    finite variance."""
     used = weights != 0
     point = float(np.sum(weights[used] * m.mean[used]))
-    rng = np.random.default_rng(seed)
     var_terms, dfs = [], []
     for r in range(len(m.train_sizes)):
         w = weights[:, r]  # [P, J]
@@ -106,19 +105,44 @@ def linear_ci(
         kept = np.flatnonzero(count.sum(0) > 0)  # the row's kept replicas
         K = len(kept)
         if K < 2:
-            return {"value": point, "ci95": (math.nan, math.nan), "se": math.nan, "df": math.nan}
+            return point, None
         count = count[:, kept]
         total = np.nan_to_num(m.replica_mean[:, r][..., kept]) * count  # [P, J, K] score sums
         var = cluster_bootstrap_variance(count, total, w, resamples, rng)
         if not math.isfinite(var):
-            return {"value": point, "ci95": (math.nan, math.nan), "se": math.nan, "df": math.nan}
+            return point, None
         var_terms.append(var)
         dfs.append(K - 1)
-    u = np.array(var_terms)
+    return point, (var_terms, dfs)
+
+
+def t_interval(point: float, terms, confidence: float = CONFIDENCE) -> dict:
+    """``point`` ± t_df · SE from independent variance terms and their dfs (Welch–Satterthwaite's df)."""
+    if terms is None:
+        return {"value": point, "ci95": (math.nan, math.nan), "se": math.nan, "df": math.nan}
+    u, dfs = np.array(terms[0]), np.array(terms[1])
     se = float(np.sqrt(u.sum()))
-    df = float(u.sum() ** 2 / np.sum(u**2 / np.array(dfs))) if u.sum() > 0 else float(max(dfs))
+    df = float(u.sum() ** 2 / np.sum(u**2 / dfs)) if u.sum() > 0 else float(max(dfs))
     half = stats.t.ppf(1 - (1 - confidence) / 2, df) * se
     return {"value": point, "ci95": (point - half, point + half), "se": se, "df": df}
+
+
+def linear_ci(
+    m: Matrix, weights: np.ndarray, confidence: float = CONFIDENCE, resamples: int = RESAMPLES, seed: int = 0
+) -> dict:
+    """The statistic Σ weights · cell means with its replica-level interval (the module's docstring)."""
+    return t_interval(*row_terms(m, weights, np.random.default_rng(seed), resamples), confidence)
+
+
+def difference_ci(
+    a: tuple[Matrix, np.ndarray], b: tuple[Matrix, np.ndarray], confidence: float = CONFIDENCE, seed: int = 0
+) -> dict:
+    """Statistic a minus statistic b, each ``(matrix, weights)``, from two matrices that share no replica (two
+    studies): the variance is the sum of both matrices' row terms, with Welch–Satterthwaite's df over them."""
+    rng = np.random.default_rng(seed)
+    (pa, ta), (pb, tb) = row_terms(*a, rng), row_terms(*b, rng)
+    terms = None if ta is None or tb is None else (ta[0] + tb[0], ta[1] + tb[1])
+    return t_interval(pa - pb, terms, confidence)
 
 
 def _sizes(sizes: list[int]) -> str:
@@ -239,6 +263,25 @@ def transfer_model_weights(m: Matrix, noise: int) -> dict[str, np.ndarray] | Non
     return out
 
 
+CLAIM_1 = "same-size score N_i^i above 90"
+CLAIM_1_TEST = "every diagonal cell's family interval above 90 (does not hold: one wholly below 90)"
+
+
+def diagonal_above_90(m: Matrix) -> tuple[str, str, dict, str]:
+    """Claim 1 on the diagonal cells at noise 0 of ``m``: the claim, its test, its numbers (each N_i^i with its
+    95 % and family intervals, and the sizes whose family lower bound is above 90) and its outcome, an
+    intersection-union test: holds if every cell's family interval lies above 90, does not hold if one lies
+    wholly below."""
+    k0 = m.noise.index(0.0)
+    diag = {i: with_family(linear_ci(m, group(m, [(i, i)], k0))) for i in m.train_sizes if i in m.test_sizes}
+    if not diag or not _tested(*diag.values()):
+        verdict = UNTESTED
+    else:
+        verdict = every(*(directional({**d, "value": d["value"] - 90}) for d in diag.values()))
+    above = [i for i, d in diag.items() if d["ci_family"][0] > 90]
+    return CLAIM_1, CLAIM_1_TEST, {"diagonal": diag, "lower_bound_above_90": above}, verdict
+
+
 def claims(m: Matrix, diagonal: Matrix | None = None) -> list[dict]:
     """The seven claims, each with its numbers and an outcome by the primary test stated in
     docs/reproduction.md (as amended): holds, does not hold, or not established, on the family's
@@ -262,17 +305,7 @@ def claims(m: Matrix, diagonal: Matrix | None = None) -> list[dict]:
         )
 
     # 1. every diagonal cell above 90 (an intersection-union test: each cell on its own interval)
-    diag = {i: ci(group(m, [(i, i)], k0)) for i in I if i in J}
-    if not diag or not _tested(*diag.values()):
-        verdict = UNTESTED
-    else:
-        verdict = every(*(directional({**d, "value": d["value"] - 90}) for d in diag.values()))
-    add(
-        "same-size score N_i^i above 90",
-        "every diagonal cell's family interval above 90 (does not hold: one wholly below 90)",
-        {"diagonal": diag, "lower_bound_above_90": [i for i, d in diag.items() if d["ci_family"][0] > 90]},
-        verdict,
-    )
+    add(*diagonal_above_90(m))
 
     # 2. a rise from i = 1-4 to i = 5-10, and a plateau from i = 5 on
     rise = ci(contrast(group(m, [(i, i) for i in range(5, 11)], k0), group(m, [(i, i) for i in range(1, 5)], k0)))
