@@ -406,24 +406,64 @@ def test_the_sweep_summary_names_the_bad_job_and_its_reason(sweep_with_a_bad_job
     assert "\n" not in reason
 
 
-def test_two_design_workers_share_one_journal_study_on_slurm(cluster, tmp_path):
+def test_two_design_workers_share_one_journal_study_on_slurm_and_a_signalled_trial_resumes(cluster, tmp_path):
     """design.py -m worker=0,1 with the Slurm launcher: two array tasks, one journal file (the storage for a
-    shared file system), six trials between them, each run once, in its own folder."""
+    shared file system), six trials between them, each run once, in its own folder.
+
+    One task gets SIGUSR2, what Slurm sends before a time limit, while a trial trains: the trainer
+    checkpoints, the trial is failed and queued again, submitit requeues the task, and the retry (whichever
+    worker takes it) resumes the trial's folder from that checkpoint and finishes it. The signal is sent with
+    ``scancel --signal=USR2`` once the trial has written its first checkpoint, so that it lands inside a
+    trial on any machine; a real limit's signal comes at a fixed time, wherever the worker is (train.py's
+    time-limit test above takes that path; submitit reads this one as a pre-emption, its limit being far)."""
     import optuna
+    from optuna.storages import RetryHeartbeatStaleTrialCallback
     from optuna.storages.journal import JournalFileBackend
 
-    work = tmp_path / "work"
+    from boxpush.design.search import INTERRUPTED
+
+    work, sweep = tmp_path / "work", tmp_path / "sweep"
     work.mkdir()
-    args = helpers.design_args("slurm", 6, helpers.TINY_TRIAL, "design.storage=journal", "design.baseline={}")
+    steps = 600  # 500 env steps after the first checkpoint: more than a second even on a fast machine
+    trial = [o for o in helpers.TINY_TRIAL if not o.startswith("train.env_steps")] + [f"train.env_steps={steps}"]
+    args = helpers.design_args("slurm", 6, trial, "design.storage=journal", "design.baseline={}")
     proc = cluster.launch(
-        helpers.DESIGN, "-m", "worker=0,1", *SLURM, NO_LIMIT, *args, sweep=tmp_path / "sweep", cwd=work
+        helpers.DESIGN, "-m", "worker=0,1", *SLURM, NO_LIMIT, *args, sweep=sweep, cwd=work, wait=False
     )
+    trials_dir = work / "outputs/design/slurm/trials"
+    try:
+        deadline = time.time() + HANG_S
+        while not list(trials_dir.glob("*/checkpoint.pt")):  # a trial's training loop is under way
+            assert proc.poll() is None and time.time() < deadline, tail(proc)
+            time.sleep(0.1)
+        (folder,) = [p.parent for p in trials_dir.glob("*/checkpoint.pt")][:1]
+        # the array task training it: the one whose worker took that trial (the folder is its number)
+        took = f"design: trial {int(folder.name)}, worker "
+        (log,) = [p for p in sweep.glob(".submitit/*/*_log.out") if took in p.read_text()]
+        task = log.parent.name  # <array job id>_<task id>
+        cluster.run("scancel", "--signal=USR2", task)
+        finish(proc, HANG_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
     assert proc.returncode == 0, tail(proc)
+    logs = job_logs(sweep)
+    assert "worker 0 (" in logs and "worker 1 (" in logs, "both array tasks joined the study"
+    assert "Requeued job" in logs, logs[-3000:]  # submitit's own line
+    trial_log = (folder / "train.log").read_text()  # (a trial's trainer writes to its folder, not the job's log)
+    stops = re.findall(r"boxpush: stopped by SIGUSR2 at env step ([\d,]+)", trial_log)
+    resumes = re.findall(r"resumed from \S+ at env step ([\d,]+)", trial_log)
+    assert len(stops) == 1 and resumes == stops and stops[0] != "0", (stops, resumes, trial_log[-3000:])
     storage = optuna.storages.JournalStorage(JournalFileBackend(str(work / "outputs/design/slurm.journal")))
     trials = optuna.load_study(study_name="slurm", storage=storage).get_trials()
-    # six, or seven where both tasks found the study one short at the same moment
-    assert len(trials) in (6, 7) and all(t.state == optuna.trial.TrialState.COMPLETE for t in trials), tail(proc)
-    logs = job_logs(tmp_path / "sweep")
-    assert "worker 0 (" in logs and "worker 1 (" in logs, "both array tasks joined the study"
-    folders = [work / t.user_attrs["run_dir"] for t in trials]
-    assert len(set(folders)) == len(trials) and all((f / "result.json").exists() for f in folders)
+    State = optuna.trial.TrialState
+    (failed,) = [t for t in trials if t.state == State.FAIL]
+    assert INTERRUPTED in failed.user_attrs["reason"] and "queued again" in failed.user_attrs["reason"]
+    done = [t for t in trials if t.state == State.COMPLETE]
+    # six, or seven where both tasks found the study one short at the same moment; nothing left running
+    assert len(done) in (6, 7) and len(done) + 1 == len(trials), [t.state for t in trials]
+    (retry,) = [t for t in done if failed.number in RetryHeartbeatStaleTrialCallback.retry_history(t)]
+    assert retry.user_attrs["run_dir"] == failed.user_attrs["run_dir"] and retry.params == failed.params
+    assert json.loads((work / retry.user_attrs["run_dir"] / "result.json").read_text())["env_steps"] == steps
+    folders = [work / t.user_attrs["run_dir"] for t in done]
+    assert len(set(folders)) == len(done) and all((f / "result.json").exists() for f in folders)
