@@ -300,9 +300,12 @@ def test_a_reset_keeps_the_final_observation_of_the_finished_episode():
         assert not torch.equal(after["agents", "observation"][1], final[1])  # world 1 starts anew
 
 
-@pytest.mark.parametrize("on_wall", ["end", "continue"])
-def test_fast_maybe_reset_equals_torchrl_generic_path(on_wall):
-    """BoxPushEnv.maybe_reset skips TorchRL's generic merge; its result must be the same, leaf for leaf."""
+@pytest.mark.parametrize("on_wall, extra", [("end", False), ("continue", False), ("end", True)])
+def test_fast_step_and_maybe_reset_equals_torchrl_generic_path(on_wall, extra):
+    """BoxPushEnv.step_and_maybe_reset skips TorchRL's step bookkeeping and maybe_reset its generic merge; the
+    results must be TorchRL's generic step, step_mdp and maybe_reset's, leaf for leaf. ``extra``: the
+    tensordict also holds a key the env does not know (a policy's Q-values), which step_mdp carries to the
+    next root: that case takes TorchRL's own path."""
     make = lambda: BoxPushEnv(batch_size=16, n_agents=3, max_steps=12, on_wall=on_wall, seed=5)
     fast, generic = make(), make()
     td_f, td_g = fast.reset(), generic.reset()
@@ -312,14 +315,21 @@ def test_fast_maybe_reset_equals_torchrl_generic_path(on_wall):
         action = torch.randint(0, 6, (16, 3), generator=gen)
         td_f.set(("agents", "action"), action)
         td_g.set(("agents", "action"), action.clone())
+        if extra:
+            q = torch.rand(16, 3, 6, generator=gen)
+            td_f.set(("agents", "action_value"), q)
+            td_g.set(("agents", "action_value"), q.clone())
+        assert fast._plain_step(td_f) is not extra
         out_f, td_f = fast.step_and_maybe_reset(td_f)
-        out_g = generic.step(td_g)
+        out_g = EnvBase.step(generic, td_g)
         td_g = EnvBase.maybe_reset(generic, generic._step_mdp(out_g))
         resets += int(out_f["next", "done"].sum())
         for a, b in ((out_f, out_g), (td_f, td_g)):
             assert set(a.keys(True, True)) == set(b.keys(True, True))
             for k in a.keys(True, True):
                 assert torch.equal(a[k], b[k]), k
+        # the next root is a tensordict of its own: an action set in it does not reach the stored step
+        assert td_f.get("agents") is not out_f.get(("next", "agents"))
     assert resets >= 16  # every world restarted at least about once
 
 

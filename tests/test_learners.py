@@ -257,7 +257,7 @@ def test_the_memory_writes_what_torchrls_own_storage_writes(monkeypatch):
         td["agents", "action"] = torch.randint(0, 6, (S, N))
         out, td = env.step_and_maybe_reset(td)
         for memory in memories:
-            memory.extend(transition(out).unsqueeze(0))
+            memory.extend(transition(out))
     fast, reference = (m.storage for m in memories)
     assert len(fast) == len(reference) == 50 and fast._last_cursor == reference._last_cursor
     # (target is NaN until the learners compute it, in both)

@@ -131,6 +131,7 @@ class BoxPushEnv(EnvBase):
             (np.tile(self.target_pos, (B, 1)), np.full(B, self.target_angle)) if self.task.target.moves else None
         )
         self._dv_np, self._dw_np = self._dv_table.numpy(), self._dw_table.numpy()
+        self._step_input_keys = None  # (step_and_maybe_reset's plain case, found at its first call)
         self.steps = torch.zeros(B, dtype=torch.int64)
         self._steps = self.steps.numpy()  # the same memory: numpy's view for the per-step arithmetic
         self._observe()
@@ -343,6 +344,39 @@ class BoxPushEnv(EnvBase):
         else:
             out.set(key, torch.where(done.view(-1, 1, 1), self._now.obs.unsqueeze(1), obs))
         return out
+
+    def step_and_maybe_reset(self, tensordict: TensorDictBase) -> tuple[TensorDictBase, TensorDictBase]:
+        """``EnvBase.step_and_maybe_reset``'s result, without its generic bookkeeping.
+
+        For the tensordicts this env hands out (with an action added), TorchRL's ``step`` and ``step_mdp`` only
+        check what ``_step`` already guarantees (every done key present, the reward in its spec's shape) and
+        copy the step's output and the action into a new root without the reward: a quarter of a small team's
+        env step.
+        Anything else goes the generic way: a tensordict with other keys (a policy's Q-values, a collector's
+        ids, a ``"next"`` preset, partial steps), another shape or device, type checks or post-step hooks.
+        Equal to the generic path leaf for leaf (tests/test_env.py)."""
+        if not self._plain_step(tensordict):
+            return super().step_and_maybe_reset(tensordict)
+        out = self._step(tensordict)
+        tensordict.set("next", out)
+        # step_mdp's next root: the step's output and the action taken, its tensors shared and its structure
+        # its own (the generic maybe_reset, when every world finishes, updates the root in place)
+        root = out.exclude(*self.reward_keys).clone(recurse=False)
+        for key in self.action_keys:
+            root.set(key, tensordict.get(key))
+        return tensordict, self.maybe_reset(root)
+
+    def _plain_step(self, tensordict: TensorDictBase) -> bool:
+        if self.run_type_checks or self._post_step_mdp_hooks is not None:
+            return False
+        if self.__dict__.get("_torchrl_native_autoreset", False):
+            return False
+        if tensordict.batch_size != self.batch_size or tensordict.device != self.device:
+            return False
+        if self._step_input_keys is None:  # the leaves of a reset's tensordict, and the action
+            obs = torch.zeros(self.observation_spec["agents", "observation"].shape[::2])  # [B, obs]
+            self._step_input_keys = {*self._pack_reset(obs).keys(True, True), *self.action_keys}
+        return set(tensordict.keys(True, True)) == self._step_input_keys
 
     def _step(self, tensordict: TensorDictBase) -> TensorDict:
         action = tensordict.get(("agents", "action"))

@@ -169,7 +169,7 @@ class IQLearners:
 
     def observe(self, step: TensorDictBase) -> None:
         """Store one env step (``env.step`` output with ``next``), advance ε and the target counter."""
-        item = transition(step).unsqueeze(0)  # one item: this step of every replica
+        item = transition(step)  # one item: this step of every replica
         if self.device.type != "cpu":
             item = item.to(self.device)
         slot = self.memory.extend(item)

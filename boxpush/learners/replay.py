@@ -23,7 +23,8 @@ from torchrl.data import LazyTensorStorage, RandomSampler
 
 
 def transition(step: TensorDictBase) -> TensorDict:
-    """The replay item of one env step (``env.step`` output with ``next``): one entry per world ``[B]``.
+    """The replay item of one env step (``env.step`` output with ``next``): one entry of the memory, ``[1, B]``
+    (this step of every world; built with the leading 1 rather than unsqueezed: a third of the cost).
 
     The observation and flags are those of agent 0, which every agent shares; the reward is each agent's
     ``[B, n]``. ``target`` holds each agent's TD target once the learners have computed it (NaN until then).
@@ -34,17 +35,17 @@ def transition(step: TensorDictBase) -> TensorDict:
     B = action.shape[0]
     return TensorDict(
         {
-            "observation": agents.get("observation")[:, 0],
-            "action": action,
-            "target": torch.full(action.shape, float("nan")),
+            "observation": agents.get("observation")[None, :, 0],
+            "action": action[None],
+            "target": torch.full((1, *action.shape), float("nan")),
             "next": {
-                "observation": next_agents.get("observation")[:, 0],
-                "reward": next_agents.get("reward")[..., 0],
-                "done": next_agents.get("done")[:, 0, 0],
-                "terminated": next_agents.get("terminated")[:, 0, 0],
+                "observation": next_agents.get("observation")[None, :, 0],
+                "reward": next_agents.get("reward")[None, ..., 0],
+                "done": next_agents.get("done")[None, :, 0, 0],
+                "terminated": next_agents.get("terminated")[None, :, 0, 0],
             },
         },
-        batch_size=[B],
+        batch_size=[1, B],
     )
 
 
