@@ -333,6 +333,28 @@ def test_fast_step_and_maybe_reset_equals_torchrl_generic_path(on_wall, extra):
     assert resets >= 16  # every world restarted at least about once
 
 
+def test_only_the_envs_own_tensordicts_take_the_plain_step():
+    """Entries the env does not know (even ones that are no tensor leaf) send a step TorchRL's generic way,
+    which carries them to the next root; so does a tensordict of another shape."""
+    from tensordict import NonTensorData
+
+    env = BoxPushEnv(batch_size=3, n_agents=2, seed=0)
+    td = env.reset()
+    td.set(("agents", "action"), torch.zeros(3, 2, dtype=torch.int64))
+    assert env._plain_step(td)
+    for key, value in [
+        ("note", NonTensorData("a note", batch_size=[3])),
+        ("empty", TensorDict({}, batch_size=[3])),
+        (("agents", "chosen_action_value"), torch.zeros(3, 2, 1)),
+    ]:
+        other = td.clone()
+        other.set(key, value)
+        assert not env._plain_step(other), key
+        _, root = env.step_and_maybe_reset(other)
+        assert key in root.keys(True), key
+    assert not env._plain_step(td[:2])
+
+
 def test_restart_states_computed_by_the_step_equal_the_physics_read_back():
     """A finishing step computes its worlds' next start states ahead, before the boxes are placed: they must
     be the states the physics reports after placing, bit for bit, whether maybe_reset or reset follows."""

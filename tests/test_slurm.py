@@ -408,7 +408,7 @@ def test_the_sweep_summary_names_the_bad_job_and_its_reason(sweep_with_a_bad_job
 
 def test_two_design_workers_share_one_journal_study_on_slurm_and_a_signalled_trial_resumes(cluster, tmp_path):
     """design.py -m worker=0,1 with the Slurm launcher: two array tasks, one journal file (the storage for a
-    shared file system), six trials between them, each run once, in its own folder.
+    shared file system), four trials between them, each run once, in its own folder.
 
     One task gets SIGUSR2, what Slurm sends before a time limit, while a trial trains: the trainer
     checkpoints, the trial is failed and queued again, submitit requeues the task, and the retry (whichever
@@ -424,9 +424,10 @@ def test_two_design_workers_share_one_journal_study_on_slurm_and_a_signalled_tri
 
     work, sweep = tmp_path / "work", tmp_path / "sweep"
     work.mkdir()
-    steps = 600  # 500 env steps after the first checkpoint: more than a second even on a fast machine
+    steps = 1000  # 900 env steps after the first checkpoint: a few seconds even on a fast machine
     trial = [o for o in helpers.TINY_TRIAL if not o.startswith("train.env_steps")] + [f"train.env_steps={steps}"]
-    args = helpers.design_args("slurm", 6, trial, "design.storage=journal", "design.baseline={}")
+    # no pruning: a pruned trial would be neither complete nor the signalled one
+    args = helpers.design_args("slurm", 4, trial, "design.storage=journal", "design.baseline={}", "design.pruner=none")
     proc = cluster.launch(
         helpers.DESIGN, "-m", "worker=0,1", *SLURM, NO_LIMIT, *args, sweep=sweep, cwd=work, wait=False
     )
@@ -460,8 +461,8 @@ def test_two_design_workers_share_one_journal_study_on_slurm_and_a_signalled_tri
     (failed,) = [t for t in trials if t.state == State.FAIL]
     assert INTERRUPTED in failed.user_attrs["reason"] and "queued again" in failed.user_attrs["reason"]
     done = [t for t in trials if t.state == State.COMPLETE]
-    # six, or seven where both tasks found the study one short at the same moment; nothing left running
-    assert len(done) in (6, 7) and len(done) + 1 == len(trials), [t.state for t in trials]
+    # four, or five where both tasks found the study one short at the same moment; nothing left running
+    assert len(done) in (4, 5) and len(done) + 1 == len(trials), [t.state for t in trials]
     (retry,) = [t for t in done if failed.number in RetryHeartbeatStaleTrialCallback.retry_history(t)]
     assert retry.user_attrs["run_dir"] == failed.user_attrs["run_dir"] and retry.params == failed.params
     assert json.loads((work / retry.user_attrs["run_dir"] / "result.json").read_text())["env_steps"] == steps

@@ -23,6 +23,8 @@ def protocol(train_sizes, test_sizes, noise, **changes):
         "score": "goal reward",
         "top_k": {str(i): K for i in train_sizes},
         "replicas_available": {str(i): 2 * K for i in train_sizes},
+        "test_task": {"name": "t"},
+        "world": {"max_steps": 150, "obs_scalars": ["alpha", "beta", "omega", "v"]},
         **changes,
     }
 
@@ -48,9 +50,9 @@ def baseline(tmp_path, level=94.0, seed=0):
     return tmp_path / "base", m
 
 
-def variant(tmp_path, levels: dict[int, float], seed=1, spread=1.0, noise=(0.0,), **changes):
+def variant(tmp_path, levels: dict[int, float], rng_seed=1, spread=1.0, noise=(0.0,), **changes):
     """A variant folder: diagonal/n<i>/transfer.json, N_i^i's kept replicas about ``levels[i]``."""
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(rng_seed)
     cells = {}
     for i, level in levels.items():
         cells[i] = level + rng.normal(0, spread, size=(1, 1, 1, K))
@@ -67,7 +69,8 @@ def run(tmp_path, base, var, capsys):
 
 def test_a_high_diagonal_holds_and_each_difference_is_the_two_studies_cell_means(tmp_path, capsys):
     base, m = baseline(tmp_path)
-    var, cells = variant(tmp_path, {i: 96.0 for i in SIZES})
+    no_v = {"max_steps": 150, "obs_scalars": ["alpha", "beta", "omega"]}  # the layout is what a variant changes
+    var, cells = variant(tmp_path, {i: 96.0 for i in SIZES}, world=no_v)
     result, printed = run(tmp_path, base, var, capsys)
     assert result["claim_1"]["verdict"] == "holds"
     assert result["claim_1"]["numbers"]["lower_bound_above_90"] == SIZES
@@ -76,8 +79,10 @@ def test_a_high_diagonal_holds_and_each_difference_is_the_two_studies_cell_means
         ours, theirs = cells[i][0, 0, 0], m[0, i - 1, i - 1]
         assert d["value"] == pytest.approx(ours.mean() - theirs.mean(), abs=1e-9)
         # equal episodes per replica: the cluster bootstrap's SE is about Welch's over replica means
-        welch = math.sqrt(ours.var(ddof=1) / K + theirs.var(ddof=1) / K)
-        assert d["se"] == pytest.approx(welch, rel=0.15)
+        u, w = ours.var(ddof=1) / K, theirs.var(ddof=1) / K
+        assert d["se"] == pytest.approx(math.sqrt(u + w), rel=0.15)
+        welch_df = (u + w) ** 2 / (u**2 / (K - 1) + w**2 / (K - 1))
+        assert d["df"] == pytest.approx(welch_df, rel=0.3)
         lo, hi = d["ci95"]
         flo, fhi = d["ci_family"]
         assert flo < lo < d["value"] < hi < fhi
@@ -108,6 +113,9 @@ def test_one_size_wholly_below_90_fails_claim_1_and_missing_sizes_make_it_incomp
         ({"episodes": 2 * K * EPISODES}, "episodes = 200, the baseline's 100"),
         ({"top_k": {"4": K - 1}}, "top_k of size 4 = 4, the baseline's 5"),
         ({"noise": [0.1]}, "no noise-0 level"),
+        ({"seed": 1}, "seed = 1, the baseline's 0"),
+        ({"world": {"max_steps": 100, "obs_scalars": ["alpha"]}}, "world (but obs_scalars)"),
+        ({"replicas_available": {}}, "replicas_available of size 4 = None, the baseline's 10"),
     ],
 )
 def test_a_diagonal_measured_otherwise_is_refused_in_one_line(tmp_path, capsys, changes, message):

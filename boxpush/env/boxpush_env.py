@@ -350,10 +350,11 @@ class BoxPushEnv(EnvBase):
 
         For the tensordicts this env hands out (with an action added), TorchRL's ``step`` and ``step_mdp`` only
         check what ``_step`` already guarantees (every done key present, the reward in its spec's shape) and
-        copy the step's output and the action into a new root without the reward: a quarter of a small team's
-        env step.
-        Anything else goes the generic way: a tensordict with other keys (a policy's Q-values, a collector's
-        ids, a ``"next"`` preset, partial steps), another shape or device, type checks or post-step hooks.
+        copy the step's output and the action into a new root without the reward: about a sixth of a small
+        team's env step.
+        Anything else goes the generic way: a tensordict with other entries (a policy's Q-values, a collector's
+        ids, non-tensor data, an empty sub-tensordict, a ``"next"`` preset, partial steps), another shape or
+        device, type checks, post-step hooks or a compiled step.
         Equal to the generic path leaf for leaf (tests/test_env.py)."""
         if not self._plain_step(tensordict):
             return super().step_and_maybe_reset(tensordict)
@@ -369,14 +370,14 @@ class BoxPushEnv(EnvBase):
     def _plain_step(self, tensordict: TensorDictBase) -> bool:
         if self.run_type_checks or self._post_step_mdp_hooks is not None:
             return False
-        if self.__dict__.get("_torchrl_native_autoreset", False):
+        if self.__dict__.get("_torchrl_native_autoreset", False) or "_compiled_step_and_maybe_reset" in self.__dict__:
             return False
         if tensordict.batch_size != self.batch_size or tensordict.device != self.device:
             return False
-        if self._step_input_keys is None:  # the leaves of a reset's tensordict, and the action
+        if self._step_input_keys is None:  # the entries (nodes too) of a reset's tensordict, and the action
             obs = torch.zeros(self.observation_spec["agents", "observation"].shape[::2])  # [B, obs]
-            self._step_input_keys = {*self._pack_reset(obs).keys(True, True), *self.action_keys}
-        return set(tensordict.keys(True, True)) == self._step_input_keys
+            self._step_input_keys = {*self._pack_reset(obs).keys(True), *self.action_keys}
+        return set(tensordict.keys(True)) == self._step_input_keys
 
     def _step(self, tensordict: TensorDictBase) -> TensorDict:
         action = tensordict.get(("agents", "action"))

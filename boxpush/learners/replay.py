@@ -24,10 +24,10 @@ from torchrl.data import LazyTensorStorage, RandomSampler
 
 def transition(step: TensorDictBase) -> TensorDict:
     """The replay item of one env step (``env.step`` output with ``next``): one entry of the memory, ``[1, B]``
-    (this step of every world; built with the leading 1 rather than unsqueezed: a third of the cost).
+    (this step of every world; built with the leading 1 rather than unsqueezed: about half the cost).
 
     The observation and flags are those of agent 0, which every agent shares; the reward is each agent's
-    ``[B, n]``. ``target`` holds each agent's TD target once the learners have computed it (NaN until then).
+    ``[1, B, n]``. ``target`` holds each agent's TD target once the learners have computed it (NaN until then).
     """
     nxt = step.get("next")
     agents, next_agents = step.get("agents"), nxt.get("agents")

@@ -135,12 +135,16 @@ def linear_ci(
 
 
 def difference_ci(
-    a: tuple[Matrix, np.ndarray], b: tuple[Matrix, np.ndarray], confidence: float = CONFIDENCE, seed: int = 0
+    a: tuple[Matrix, np.ndarray],
+    b: tuple[Matrix, np.ndarray],
+    confidence: float = CONFIDENCE,
+    resamples: int = RESAMPLES,
+    seed: int = 0,
 ) -> dict:
     """Statistic a minus statistic b, each ``(matrix, weights)``, from two matrices that share no replica (two
     studies): the variance is the sum of both matrices' row terms, with Welch–Satterthwaite's df over them."""
     rng = np.random.default_rng(seed)
-    (pa, ta), (pb, tb) = row_terms(*a, rng), row_terms(*b, rng)
+    (pa, ta), (pb, tb) = row_terms(*a, rng, resamples), row_terms(*b, rng, resamples)
     terms = None if ta is None or tb is None else (ta[0] + tb[0], ta[1] + tb[1])
     return t_interval(pa - pb, terms, confidence)
 

@@ -6,7 +6,8 @@
 diagonal cells at noise 0 are claim 1's). ``VARIANT_DIR`` holds ``diagonal/n<i>/transfer.json``: one file per
 training size i, each ``evaluate.py``'s cell N_i^i (test size i) of the variant's kept networks at noise 0
 (``scripts/reproduce_study.sh fig5v-report``). Both must be measured alike: the same episodes per cell,
-evaluation seed, C_r, score, and per size the same kept and available replicas (else refused).
+evaluation seed, C_r, score, test task and world (but the observation layout, which is what a variant may
+change), and per size the same kept and available replicas (else refused).
 
 Reported (the test stated in docs/reproduction.md, "The 75-input question"):
 
@@ -15,7 +16,8 @@ Reported (the test stated in docs/reproduction.md, "The 75-input question"):
 * each size's N_i^i, variant minus baseline, and the diagonal mean (each size weighing the same, over the
   sizes both have) variant minus baseline: the two studies share no replica, so each difference's variance is
   the sum of both studies' row terms (``fig5_claims.difference_ci``), with its 95 % and family intervals.
-  These are reported, not tested (no outcome was stated for them).
+  These are reported, not tested (no outcome was stated for them). Both are evaluated with the same seed, so
+  from the same start poses, which correlates them positively: the intervals are, if anything, too wide.
 
 Writes every number to ``--out`` (default VARIANT_DIR/diagonal.json) and prints a Markdown table.
 """
@@ -36,10 +38,11 @@ from .fig5_claims import (
     difference_ci,
     fmt,
     group,
-    interval_at,
+    with_family,
 )
 
-SAME = ("episodes", "seed", "rotation_weight", "score")  # and, per size, top_k and replicas_available
+SAME = ("episodes", "seed", "rotation_weight", "score", "test_task")  # and the world, and per size top_k and
+# replicas_available
 SIZES = list(range(1, 11))  # claim 1 is about every size 1-10
 
 
@@ -59,8 +62,13 @@ def check_alike(base: dict, variant: dict[int, dict], noise: list[float]) -> Non
     for i, p in variant.items():
         if i not in base["train_sizes"]:
             raise ValueError(f"{p['path']}: the baseline has no row of training size {i}")
-        pairs = [(k, p[k], base[k]) for k in SAME]
-        pairs += [(f"{k} of size {i}", p[k][str(i)], base[k][str(i)]) for k in ("top_k", "replicas_available")]
+        pairs = [(k, p.get(k), base.get(k)) for k in SAME]
+        world = lambda q: {k: v for k, v in (q.get("world") or {}).items() if k != "obs_scalars"}  # noqa: E731
+        pairs.append(("world (but obs_scalars)", world(p), world(base)))
+        pairs += [
+            (f"{k} of size {i}", p.get(k, {}).get(str(i)), base.get(k, {}).get(str(i)))
+            for k in ("top_k", "replicas_available")
+        ]
         for key, theirs, ours in pairs:
             if theirs != ours:
                 raise ValueError(
@@ -80,11 +88,10 @@ def compare(baseline: Path, variant: Path) -> dict:
         verdict = f"incomplete ({verdict} on trained sizes {', '.join(map(str, var.train_sizes))})"
     kb, kv = base.noise.index(0.0), var.noise.index(0.0)
     sizes = [i for i in var.train_sizes if i in base.train_sizes and i in base.test_sizes]
-    family = lambda d: {**d, "ci_family": interval_at(d, FAMILY_CONFIDENCE)}
     per_size = {
-        i: family(difference_ci((var, group(var, [(i, i)], kv)), (base, group(base, [(i, i)], kb)))) for i in sizes
+        i: with_family(difference_ci((var, group(var, [(i, i)], kv)), (base, group(base, [(i, i)], kb)))) for i in sizes
     }
-    mean = family(
+    mean = with_family(
         difference_ci((var, group(var, [(i, i) for i in sizes], kv)), (base, group(base, [(i, i) for i in sizes], kb)))
     )
     return {
