@@ -49,8 +49,9 @@ def test_env_throughput_prints_a_row_per_team_size_with_the_rewards_ratio():
 
 
 def test_update_profile_accounts_for_the_update():
-    out = run("benchmarks/update_profile.py", "--config", "2x3", "--updates", "3", "--rows", "4")
-    assert "| _fused_adam_ |" in out or "| bmm |" in out
+    # every operator listed: which come first depends on the machine's load (a 4-row cut once listed neither)
+    out = run("benchmarks/update_profile.py", "--config", "2x3", "--updates", "3", "--rows", "1000")
+    assert "| _fused_adam_ |" in out and "| bmm |" in out and " others |" not in out, out[-1500:]
     limit = re.search(r"physical limit .*: ([\d.]+) ms .* measured ([\d.]+) ms", out)
     assert limit and 0 < float(limit.group(1)) and float(limit.group(2)) > 0, out[-800:]
     for part in ("the batched matrix products", "the fused Adam step", "everything else"):
