@@ -154,3 +154,21 @@ def run_until_checkpoints(run_dir: Path, k: int, cfg: RunConfig):
     with pytest.raises(Killed):
         trainer.run()
     return trainer
+
+
+def transfer_protocol(train_sizes, test_sizes, noise, replicas: int, episodes: int, changes=None) -> dict:
+    """A transfer.json protocol as ``evaluate.py`` writes it: ``replicas`` kept of twice as many per size, each
+    playing ``episodes`` per cell, seed 0, C_r 0.1, the goal-reward score; ``changes`` (a dict) replace or add
+    keys."""
+    return {
+        "train_sizes": train_sizes,
+        "test_sizes": test_sizes,
+        "noise": noise,
+        "episodes": replicas * episodes,
+        "seed": 0,
+        "rotation_weight": 0.1,
+        "score": "goal reward",
+        "top_k": {str(i): replicas for i in train_sizes},
+        "replicas_available": {str(i): 2 * replicas for i in train_sizes},
+        **(changes or {}),
+    }

@@ -4,6 +4,7 @@ import csv
 import json
 import math
 
+import helpers
 import numpy as np
 import pytest
 from scipy import stats
@@ -30,18 +31,7 @@ def folder(path, rows, shift=0.0, seed=0, K=5, episodes=20, scores=None, spread=
     )
     replica_mean[1] -= 2.0  # 10 % random actions cost 2 points in every cell
     data = {
-        "protocol": {
-            "train_sizes": rows,
-            "test_sizes": TEST_SIZES,
-            "noise": [0.0, 0.1],
-            "episodes": K * episodes,
-            "seed": 0,
-            "rotation_weight": 0.1,
-            "score": "goal reward",
-            "top_k": {str(i): K for i in rows},
-            "replicas_available": {str(i): 2 * K for i in rows},
-            **protocol,
-        },
+        "protocol": helpers.transfer_protocol(rows, TEST_SIZES, [0.0, 0.1], K, episodes, protocol),
         "mean": replica_mean.mean(-1).tolist(),
         "replica_mean": replica_mean.tolist(),
         "replica_episodes": np.full((I, J, K), episodes).tolist(),

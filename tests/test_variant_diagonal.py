@@ -3,6 +3,7 @@
 import json
 import math
 
+import helpers
 import numpy as np
 import pytest
 
@@ -13,20 +14,10 @@ K, EPISODES = 5, 20
 
 
 def protocol(train_sizes, test_sizes, noise, **changes):
-    return {
-        "train_sizes": train_sizes,
-        "test_sizes": test_sizes,
-        "noise": noise,
-        "episodes": K * EPISODES,
-        "seed": 0,
-        "rotation_weight": 0.1,
-        "score": "goal reward",
-        "top_k": {str(i): K for i in train_sizes},
-        "replicas_available": {str(i): 2 * K for i in train_sizes},
-        "test_task": {"name": "t"},
-        "world": {"max_steps": 150, "obs_scalars": ["alpha", "beta", "omega", "v"]},
-        **changes,
-    }
+    world = {"max_steps": 150, "obs_scalars": ["alpha", "beta", "omega", "v"]}
+    return helpers.transfer_protocol(
+        train_sizes, test_sizes, noise, K, EPISODES, {"test_task": {"name": "t"}, "world": world, **changes}
+    )
 
 
 def write(path, replica_mean, proto):
