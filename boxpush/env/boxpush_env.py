@@ -131,12 +131,13 @@ class BoxPushEnv(EnvBase):
             (np.tile(self.target_pos, (B, 1)), np.full(B, self.target_angle)) if self.task.target.moves else None
         )
         self._dv_np, self._dw_np = self._dv_table.numpy(), self._dw_table.numpy()
-        self._step_input_keys = None  # (step_and_maybe_reset's plain case, found at its first call)
         self.steps = torch.zeros(B, dtype=torch.int64)
         self._steps = self.steps.numpy()  # the same memory: numpy's view for the per-step arithmetic
         self._observe()
         self.rng = torch.Generator().manual_seed(0 if seed is None else seed)
         self._make_specs(B, n)
+        # what step_and_maybe_reset's plain case takes: every entry (nodes too) of a reset's tensordict, the action
+        self._step_input_keys = {*self._pack_reset(self._now.obs).keys(True), *self.action_keys}
         if seed is not None:
             self.set_seed(seed)
 
@@ -374,9 +375,6 @@ class BoxPushEnv(EnvBase):
             return False
         if tensordict.batch_size != self.batch_size or tensordict.device != self.device:
             return False
-        if self._step_input_keys is None:  # the entries (nodes too) of a reset's tensordict, and the action
-            obs = torch.zeros(self.observation_spec["agents", "observation"].shape[::2])  # [B, obs]
-            self._step_input_keys = {*self._pack_reset(obs).keys(True), *self.action_keys}
         return set(tensordict.keys(True)) == self._step_input_keys
 
     def _step(self, tensordict: TensorDictBase) -> TensorDict:
