@@ -9,8 +9,10 @@
 # Paper-length parts (Table 2 as written: ε annealed over 250,000 steps):
 #   fig4        n = 8, 8 replicas x 16,000 episodes, with and without R_rot (2 jobs side by side; ran in 84 min)
 #   fig4-report the ablation's numbers and figure into docs/reproduction/paper_length/
-#   fig4b       the same with seed 1: 8 more replicas per arm, independent of fig4's (Fig. 4 with 16 per arm)
-#   fig4-16-report  the 16-replica ablation (fig4 and fig4b pooled) into docs/reproduction/paper_length_16/
+#   fig4b       the same with seed 1: 8 more replicas per arm, independent of fig4's (Fig. 4 with 16 per arm);
+#               fig4 and fig4b each archive their runs into docs/reproduction/paper_length_16/runs/ (commit it:
+#               the two parts may run on two machines)
+#   fig4-16-report  the 16-replica ablation (the archived fig4 and fig4b pooled) into docs/reproduction/paper_length_16/
 #   fig5a       team sizes 10, 9; 10 replicas x 8,000 episodes each    (ran in 92 min, beside a third run)
 #   fig5b       team sizes 8, 7                                        (ran in 64 min)
 #   fig5c       team sizes 6, 5                                        (ran in 58 min)
@@ -51,6 +53,17 @@ inputs75_run() {  # one 75-input variant of n = 8 in the background: NAME SCALAR
         > $SWEEPS/paper_inputs75/$1.log 2>&1 &
 }
 
+# Fig. 4 with 16 replicas per arm is trained in two parts of about 85 min of both cores, which need not run on
+# one machine (outputs/ lives on one): each part archives its runs (run.json, result.json, the reports' columns of
+# episodes.csv, compressed: boxpush.analysis.archive) into the committed folder the report reads
+FIG4_ARCHIVE=docs/reproduction/paper_length_16/runs
+fig4_part() {  # SEED: 8 replicas per arm, with and without R_rot, then their archive
+    stamp "Fig. 4 at the paper's length, seed $1: 8 agents x 8 replicas x 16,000 episodes, with and without R_rot"
+    python train.py -m experiment=paper env.n_agents=8 train.n_seeds=8 seed=$1 reward=full,no_rotation \
+        hydra/launcher=local hydra.sweep.dir=$SWEEPS/paper_fig4
+    python -m boxpush.analysis.archive $SWEEPS/paper_fig4/n8_s$1_* --out $FIG4_ARCHIVE
+}
+
 fig5_sizes() {  # one Fig. 5 part: SIZES [NAME OVERRIDE]: the given team sizes, two jobs at a time, into the
     # Fig. 5 sweep folder (paper_fig5), or with NAME and a train.py OVERRIDE into paper_fig5_NAME
     local sweep=$SWEEPS/paper_fig5 subdir='n${env.n_agents}_s${seed}_full' extra=()
@@ -61,17 +74,11 @@ fig5_sizes() {  # one Fig. 5 part: SIZES [NAME OVERRIDE]: the given team sizes, 
 
 part() {
     case "$1" in
-    fig4)
-        stamp "Fig. 4 at the paper's length: 8 agents x 8 replicas x 16,000 episodes, with and without R_rot"
-        python train.py -m experiment=paper env.n_agents=8 train.n_seeds=8 reward=full,no_rotation \
-            hydra/launcher=local hydra.sweep.dir=$SWEEPS/paper_fig4 ;;
-    fig4b)
-        stamp "Fig. 4, second part: 8 agents x 8 more replicas (seed 1) x 16,000 episodes, with and without R_rot"
-        python train.py -m experiment=paper env.n_agents=8 train.n_seeds=8 seed=1 reward=full,no_rotation \
-            hydra/launcher=local hydra.sweep.dir=$SWEEPS/paper_fig4 ;;
+    fig4) fig4_part 0 ;;
+    fig4b) fig4_part 1 ;;
     fig4-16-report)
         stamp "Fig. 4 with 16 replicas per arm (seeds 0 and 1 pooled): the stated tests' numbers and outcomes"
-        python -m boxpush.studies.ablation $SWEEPS/paper_fig4 --then docs/reproduction/fig4_curves.csv \
+        python -m boxpush.studies.ablation $FIG4_ARCHIVE --then docs/reproduction/fig4_curves.csv \
             --out docs/reproduction/paper_length_16 ;;
     fig4-report)
         stamp "Fig. 4 numbers with intervals over replicas, the earlier study beside it"

@@ -167,3 +167,46 @@ def test_a_real_effect_under_the_margin_is_not_the_papers(tmp_path):
         res["outcomes"]["(c)/(d) without R_rot the reward reaches only about 80 % of the full capacity"]
         == "does not hold"
     )
+
+
+def test_parts_archived_on_another_machine_report_as_the_runs_themselves(tmp_path, capsys):
+    """A study trained in parts on machines whose outputs/ is lost: each part archived (run.json, result.json,
+    the reports' columns of episodes.csv, compressed) gives the same report, alone or pooled with a live part."""
+    from boxpush.analysis.archive import main as archive
+    from boxpush.analysis.curves import read_records
+    from boxpush.training.logging import ARCHIVED_COLUMNS
+
+    runs = study(tmp_path)
+    _, live = run_main(tmp_path, runs)
+    seed0 = [r for r in runs if r.name.endswith("part0")]
+    assert archive([*map(str, seed0), "--out", str(tmp_path / "archive")]) == 0
+    assert capsys.readouterr().out.count("MB of episode records") == 2
+    archived = sorted((tmp_path / "archive").iterdir())
+    assert [p.name for p in archived] == [r.name for r in seed0]
+    assert sorted(p.name for p in archived[0].iterdir()) == ["episodes.csv.xz", "result.json", "run.json"]
+    assert (archived[0] / "episodes.csv.xz").stat().st_size < (seed0[0] / "episodes.csv").stat().st_size / 3
+    rec, kept = read_records(archived[0]), read_records(seed0[0])
+    for c in kept:
+        if c in ARCHIVED_COLUMNS:
+            assert np.array_equal(rec[c], kept[c]), c
+        else:
+            assert np.isnan(rec[c]).all(), c  # left out of the archive: unknown, not zero
+    mixed = tmp_path / "mixed"
+    mixed.mkdir()
+    for p in archived + [r for r in runs if r not in seed0]:
+        (mixed / p.name).symlink_to(p.resolve())
+    rc = main([str(mixed), "--out", str(tmp_path / "pooled"), "--window", str(WINDOW), "--bin-episodes", "50"])
+    assert rc == 0
+    for name in ("fig4_inference.json", "fig4_curves.csv", "fig4_replica_curves.csv"):
+        assert (tmp_path / "pooled" / name).read_bytes() == (live / name).read_bytes(), name
+
+
+def test_an_unfinished_run_is_not_archived_and_nothing_is_written(tmp_path, capsys):
+    from boxpush.analysis.archive import main as archive
+
+    runs = study(tmp_path)
+    (runs[1] / "result.json").unlink()
+    assert archive([*map(str, runs), "--out", str(tmp_path / "archive")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("archive: ") and "has not finished (no result.json)" in err and err.count("\n") == 1
+    assert not (tmp_path / "archive").exists()

@@ -6,14 +6,18 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..training.layout import ARCHIVED_EPISODES_FILE, EPISODES_FILE
+
 
 def expand_runs(paths: list[str]) -> list[Path]:
-    """Run folders, and the job folders of any sweep folder given (those holding episodes.csv)."""
+    """Run folders, and the job folders of any sweep folder given (those holding episodes.csv, or an archived
+    run's episodes.csv.xz)."""
+    records = lambda run: any((run / name).exists() for name in (EPISODES_FILE, ARCHIVED_EPISODES_FILE))  # noqa: E731
     runs = []
     for p in map(Path, paths):
-        if (p / "episodes.csv").exists():
+        if records(p):
             runs.append(p)
-        elif p.is_dir() and (found := sorted(q.parent for q in p.glob("*/episodes.csv"))):
+        elif p.is_dir() and (found := sorted(q for q in p.iterdir() if q.is_dir() and records(q))):
             runs += found
         else:
             raise FileNotFoundError(f"{p} is neither a run folder (with episodes.csv) nor a sweep folder of runs")

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import json
+import lzma
 from pathlib import Path
 
 import matplotlib
@@ -23,27 +24,27 @@ import numpy as np  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
 from ..stats import CONFIDENCE, mean_and_se  # noqa: E402
-from ..training.layout import RESULT_FILE  # noqa: E402
+from ..training.layout import ARCHIVED_EPISODES_FILE, EPISODES_FILE, RESULT_FILE  # noqa: E402
 
 
 def read_records(run_dir: Path) -> dict[str, np.ndarray]:
-    """Per-replica arrays ``[R, E]`` of every column of ``episodes.csv`` (E = the shortest replica's count)."""
-    from ..training.logging import ADDED_LATER, COLUMNS, known_layout
+    """Per-replica arrays ``[R, E]`` of every column of ``episodes.csv`` (E = the shortest replica's count), or
+    of an archived run's ``episodes.csv.xz`` (``analysis.archive``), whose columns left out are NaN."""
+    from ..training.logging import ADDED_LATER, ARCHIVED_COLUMNS, COLUMNS, known_layout
 
-    path = Path(run_dir) / "episodes.csv"
-    if not path.exists():
-        raise FileNotFoundError(f"no episode records at {path}")
+    path = episodes_path(run_dir)
+    archived = path.name == ARCHIVED_EPISODES_FILE
     try:
-        with open(path, newline="") as f:
+        with lzma.open(path, "rt", newline="") if archived else open(path, newline="") as f:
             reader = csv.DictReader(f)
             header = tuple(reader.fieldnames or ())
             missing = [c for c in COLUMNS if c not in header]
-            if not known_layout(header):
+            if not (archived and header == ARCHIVED_COLUMNS) and not known_layout(header):
                 raise ValueError("its header is not that of boxpush episode records")
             rows = list(reader)
             for r in rows:  # an older run's file: the columns added since, as that run would have had them
-                for c in missing:
-                    r[c] = r[ADDED_LATER[c]] if ADDED_LATER[c] in COLUMNS else ADDED_LATER[c]
+                for c in missing:  # (an archive: the columns it leaves out, unknown)
+                    r[c] = "nan" if archived else r[ADDED_LATER[c]] if ADDED_LATER[c] in COLUMNS else ADDED_LATER[c]
         if not rows:
             raise ValueError(f"{path} holds no episodes yet")
         replicas = sorted({int(r["replica"]) for r in rows})
@@ -61,6 +62,15 @@ def read_records(run_dir: Path) -> dict[str, np.ndarray]:
             raise
         raise ValueError(f"{path} is not readable episode records ({str(exc).splitlines()[0][:200]})") from None
     return out
+
+
+def episodes_path(run_dir: Path) -> Path:
+    """A run folder's episode records: ``episodes.csv``, else its archived copy."""
+    run_dir = Path(run_dir)
+    for name in (EPISODES_FILE, ARCHIVED_EPISODES_FILE):
+        if (run_dir / name).exists():
+            return run_dir / name
+    raise FileNotFoundError(f"no episode records at {run_dir / EPISODES_FILE}")
 
 
 def run_info(run_dir: Path) -> dict:

@@ -21,7 +21,7 @@ import torch
 
 from ..stats import cluster_bootstrap_ci
 from ..training.checkpoint import load_final
-from ..training.layout import RESULT_FILE, RUN_FILE
+from ..training.layout import EPISODES_FILE, RESULT_FILE, RUN_FILE
 from ..training.sweep import finished_jobs
 
 LATE = 0.2  # the share of each replica's training episodes, at its end, whose outcomes the table reports
@@ -53,7 +53,7 @@ def job_summary(job: Path) -> dict:
     final = load_final(job)
     scores = np.array(result["final_scores"], dtype=np.float64)
     low, high = interval(scores)
-    with open(job / "episodes.csv") as f:
+    with open(job / EPISODES_FILE) as f:
         rows = list(csv.DictReader(f))
     late = [r for r in rows if int(r["episode"]) > (1 - LATE) * config["train"]["episodes"]]
     share = lambda ended: float(np.mean([ended(r) for r in late])) if late else float("nan")

@@ -49,7 +49,7 @@ from ..learners.registry import learner_device, make_learners
 from . import checkpoint as ckpt
 from . import loggers
 from .greedy_evaluation import evaluate_greedy
-from .layout import RESULT_FILE
+from .layout import EPISODES_FILE, RESULT_FILE
 from .logging import EpisodeRecords, Scalars, flatten_config, mean_and_se
 from .resources import require_memory, training_memory
 from .run_folder import (
@@ -154,7 +154,7 @@ class Trainer:
         ):  # a fresh start of this folder's own run: drop records and events of an attempt that never checkpointed
             for folder in (loggers.TENSORBOARD_DIR, loggers.CSV_DIR):
                 shutil.rmtree(self.run_dir / folder, ignore_errors=True)
-        self.records = EpisodeRecords(self.run_dir / "episodes.csv", fresh=fresh)
+        self.records = EpisodeRecords(self.run_dir / EPISODES_FILE, fresh=fresh)
         try:
             if resumed is not None:
                 self._restore(resumed)

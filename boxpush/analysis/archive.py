@@ -1,0 +1,87 @@
+"""A finished run's data, small enough to commit: its configuration, its result and the columns of its episode
+records that the reports read, LZMA-compressed.
+
+    python -m boxpush.analysis.archive RUN_OR_SWEEP... --out DIR
+
+writes, for every finished run given (or every finished run of a sweep folder), ``DIR/<run>/`` with
+``run.json``, ``result.json`` and ``episodes.csv.xz``: the rows of ``episodes.csv``, values as the run wrote
+them, in ``logging.ARCHIVED_COLUMNS``: about 14 bytes per episode and replica against the full file's 95, so
+about 1.8 MB for a run of Fig. 4 (8 replicas × 16,000 episodes). The analysis commands that read run folders (``boxpush.studies.ablation``, ``plot.py curves``,
+``boxpush.analysis.training_table``) read an archived run as they read the run itself; the columns left out
+read as NaN.
+
+Why: outputs/ lives on one machine, and a study longer than a session's time (Fig. 4 with 16 replicas per arm:
+two parts of about 85 min of both cores each) is trained in parts on different machines. Each part is
+archived and committed when it finishes, and the report pools the archives. Networks and checkpoints are not
+archived; a study that needs its networks publishes the kept ones (``boxpush.evaluation.kept``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import lzma
+import shutil
+import sys
+from pathlib import Path
+
+from ..training.layout import ARCHIVED_EPISODES_FILE, EPISODES_FILE, RESULT_FILE, RUN_FILE
+from .cli import expand_runs
+
+
+def archive_run(run: Path, out: Path) -> Path:
+    """Archive one finished run folder into ``out / run.name`` (replaced if it exists); returns that folder."""
+    from ..training.logging import ARCHIVED_COLUMNS, known_layout
+
+    run = Path(run)
+    for name in (RESULT_FILE, RUN_FILE, EPISODES_FILE):
+        if not (run / name).exists():
+            what = "has not finished" if name == RESULT_FILE else "is not a run folder of this version"
+            raise FileNotFoundError(f"{run} {what} (no {name})")
+    with open(run / EPISODES_FILE, newline="") as f:
+        reader = csv.DictReader(f)
+        if not known_layout(tuple(reader.fieldnames or ())):
+            raise ValueError(f"{run / EPISODES_FILE}: its header is not that of boxpush episode records")
+        # by replica, then episode: each column's neighbours are alike, which the compression finds
+        rows = sorted(reader, key=lambda r: (int(r["replica"]), int(r["episode"])))
+    dest = Path(out) / run.name
+    if dest.resolve() == run.resolve():
+        raise ValueError(f"{run} would be archived onto itself: give another --out")
+    shutil.rmtree(dest, ignore_errors=True)
+    dest.mkdir(parents=True)
+    for name in (RUN_FILE, RESULT_FILE):
+        shutil.copyfile(run / name, dest / name)
+    with lzma.open(dest / ARCHIVED_EPISODES_FILE, "wt", newline="", preset=9 | lzma.PRESET_EXTREME) as f:
+        w = csv.writer(f)
+        w.writerow(ARCHIVED_COLUMNS)
+        w.writerows([r[c] for c in ARCHIVED_COLUMNS] for r in rows)
+    return dest
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("runs", nargs="+", help="finished run folders, or sweep folders holding them")
+    ap.add_argument("--out", type=Path, required=True, help="the folder the archived runs are written into")
+    args = ap.parse_args(argv)
+    try:
+        runs = expand_runs(args.runs)
+        archived = [r for r in runs if not (r / EPISODES_FILE).exists()]
+        if archived:
+            raise ValueError(f"{archived[0]} is already an archive")
+        for run in runs:  # every run checked before any is written: a refusal leaves nothing half done
+            if not (run / RESULT_FILE).exists():
+                raise FileNotFoundError(f"{run} has not finished (no {RESULT_FILE})")
+        for run in runs:
+            dest = archive_run(run, args.out)
+            size = (dest / ARCHIVED_EPISODES_FILE).stat().st_size
+            print(f"{run} -> {dest} ({size / 1e6:.2f} MB of episode records)")
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"archive: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
