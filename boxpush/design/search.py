@@ -250,11 +250,17 @@ class Worker:
         evals = None  # the trial folder's evaluations, read once the trainer has found its checkpoint
 
         last = run_cfg.train.env_steps  # the evaluation at the budget's last step: the trial is done, never pruned
+        # a retry inherits its failed trial's reports; it evaluates one of those steps again when it retrains
+        # from an earlier point (its folder lost with another machine, or a report after the last checkpoint).
+        # Optuna keeps a step's first report and warns at a second, so that step is not reported again
+        reported = set(study._storage.get_trial(trial._trial_id).intermediate_values)
 
         def on_evaluation(step: int, score: float) -> None:
             evals.add(step, score)
             if single:
-                trial.report(score, step)
+                if step not in reported:
+                    trial.report(score, step)
+                    reported.add(step)
                 if step != last and trial.should_prune():
                     trial.set_user_attr("pruned_at_step", step)
                     raise optuna.TrialPruned(f"score {score:.1f} at env step {step:,}")
