@@ -82,8 +82,8 @@ part() {
             --out docs/reproduction/paper_length_16 ;;
     fig4-report)
         stamp "Fig. 4 numbers with intervals over replicas, the earlier study beside it"
-        # seed 0's runs only: fig4b's seed-1 runs share the sweep folder, and fig4-16-report pools both
-        python -m boxpush.studies.ablation $SWEEPS/paper_fig4/n8_s0_* --then docs/reproduction/fig4_curves.csv \
+        # seed 0's runs only (archived by part fig4): fig4b's seed-1 runs share the folder, and fig4-16-report pools both
+        python -m boxpush.studies.ablation $FIG4_ARCHIVE/n8_s0_* --then docs/reproduction/fig4_curves.csv \
             --out docs/reproduction/paper_length ;;
     fig5v-a) fig5_sizes 10,9 "${NO_V[@]}" ;;
     fig5v-b) fig5_sizes 7,6 "${NO_V[@]}" ;;

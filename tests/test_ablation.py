@@ -210,3 +210,26 @@ def test_an_unfinished_run_is_not_archived_and_nothing_is_written(tmp_path, caps
     err = capsys.readouterr().err
     assert err.startswith("archive: ") and "has not finished (no result.json)" in err and err.count("\n") == 1
     assert not (tmp_path / "archive").exists()
+
+
+def test_an_archive_never_replaces_a_folder_that_is_not_one_and_a_damaged_archive_is_one_line(tmp_path, capsys):
+    from boxpush.analysis.archive import main as archive
+
+    runs = study(tmp_path)
+    out = tmp_path / "archive"
+    (out / runs[0].name).mkdir(parents=True)
+    (out / runs[0].name / "checkpoint.pt").write_bytes(b"a live run's")
+    assert archive([str(runs[0]), "--out", str(out)]) == 2
+    assert "exists and is not an archive" in capsys.readouterr().err
+    assert (out / runs[0].name / "checkpoint.pt").exists()
+    assert archive([str(runs[1]), "--out", str(out)]) == 0
+    assert archive([str(runs[1]), "--out", str(out)]) == 0  # archived again: the earlier archive is replaced
+    assert archive([str(out / runs[1].name), "--out", str(tmp_path / "again")]) == 2
+    assert "is already an archive" in capsys.readouterr().err
+    xz = out / runs[1].name / "episodes.csv.xz"
+    xz.write_bytes(xz.read_bytes()[:200])  # cut short, as by a full disk
+    rc = main([str(out / runs[1].name), str(runs[2]), "--out", str(tmp_path / "report")])
+    err = capsys.readouterr().err
+    assert (
+        rc == 2 and err.startswith("ablation: ") and "is not readable episode records" in err and err.count("\n") == 1
+    )

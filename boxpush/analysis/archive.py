@@ -1,14 +1,15 @@
 """A finished run's data, small enough to commit: its configuration, its result and the columns of its episode
-records that the reports read, LZMA-compressed.
+records that the Fig. 4 report and the training table read, LZMA-compressed.
 
     python -m boxpush.analysis.archive RUN_OR_SWEEP... --out DIR
 
-writes, for every finished run given (or every finished run of a sweep folder), ``DIR/<run>/`` with
+writes, for every run given (or every run of a sweep folder; each must have finished), ``DIR/<run>/`` with
 ``run.json``, ``result.json`` and ``episodes.csv.xz``: the rows of ``episodes.csv``, values as the run wrote
 them, in ``logging.ARCHIVED_COLUMNS``: about 14 bytes per episode and replica against the full file's 95, so
-about 1.8 MB for a run of Fig. 4 (8 replicas × 16,000 episodes). The analysis commands that read run folders (``boxpush.studies.ablation``, ``plot.py curves``,
-``boxpush.analysis.training_table``) read an archived run as they read the run itself; the columns left out
-read as NaN.
+about 1.8 MB for a run of Fig. 4 (8 replicas × 16,000 episodes). ``boxpush.studies.ablation`` and
+``plot.py curves`` read an archived run as they read the run itself; ``boxpush.analysis.training_table`` too,
+but for the box's angular speed, which is not archived (a column left out reads as NaN, and a mean of it as
+none).
 
 Why: outputs/ lives on one machine, and a study longer than a session's time (Fig. 4 with 16 replicas per arm:
 two parts of about 85 min of both cores each) is trained in parts on different machines. Each part is
@@ -28,33 +29,55 @@ from pathlib import Path
 from ..training.layout import ARCHIVED_EPISODES_FILE, EPISODES_FILE, RESULT_FILE, RUN_FILE
 from .cli import expand_runs
 
+ARCHIVE_FILES = frozenset({RUN_FILE, RESULT_FILE, ARCHIVED_EPISODES_FILE})
 
-def archive_run(run: Path, out: Path) -> Path:
-    """Archive one finished run folder into ``out / run.name`` (replaced if it exists); returns that folder."""
-    from ..training.logging import ARCHIVED_COLUMNS, known_layout
 
-    run = Path(run)
+def check(run: Path, out: Path) -> None:
+    """Refuse a run that cannot be archived into ``out`` (before anything is written)."""
+    from ..training.logging import known_layout
+
     for name in (RESULT_FILE, RUN_FILE, EPISODES_FILE):
         if not (run / name).exists():
-            what = "has not finished" if name == RESULT_FILE else "is not a run folder of this version"
+            archived = name == EPISODES_FILE and (run / ARCHIVED_EPISODES_FILE).exists()
+            what = (
+                "has not finished"
+                if name == RESULT_FILE
+                else "is already an archive"
+                if archived
+                else "is not a run folder of this version"
+            )
             raise FileNotFoundError(f"{run} {what} (no {name})")
     with open(run / EPISODES_FILE, newline="") as f:
-        reader = csv.DictReader(f)
-        if not known_layout(tuple(reader.fieldnames or ())):
+        if not known_layout(tuple(csv.DictReader(f).fieldnames or ())):
             raise ValueError(f"{run / EPISODES_FILE}: its header is not that of boxpush episode records")
-        # by replica, then episode: each column's neighbours are alike, which the compression finds
-        rows = sorted(reader, key=lambda r: (int(r["replica"]), int(r["episode"])))
-    dest = Path(out) / run.name
+    dest = out / run.name
     if dest.resolve() == run.resolve():
         raise ValueError(f"{run} would be archived onto itself: give another --out")
-    shutil.rmtree(dest, ignore_errors=True)
-    dest.mkdir(parents=True)
+    if dest.exists() and not set(p.name for p in dest.iterdir()) <= ARCHIVE_FILES:
+        raise ValueError(f"{dest} exists and is not an archive: it is left alone (give another --out)")
+
+
+def archive_run(run: Path, out: Path) -> Path:
+    """Archive one finished run folder into ``out / run.name`` (an earlier archive there is replaced only once
+    the new one is complete); returns that folder."""
+    from ..training.logging import ARCHIVED_COLUMNS
+
+    run, out = Path(run), Path(out)
+    check(run, out)
+    with open(run / EPISODES_FILE, newline="") as f:
+        # by replica, then episode: each column's neighbours are alike, which the compression finds
+        rows = sorted(csv.DictReader(f), key=lambda r: (int(r["replica"]), int(r["episode"])))
+    dest, partial = out / run.name, out / f".{run.name}.partial"
+    shutil.rmtree(partial, ignore_errors=True)
+    partial.mkdir(parents=True)
     for name in (RUN_FILE, RESULT_FILE):
-        shutil.copyfile(run / name, dest / name)
-    with lzma.open(dest / ARCHIVED_EPISODES_FILE, "wt", newline="", preset=9 | lzma.PRESET_EXTREME) as f:
+        shutil.copyfile(run / name, partial / name)
+    with lzma.open(partial / ARCHIVED_EPISODES_FILE, "wt", newline="", preset=9 | lzma.PRESET_EXTREME) as f:
         w = csv.writer(f)
         w.writerow(ARCHIVED_COLUMNS)
         w.writerows([r[c] for c in ARCHIVED_COLUMNS] for r in rows)
+    shutil.rmtree(dest, ignore_errors=True)  # an earlier archive of this run (check() refused anything else)
+    partial.rename(dest)
     return dest
 
 
@@ -67,12 +90,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         runs = expand_runs(args.runs)
-        archived = [r for r in runs if not (r / EPISODES_FILE).exists()]
-        if archived:
-            raise ValueError(f"{archived[0]} is already an archive")
-        for run in runs:  # every run checked before any is written: a refusal leaves nothing half done
-            if not (run / RESULT_FILE).exists():
-                raise FileNotFoundError(f"{run} has not finished (no {RESULT_FILE})")
+        for run in runs:  # every run checked before any is written: a refusal leaves nothing written
+            check(run, args.out)
         for run in runs:
             dest = archive_run(run, args.out)
             size = (dest / ARCHIVED_EPISODES_FILE).stat().st_size

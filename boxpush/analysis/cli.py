@@ -20,7 +20,9 @@ def expand_runs(paths: list[str]) -> list[Path]:
         elif p.is_dir() and (found := sorted(q for q in p.iterdir() if q.is_dir() and records(q))):
             runs += found
         else:
-            raise FileNotFoundError(f"{p} is neither a run folder (with episodes.csv) nor a sweep folder of runs")
+            raise FileNotFoundError(
+                f"{p} is neither a run folder (with episodes.csv, or an archived one) nor a sweep folder of runs"
+            )
     return runs
 
 

@@ -30,7 +30,7 @@ from ..training.layout import ARCHIVED_EPISODES_FILE, EPISODES_FILE, RESULT_FILE
 def read_records(run_dir: Path) -> dict[str, np.ndarray]:
     """Per-replica arrays ``[R, E]`` of every column of ``episodes.csv`` (E = the shortest replica's count), or
     of an archived run's ``episodes.csv.xz`` (``analysis.archive``), whose columns left out are NaN."""
-    from ..training.logging import ADDED_LATER, ARCHIVED_COLUMNS, COLUMNS, known_layout
+    from ..training.logging import ADDED_LATER, COLUMNS, archived_layout, known_layout
 
     path = episodes_path(run_dir)
     archived = path.name == ARCHIVED_EPISODES_FILE
@@ -39,7 +39,7 @@ def read_records(run_dir: Path) -> dict[str, np.ndarray]:
             reader = csv.DictReader(f)
             header = tuple(reader.fieldnames or ())
             missing = [c for c in COLUMNS if c not in header]
-            if not (archived and header == ARCHIVED_COLUMNS) and not known_layout(header):
+            if not (archived_layout(header) if archived else known_layout(header)):
                 raise ValueError("its header is not that of boxpush episode records")
             rows = list(reader)
             for r in rows:  # an older run's file: the columns added since, as that run would have had them
@@ -57,7 +57,8 @@ def read_records(run_dir: Path) -> dict[str, np.ndarray]:
             )
             for c in cols
         }
-    except (csv.Error, UnicodeDecodeError, TypeError, ValueError) as exc:  # cut short, NUL bytes, foreign file
+    # cut short, NUL bytes, a foreign file; an archive cut short (EOFError) or not LZMA at all (LZMAError)
+    except (csv.Error, UnicodeDecodeError, TypeError, ValueError, EOFError, lzma.LZMAError) as exc:
         if str(exc).startswith(str(path)):
             raise
         raise ValueError(f"{path} is not readable episode records ({str(exc).splitlines()[0][:200]})") from None

@@ -80,6 +80,12 @@ class RecordsError(BoxpushError, RuntimeError):
     pass
 
 
+def archived_layout(header: tuple) -> bool:
+    """Whether ``header`` is that of an archived run's records: some of ``COLUMNS``, in order, with the replica
+    and the episode (``ARCHIVED_COLUMNS`` today; an archive written before a change to it stays readable)."""
+    return header == tuple(c for c in COLUMNS if c in header) and {"replica", "episode"} <= set(header)
+
+
 def known_layout(header: tuple) -> bool:
     """Whether ``header`` is that of episode records: ``COLUMNS``, or an older file's (``COLUMNS`` in order,
     without some of ``ADDED_LATER``)."""
