@@ -36,16 +36,14 @@ def check(run: Path, out: Path) -> None:
     """Refuse a run that cannot be archived into ``out`` (before anything is written)."""
     from ..training.logging import known_layout
 
-    for name in (RESULT_FILE, RUN_FILE, EPISODES_FILE):
+    if not (run / EPISODES_FILE).exists() and (run / ARCHIVED_EPISODES_FILE).exists():
+        raise ValueError(f"{run} is already an archive (no {EPISODES_FILE})")
+    for name, what in (
+        (RESULT_FILE, "has not finished"),
+        (RUN_FILE, "is not a run folder of this version"),
+        (EPISODES_FILE, "is not a run folder"),
+    ):
         if not (run / name).exists():
-            archived = name == EPISODES_FILE and (run / ARCHIVED_EPISODES_FILE).exists()
-            what = (
-                "has not finished"
-                if name == RESULT_FILE
-                else "is already an archive"
-                if archived
-                else "is not a run folder of this version"
-            )
             raise FileNotFoundError(f"{run} {what} (no {name})")
     with open(run / EPISODES_FILE, newline="") as f:
         if not known_layout(tuple(csv.DictReader(f).fieldnames or ())):
