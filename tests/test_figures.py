@@ -249,13 +249,46 @@ def test_baselines_table_and_replica_rows_recompute_from_the_records(two_runs, t
     for run in two_runs:
         records = list(csv.DictReader((run / "episodes.csv").open()))
         summary = next(r for r in runs if Path(r["run"]).name == run.name)
-        speeds = []
+        speeds, rotations = [], []
         for replica in (0, 1):
             last = [r for r in records if int(r["replica"]) == replica][-5:]
             row = next(r for r in replicas if r["run"] == run.name and int(r["replica"]) == replica)
             speeds.append(sum(float(r["angular_speed"]) for r in last) / 5)
+            rotations.append(sum(float(r["rotation"]) for r in last) / 5)
+            assert float(row["rotation_last_mean"]) == pytest.approx(rotations[-1], abs=1e-4)
             assert float(row["angular_speed_last_mean"]) == pytest.approx(speeds[-1], abs=1e-4)
             assert float(row["length_last_mean"]) == pytest.approx(sum(int(r["length"]) for r in last) / 5)
             assert float(row["final_score"]) == pytest.approx(summary["final_scores"][replica], abs=0.01)
         assert summary["angular_speed_last_mean"] == pytest.approx(sum(speeds) / 2, rel=1e-5)
+        assert summary["rotation_last_mean"] == pytest.approx(sum(rotations) / 2, rel=1e-5, abs=1e-9)
         assert 0 < summary["angular_speed_last_mean"] < 5  # rad/s: random pushes turn the box, slowly
+
+
+def test_baselines_decide_fails_on_the_bonferroni_interval_over_the_comparisons_made():
+    """Four joint-vs-IQL comparisons (two methods at two team sizes): each is decided at 1 − 0.05/4, an
+    interval that contains the 95 % one; far below IQL is "fails holds", level with it "does not hold",
+    and a difference whose interval straddles −10 is "not established"."""
+    import numpy as np
+
+    from boxpush.studies import baselines
+    from boxpush.studies.fig5_claims import FAILS, HOLDS, OPEN
+
+    rng = np.random.default_rng(0)
+    iql = 80 + rng.normal(0, 5, 10)
+    joint = {  # (n, method): scores
+        (4, "vdn"): 5 + rng.normal(0, 3, 10),  # about −75
+        (4, "qmix"): iql + rng.normal(0, 0.5, 10),  # about 0
+        (8, "vdn"): 70 + rng.normal(0, 12, 10),  # about −10, noisy
+        (8, "qmix"): 4 + rng.normal(0, 3, 10),
+    }
+    rows = [{"n_agents": n, "algo": "iql", "final_scores": iql.tolist()} for n in (4, 8)]
+    rows += [{"n_agents": n, "algo": a, "final_scores": s.tolist()} for (n, a), s in joint.items()]
+    versus = {(v["n_agents"], v["method"]): v for v in baselines.against_iql(rows)}
+    assert set(versus) == set(joint)
+    for v in versus.values():
+        assert v["family_confidence"] == pytest.approx(1 - 0.05 / 4)
+        (lo, hi), (flo, fhi) = v["ci95"], v["ci_family"]
+        assert flo < lo < v["difference"] < hi < fhi
+    assert [versus[k]["fails"] for k in joint] == [HOLDS, FAILS, OPEN, HOLDS]
+    assert baselines.fails_outcome((-10.5, -10.1)) == HOLDS and baselines.fails_outcome((-9.9, 5)) == FAILS
+    assert baselines.fails_outcome((-10.1, -9.9)) == OPEN

@@ -42,6 +42,7 @@ def training_rows(runs: list[Path], window: int) -> list[dict]:
                 "train_return_last_mean": last_mean,
                 "train_return_last_se": last_se,
                 "train_score_last_mean": float(rec["score"][:, -window:].mean()),
+                "rotation_last_mean": float(rec["rotation"][:, -window:].mean()),  # R_rot per episode
                 "length_last_mean": float(rec["length"][:, -window:].mean()),
                 "angular_speed_last_mean": float(spin.mean()) if np.isfinite(spin).all() else None,
                 "replica_steps_per_second": (

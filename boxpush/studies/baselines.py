@@ -7,8 +7,11 @@ training) as the mean over replicas with a 95 % percentile-bootstrap interval, t
 last ``--window`` episodes, their mean length and the box's mean angular speed |ω| (how much the team spins
 the box; absent for runs recorded before it was logged), wall time and replica-steps per second; and per team size, each joint method
 against IQL (``inference.difference``: bootstrap interval of the difference, Welch's p, Hedges' g, the
-smallest difference the design detects with 80 % power). Writes ``baselines.csv``, ``baselines.json`` and
-``replicas.csv`` (each replica's numbers) into ``--out`` and prints a Markdown table.
+smallest difference the design detects with 80 % power), and the outcome of the test docs/baselines.md
+states for it: "the joint method fails" holds if the difference's interval at the family's Bonferroni level
+(1 − 0.05/K over the K comparisons made) lies wholly below −``FAIL_MARGIN``, does not hold if it lies wholly
+above, and is not established otherwise. Writes ``baselines.csv``, ``baselines.json`` and ``replicas.csv``
+(each replica's numbers) into ``--out`` and prints a Markdown table.
 """
 
 from __future__ import annotations
@@ -22,8 +25,22 @@ import numpy as np
 
 from ..analysis.cli import expand_runs
 from ..analysis.curves import read_records, run_info
-from ..analysis.inference import bootstrap_ci, difference
+from ..analysis.inference import CONFIDENCE, bootstrap_ci, difference
 from ..analysis.runs import training_rows
+from .fig5_claims import FAILS, HOLDS, OPEN
+
+# "fails": a joint method scores more than 10 points below IQL (the design searches' rule, docs/design_search.md)
+FAIL_MARGIN = 10.0
+
+
+def fails_outcome(interval: tuple[float, float]) -> str:
+    """The outcome of "joint − IQL < −FAIL_MARGIN" on ``interval``: holds, does not hold, or not established."""
+    lo, hi = interval
+    if hi < -FAIL_MARGIN:
+        return HOLDS
+    if lo > -FAIL_MARGIN:
+        return FAILS
+    return OPEN
 
 
 def rows_by_method(runs: list[Path], window: int) -> list[dict]:
@@ -44,6 +61,7 @@ def rows_by_method(runs: list[Path], window: int) -> list[dict]:
                 "final_scores": scores.round(2).tolist(),
                 "train_return_last_mean": row["train_return_last_mean"],
                 "train_score_last_mean": row["train_score_last_mean"],
+                "rotation_last_mean": row["rotation_last_mean"],
                 "length_last_mean": row["length_last_mean"],
                 "angular_speed_last_mean": row["angular_speed_last_mean"],
                 "wall_seconds": row["wall_seconds"],
@@ -77,6 +95,31 @@ def replica_rows(rows: list[dict], window: int) -> list[dict]:
     return out
 
 
+def against_iql(rows: list[dict]) -> list[dict]:
+    """Each joint method's final scores against IQL's at its team size (rows of ``rows_by_method``): the
+    difference with its 95 % interval, its interval at the family's Bonferroni level over all the
+    comparisons made, and the outcome of "the joint method fails" on the latter."""
+    pairs = []  # (joint method's row, IQL's row at its team size)
+    for n in sorted({r["n_agents"] for r in rows}):
+        iql = [r for r in rows if r["n_agents"] == n and r["algo"] == "iql"]
+        pairs += [(r, iql[0]) for r in rows if r["n_agents"] == n and r["algo"] != "iql" and iql]
+    family = 1 - (1 - CONFIDENCE) / max(len(pairs), 1)
+    versus = []
+    for r, iql in pairs:
+        in_family = difference(r["final_scores"], iql["final_scores"], confidence=family)["ci95"]
+        versus.append(
+            {
+                "n_agents": r["n_agents"],
+                "method": r["algo"],
+                **difference(r["final_scores"], iql["final_scores"]),
+                "family_confidence": family,
+                "ci_family": in_family,
+                "fails": fails_outcome(in_family),
+            }
+        )
+    return versus
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("runs", nargs="+", type=Path, help="sweep or run folders")
@@ -84,14 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--window", type=int, default=100)
     args = ap.parse_args(argv)
     rows = rows_by_method(expand_runs(args.runs), args.window)
-    versus = []
-    for n in sorted({r["n_agents"] for r in rows}):
-        iql = [r for r in rows if r["n_agents"] == n and r["algo"] == "iql"]
-        for r in rows:
-            if r["n_agents"] == n and r["algo"] != "iql" and iql:
-                versus.append(
-                    {"n_agents": n, "method": r["algo"], **difference(r["final_scores"], iql[0]["final_scores"])}
-                )
+    versus = against_iql(rows)
     args.out.mkdir(parents=True, exist_ok=True)
     fields = [k for k in rows[0] if k not in ("final_scores", "run")]
     with open(args.out / "baselines.csv", "w", newline="") as f:
@@ -107,23 +143,31 @@ def main(argv: list[str] | None = None) -> int:
     last = f"last {args.window}"
     print(
         f"| n | method | replicas | final greedy score (95 % CI) | training return, {last} | episode length, {last} "
-        f"| box |ω| (rad/s), {last} | wall time | replica-steps/s |"
+        f"| R_rot, {last} | box |ω| (rad/s), {last} | wall time | replica-steps/s |"
     )
-    print("|---:|---|---:|---|---:|---:|---:|---:|---:|")
+    print("|---:|---|---:|---|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         spin = r["angular_speed_last_mean"]
         print(
             f"| {r['n_agents']} | {r['algo']} | {r['replicas']} | {r['final_score_mean']:.1f} "
             f"({r['final_score_ci_low']:.1f}–{r['final_score_ci_high']:.1f}) | {r['train_return_last_mean']:.1f} | "
-            f"{r['length_last_mean']:.1f} | {'-' if spin is None else f'{spin:.4f}'} | "
+            f"{r['length_last_mean']:.1f} | {r['rotation_last_mean']:.2f} | {'-' if spin is None else f'{spin:.4f}'} | "
             f"{r['wall_seconds'] / 60:.1f} min | {r['replica_steps_per_second']:.0f} |"
         )
-    print("\n| n | method − IQL | difference (95 % CI) | Welch p | Hedges' g | detectable at 80 % power |")
-    print("|---:|---|---|---:|---:|---:|")
+    if not versus:
+        return 0
+    level = f"{100 * versus[0]['family_confidence']:.2f}".rstrip("0").rstrip(".")
+    print(
+        f"\n| n | method − IQL | difference (95 % CI) | {level} % CI | fails (below −{FAIL_MARGIN:g}) | Welch p "
+        "| Hedges' g | detectable at 80 % power |"
+    )
+    print("|---:|---|---|---|---|---:|---:|---:|")
     for v in versus:
+        (lo, hi), (flo, fhi) = v["ci95"], v["ci_family"]
         print(
-            f"| {v['n_agents']} | {v['method']} | {v['difference']:+.1f} ({v['ci95'][0]:+.1f} to {v['ci95'][1]:+.1f}) | "
-            f"{v['welch_p']:.2f} | {v['hedges_g']:+.2f} | {v['min_detectable_difference']:.1f} |"
+            f"| {v['n_agents']} | {v['method']} | {v['difference']:+.1f} ({lo:+.1f} to {hi:+.1f}) | "
+            f"{flo:+.1f} to {fhi:+.1f} | {v['fails']} | {v['welch_p']:.2f} | {v['hedges_g']:+.2f} | "
+            f"{v['min_detectable_difference']:.1f} |"
         )
     return 0
 
