@@ -16,7 +16,9 @@ stamp() { echo "[$(( $(date +%s) - t0 )) s] $*"; }
 stamp "train: algo = qmix, vdn, iql x n = 8, 4 (longest first), 10 replicas x 1,500 episodes each"
 python train.py -m experiment=study env.n_agents=8,4 algo=qmix,vdn,iql train.n_seeds=10 seed=0 \
     hydra/launcher=local hydra.sweep.dir=$SWEEP 'hydra.sweep.subdir=n${env.n_agents}_${algo.name}'
-stamp "final scores, intervals, differences to IQL"
+stamp "archive the six runs (records and results, no networks) into $OUT/runs, which the analysis below can read"
+python -m boxpush.analysis.archive $SWEEP --out "$OUT/runs"
+stamp "final scores, intervals, differences to IQL, the primary test's outcomes"
 python -m boxpush.studies.baselines $SWEEP --out "$OUT"
 stamp "learning curves"
 for n in 4 8; do

@@ -262,6 +262,15 @@ def test_baselines_table_and_replica_rows_recompute_from_the_records(two_runs, t
         assert summary["angular_speed_last_mean"] == pytest.approx(sum(speeds) / 2, rel=1e-5)
         assert summary["rotation_last_mean"] == pytest.approx(sum(rotations) / 2, rel=1e-5, abs=1e-9)
         assert 0 < summary["angular_speed_last_mean"] < 5  # rad/s: random pushes turn the box, slowly
+    # the runs archived (what a study commits) give the same table
+    from boxpush.analysis.archive import main as archive
+
+    assert archive([*map(str, two_runs), "--out", str(tmp_path / "archive")]) == 0
+    assert baselines.main([str(tmp_path / "archive"), "--out", str(tmp_path / "from_archive"), "--window", "5"]) == 0
+    again = json.loads((tmp_path / "from_archive" / "baselines.json").read_text())["runs"]
+    drop = lambda rows: [{k: v for k, v in r.items() if k != "run"} for r in rows]
+    assert drop(again) == drop(runs)
+    assert (tmp_path / "from_archive" / "replicas.csv").read_text() == (out / "replicas.csv").read_text()
 
 
 def test_baselines_decide_fails_on_the_bonferroni_interval_over_the_comparisons_made():

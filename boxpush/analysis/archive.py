@@ -1,15 +1,15 @@
 """A finished run's data, small enough to commit: its configuration, its result and the columns of its episode
-records that the Fig. 4 report and the training table read, LZMA-compressed.
+records that the Fig. 4 report, the baselines' table and the training table read, LZMA-compressed.
 
     python -m boxpush.analysis.archive RUN_OR_SWEEP... --out DIR
 
 writes, for every run given (or every run of a sweep folder; each must have finished), ``DIR/<run>/`` with
 ``run.json``, ``result.json`` and ``episodes.csv.xz``: the rows of ``episodes.csv``, values as the run wrote
-them, in ``logging.ARCHIVED_COLUMNS``: about 14 bytes per episode and replica against the full file's 95, so
-about 1.8 MB for a run of Fig. 4 (8 replicas × 16,000 episodes). ``boxpush.studies.ablation`` and
-``plot.py curves`` read an archived run as they read the run itself; ``boxpush.analysis.training_table`` too,
-but for the box's angular speed, which is not archived (a column left out reads as NaN, and a mean of it as
-none).
+them, in ``logging.ARCHIVED_COLUMNS``: a small fraction of the full file's 95 bytes per episode and replica.
+``boxpush.studies.ablation``, ``boxpush.studies.baselines``, ``boxpush.analysis.training_table`` and
+``plot.py curves`` read an archived run as they read the run itself. The columns left out read as NaN; so does
+the box's angular speed in an archive written before it was archived (Fig. 4's part of seed 0), whose mean
+then reads as none.
 
 Why: outputs/ lives on one machine, and a study longer than a session's time (Fig. 4 with 16 replicas per arm:
 two parts of about 85 min of both cores each) is trained in parts on different machines. Each part is

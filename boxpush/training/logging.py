@@ -57,7 +57,16 @@ ADDED_LATER = {
     "angular_speed": "nan",
 }
 # the columns an archived run keeps (``analysis.archive``): those the Fig. 4 report and the training table read
-ARCHIVED_COLUMNS = ("replica", "episode", "length", "rotation", "total", "total_minus_rotation", "score")
+ARCHIVED_COLUMNS = (
+    "replica",
+    "episode",
+    "length",
+    "rotation",
+    "total",
+    "total_minus_rotation",
+    "score",
+    "angular_speed",
+)
 # written as integers: indices, counts, and the per-episode sums of the flags success and wall (steps touching
 # a wall); every other column is a sum of rewards, or angular_speed (the box's mean |ω| over the episode's
 # steps, rad/s), written with 6 significant digits
