@@ -494,3 +494,37 @@ def test_a_run_recorded_with_include_beta_resumes_under_obs_scalars():
     assert config_diffs({"env": {**old, "include_beta": False}, "seed": 0}, current) == [
         "env.obs_scalars: ['alpha', 'omega', 'v'] -> ['alpha', 'beta', 'omega', 'v']"
     ]
+
+
+def test_episode_angular_speed_is_the_mean_of_the_steps_and_a_random_team_reports_it(tmp_path):
+    """``run_episodes``' ``angular_speed`` is each episode's mean of the box's |ω| over its steps, as a loop
+    over ``step_and_maybe_reset`` with the same pushes computes it; ``python -m boxpush.analysis.random_team``
+    writes it with the score of every size asked for."""
+    import json
+
+    from boxpush.analysis.random_team import main as random_team
+
+    B, n = 4, 3
+    gen = torch.Generator().manual_seed(7)
+    res = run_episodes(
+        BoxPushEnv(batch_size=B, n_agents=n, seed=7), lambda td: torch.randint(0, 6, (B, n), generator=gen)
+    )
+    env, gen = BoxPushEnv(batch_size=B, n_agents=n, seed=7), torch.Generator().manual_seed(7)
+    td, spin, steps, first = env.reset(), torch.zeros(B, dtype=torch.float64), torch.zeros(B), {}
+    while len(first) < B:
+        td.set(("agents", "action"), torch.randint(0, 6, (B, n), generator=gen))
+        out, td = env.step_and_maybe_reset(td)
+        spin += out["next", "info", "angular_speed"].reshape(B).double()
+        steps += 1
+        for w in out["next", "done"].reshape(B).nonzero().flatten().tolist():
+            first.setdefault(w, (spin[w] / steps[w]).item())
+        done = out["next", "done"].reshape(B)
+        spin[done], steps[done] = 0, 0
+    got = dict(zip(res["world"].tolist(), res["angular_speed"].tolist()))
+    assert got == pytest.approx(first, rel=1e-12) and min(got.values()) > 0
+    out = tmp_path / "random_team.json"
+    assert random_team(["--sizes", "1", "2", "--worlds", "6", "--episodes-per-world", "2", "--out", str(out)]) == 0
+    sizes = json.loads(out.read_text())["sizes"]
+    assert [r["n_agents"] for r in sizes] == [1, 2] and all(r["episodes"] == 12 for r in sizes)
+    for r in sizes:
+        assert 0 <= r["score_mean"] <= 100 and 0 < r["angular_speed_mean"] < 5 and r["length_mean"] >= 1

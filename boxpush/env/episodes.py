@@ -23,8 +23,9 @@ def run_episodes(
     ``policy(td) -> actions [B, n]`` sees the current env tensordict. With ``noise = p``, each agent's action
     is replaced by a uniformly random one with probability p at every step (drawn from ``generator``); a
     tensor ``[B]`` gives each world its own p.
-    Returns per-episode ``world``, ``score``, ``success``, ``wall``, ``length`` and ``return`` (flat tensors,
-    in order of finishing); with ``trajectory=True`` also ``poses [T, B, 3]`` and ``actions [T, B, n]``.
+    Returns per-episode ``world``, ``score``, ``success``, ``wall``, ``length``, ``return`` and
+    ``angular_speed`` (the box's mean |ω| over the episode's steps, rad/s, as episodes.csv has it) (flat
+    tensors, in order of finishing); with ``trajectory=True`` also ``poses [T, B, 3]`` and ``actions [T, B, n]``.
     Worlds that are done keep stepping (and their further episodes are ignored): the batch stays whole.
     """
     B, n = env.batch_size[0], env.n_agents
@@ -33,7 +34,8 @@ def run_episodes(
     td = env.reset()
     finished = torch.zeros(B, dtype=torch.int64)
     ret = torch.zeros(B, dtype=torch.float64)
-    out = {k: [] for k in ("world", "score", "success", "wall", "length", "return")}
+    spin = torch.zeros(B, dtype=torch.float64)  # the sum of the box's |ω| over the episode's steps
+    out = {k: [] for k in ("world", "score", "success", "wall", "length", "return", "angular_speed")}
     poses, acts = [], []
     while bool((finished < episodes_per_world).any()):
         actions = policy(td)
@@ -52,6 +54,7 @@ def run_episodes(
         step, td = env.step_and_maybe_reset(td)
         nxt = step["next"]
         ret += nxt["info", "total"].squeeze(-1).double()
+        spin += nxt["info", "angular_speed"].reshape(B).double()
         done = nxt["done"].squeeze(-1)
         keep = done & (finished < episodes_per_world)
         out["world"].append(keep.nonzero().squeeze(-1))
@@ -59,7 +62,8 @@ def run_episodes(
             out[key].append(nxt["info", key].squeeze(-1)[keep])
         out["length"].append(steps_before[keep] + 1)
         out["return"].append(ret[keep].clone())
-        ret[done] = 0
+        out["angular_speed"].append(spin[keep] / (steps_before[keep] + 1))
+        ret[done], spin[done] = 0, 0
         finished += done.long()
         if hasattr(policy, "episode_done"):
             policy.episode_done(done)
