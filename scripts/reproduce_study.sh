@@ -94,7 +94,7 @@ part() {
         OUT=docs/reproduction/paper_fig5_no_v
         RUNS=()  # the sizes trained so far (n = 8 is the 75-input question's run); claim 1 says "incomplete" until all are
         for run in $SWEEPS/paper_fig5_no_v $SWEEPS/paper_inputs75/n8_no_v; do [ -e "$run" ] && RUNS+=("$run"); done
-        # the kept networks are written outside docs/ (the Fig. 5 study's 7.5 MB are the published ones), in
+        # the kept networks are written outside docs/ (the Fig. 5 study's 7.8 MB are the published ones), in
         # float16 as those are, so that both diagonals are evaluated from networks rounded alike
         KEPT=$SWEEPS/paper_fig5_no_v_kept
         stamp "no v: training table, kept networks (best 5 of 10, float16), the diagonal N_i^i at noise 0"
