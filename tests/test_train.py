@@ -3,6 +3,7 @@
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -28,6 +29,20 @@ TINY = [
 
 
 train = helpers.train
+
+
+@pytest.fixture(scope="module")
+def five_episodes(tmp_path_factory):
+    """One finished tiny run (TINY for 5 episodes, the default seed and update), trained once for the tests
+    that need a finished run to resume, refuse or repeat: each copies it into its own folder."""
+    run = tmp_path_factory.mktemp("five_episodes") / "run"
+    train(*TINY, "train.episodes=5", f"hydra.run.dir={run}")
+    return run
+
+
+def copy_of(run, tmp_path, name: str = "run"):
+    shutil.copytree(run, tmp_path / name)
+    return tmp_path / name
 
 
 @pytest.mark.parametrize(
@@ -109,10 +124,9 @@ def test_killed_run_resumes_to_identical_parameters_and_records(tmp_path):
 
 
 @pytest.mark.skipif(bool(native.unavailable_reason()), reason="the native kernel does not build here")
-def test_auto_records_the_update_it_picks_and_a_run_goes_on_with_the_one_it_began_with(tmp_path):
+def test_auto_records_the_update_it_picks_and_a_run_goes_on_with_the_one_it_began_with(five_episodes, tmp_path):
     update_of = lambda run: json.loads((run / "run.json").read_text())["config"]["algo"]["update"]
-    new, old = tmp_path / "new", tmp_path / "old"
-    train(*TINY, "train.episodes=5", f"hydra.run.dir={new}")  # the default, algo.update=auto
+    new, old = copy_of(five_episodes, tmp_path, "new"), tmp_path / "old"  # new: the default, algo.update=auto
     choice = json.loads((new / "run.json").read_text())["update_choice"]  # the faster here, timed or cached
     assert update_of(new) == choice["auto"] in ("native", "fused")
     assert re.search(
@@ -126,9 +140,8 @@ def test_auto_records_the_update_it_picks_and_a_run_goes_on_with_the_one_it_bega
     assert "already finished" in again.stdout and update_of(old) == "fused"  # not refused as another configuration
 
 
-def test_resume_refuses_a_changed_configuration(tmp_path):
-    run = tmp_path / "run"
-    train(*TINY, "train.episodes=5", f"hydra.run.dir={run}")
+def test_resume_refuses_a_changed_configuration(five_episodes, tmp_path):
+    run = copy_of(five_episodes, tmp_path)
     proc = train(*TINY, "train.episodes=5", "algo.lr=0.01", f"hydra.run.dir={run}", check=False)
     assert proc.returncode != 0 and "another configuration" in proc.stderr and "algo.lr" in proc.stderr
 
@@ -202,9 +215,8 @@ def test_non_finite_loss_stops_the_run_naming_step_and_replica(tmp_path):
     assert (tmp_path / "run" / "checkpoint.pt").exists()  # the checkpoint of step 40 is kept
 
 
-def test_a_finished_run_is_detected_and_not_redone(tmp_path):
-    run = tmp_path / "run"
-    train(*TINY, "train.episodes=5", f"hydra.run.dir={run}")
+def test_a_finished_run_is_detected_and_not_redone(five_episodes, tmp_path):
+    run = copy_of(five_episodes, tmp_path)
     before = (run / "final_networks.pt").stat().st_mtime_ns
     out = train(*TINY, "train.episodes=5", f"hydra.run.dir={run}")
     assert "already finished" in out.stdout
@@ -226,10 +238,10 @@ def test_corrupted_checkpoint_is_named_and_the_previous_one_used(tmp_path):
         ckpt.load_checkpoint(tmp_path, warn=warnings.append)
 
 
-def test_same_seed_is_bit_identical_and_another_seed_differs(tmp_path):
-    runs = {}
-    for name, seed in (("a", 0), ("b", 0), ("c", 1)):
-        train(*TINY, "train.episodes=10", f"seed={seed}", f"hydra.run.dir={tmp_path / name}")
+def test_same_seed_is_bit_identical_and_another_seed_differs(five_episodes, tmp_path):
+    runs = {"a": helpers.run_outcome(five_episodes)}  # the default seed, 0
+    for name, seed in (("b", 0), ("c", 1)):
+        train(*TINY, "train.episodes=5", f"seed={seed}", f"hydra.run.dir={tmp_path / name}")
         runs[name] = helpers.run_outcome(tmp_path / name)
     (pa, ra), (pb, rb), (pc, rc) = runs["a"], runs["b"], runs["c"]
     assert all(torch.equal(pa[k], pb[k]) for k in pa) and ra == rb
