@@ -38,11 +38,12 @@ SMALL = [
     "train.progress=false",
     "train.log_every_steps=100",
 ]
-# long enough to be interrupted 15-20 s in (300 episodes, about 14,000 env steps, ran out before the
-# time-limit signal once the native update made them take 25 s with start-up, as 100 did with the fused
-# update); checkpoints only when stopped and at the end, so a resume at a step after 0 proves that the
-# signal's own checkpoint was used
-LONG = [*SMALL, "train.episodes=900", "train.checkpoint_every_steps=0"]
+# long enough to be interrupted 15-20 s in: 300 episodes (about 14,000 env steps) ran out before the
+# time-limit signal on the fastest machine seen, taking 25 s with start-up, so 600 leave about twice that;
+# no longer, because the test waits for this run twice (the job and its uninterrupted reference).
+# Checkpoints only when stopped and at the end, so a resume at a step after 0 proves that the signal's own
+# checkpoint was used.
+LONG = [*SMALL, "train.episodes=600", "train.checkpoint_every_steps=0"]
 # the pre-empted job: requeued 4 s after its training loop starts, so it need not be LONG (200 episodes
 # took about 40 s of training on one core of an AVX2 EPYC beside other work)
 REQUEUED = [*SMALL, "train.episodes=200", "train.checkpoint_every_steps=0"]
@@ -52,8 +53,8 @@ SLURM = [
     "hydra.launcher.cpus_per_task=1",
     "hydra.launcher.mem_gb=1",
 ]
-# A guard against a hang, not a measure of speed: LONG takes about a minute on a fast 2-core machine and
-# more than four, beside the reference run, on a slow one (an AVX2-only EPYC).
+# A guard against a hang, not a measure of speed: LONG beside its reference run takes minutes on a slow,
+# loaded machine.
 HANG_S = 1200
 # Jobs get a time limit they never reach, so that only the interruption a test makes stops them: with
 # timeout_min=5, the launcher's time-limit signal (signal_delay_s before the limit) came before a slow
