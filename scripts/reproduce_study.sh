@@ -53,7 +53,7 @@ inputs75_run() {  # one 75-input variant of n = 8 in the background: NAME SCALAR
         > $SWEEPS/paper_inputs75/$1.log 2>&1 &
 }
 
-# Fig. 4 with 16 replicas per arm is trained in two parts of about 85 min of both cores, which need not run on
+# Fig. 4 with 16 replicas per arm is trained in two parts of 67–96 min of both cores (AMD EPYC Zen 4, 2026-12-21), which need not run on
 # one machine (outputs/ lives on one): each part archives its runs (run.json, result.json, the reports' columns of
 # episodes.csv, compressed: boxpush.analysis.archive) into the committed folder the report reads
 FIG4_ARCHIVE=docs/reproduction/paper_length_16/runs
