@@ -8,11 +8,11 @@ writes, for every run given (or every run of a sweep folder; each must have fini
 them, in ``logging.ARCHIVED_COLUMNS``: a small fraction of the full file's 95 bytes per episode and replica.
 ``boxpush.studies.ablation``, ``boxpush.studies.baselines``, ``boxpush.analysis.training_table`` and
 ``plot.py curves`` read an archived run as they read the run itself. The columns left out read as NaN; so does
-the box's angular speed in an archive written before it was archived (Fig. 4's part of seed 0), whose mean
+the box's angular speed in an archive written before it was archived (both parts of Fig. 4), whose mean
 then reads as none.
 
 Why: outputs/ lives on one machine, and a study longer than a session's time (Fig. 4 with 16 replicas per arm:
-two parts of about 85 min of both cores each) is trained in parts on different machines. Each part is
+two parts of 67–96 min of both cores each) is trained in parts on different machines. Each part is
 archived and committed when it finishes, and the report pools the archives. Networks and checkpoints are not
 archived; a study that needs its networks publishes the kept ones (``boxpush.evaluation.kept``).
 """
