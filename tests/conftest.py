@@ -11,7 +11,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-# The longest files, longest first (docs/benchmarks.md, "Test suite"); every other file follows in name order.
+# The longest files, longest first (docs/benchmarks.md, "The test suite"); every other file follows in name order.
 LONGEST_FIRST = (
     "test_slurm.py",
     "test_train.py",
