@@ -232,7 +232,7 @@ def test_video_failure_is_one_clear_line_and_leaves_no_partial_mp4(tmp_path, mon
     assert (tmp_path / "episode.gif").exists() and not (tmp_path / "episode.mp4").exists()
 
 
-def test_baselines_table_and_replica_rows_recompute_from_the_records(two_runs, tmp_path):
+def test_baselines_table_and_replica_rows_recompute_from_the_records(two_runs, tmp_path, capsys):
     """``python -m boxpush.studies.baselines``: each replica's row holds its final score and the means of its
     last ``--window`` episodes as episodes.csv has them (the box's angular speed included), and the run's
     row is the mean over its replicas."""
@@ -271,6 +271,16 @@ def test_baselines_table_and_replica_rows_recompute_from_the_records(two_runs, t
     drop = lambda rows: [{k: v for k, v in r.items() if k != "run"} for r in rows]
     assert drop(again) == drop(runs)
     assert (tmp_path / "from_archive" / "replicas.csv").read_text() == (out / "replicas.csv").read_text()
+    assert not any(r["resumed"] for r in runs)
+    # a run resumed from a checkpoint: its wall time is its last session's, and the table says so
+    import shutil
+
+    part = shutil.copytree(two_runs[0], tmp_path / "resumed" / two_runs[0].name)
+    result = json.loads((part / "result.json").read_text())
+    (part / "result.json").write_text(json.dumps({**result, "env_steps_this_session": result["env_steps"] - 1}))
+    assert baselines.main([str(part), "--out", str(tmp_path / "from_resumed"), "--window", "5"]) == 0
+    assert json.loads((tmp_path / "from_resumed" / "baselines.json").read_text())["runs"][0]["resumed"]
+    assert "min (resumed)" in capsys.readouterr().out
 
 
 def test_baselines_decide_fails_on_the_bonferroni_interval_over_the_comparisons_made():

@@ -5,7 +5,8 @@
 For every finished run (team size n, algorithm): the final greedy score (20 test episodes per replica after
 training) as the mean over replicas with a 95 % percentile-bootstrap interval, the training return of the
 last ``--window`` episodes, their mean length and the box's mean angular speed |ω| (how much the team spins
-the box; absent for runs recorded before it was logged), wall time and replica-steps per second; and per team size, each joint method
+the box; absent for runs recorded before it was logged), wall time and replica-steps per second (of the last session, for a run resumed from a checkpoint,
+which the table marks); and per team size, each joint method
 against IQL (``inference.difference``: bootstrap interval of the difference, Welch's p, Hedges' g, the
 smallest difference the design detects with 80 % power), and the outcome of the test docs/baselines.md
 states for it: "the joint method fails" holds if the difference's interval at the family's Bonferroni level
@@ -27,6 +28,7 @@ from ..analysis.cli import expand_runs
 from ..analysis.curves import read_records, run_info
 from ..analysis.inference import CONFIDENCE, bootstrap_ci, difference
 from ..analysis.runs import training_rows
+from ..training.layout import RESULT_FILE
 from .fig5_claims import FAILS, HOLDS, OPEN
 
 # "fails": a joint method scores more than 10 points below IQL (the design searches' rule, docs/design_search.md)
@@ -41,6 +43,12 @@ def fails_outcome(interval: tuple[float, float]) -> str:
     if lo > -FAIL_MARGIN:
         return FAILS
     return OPEN
+
+
+def resumed(run: Path) -> bool:
+    """Whether the run was resumed from a checkpoint: its wall time and rate are then its last session's."""
+    result = json.loads((run / RESULT_FILE).read_text())
+    return result.get("env_steps_this_session", result["env_steps"]) < result["env_steps"]
 
 
 def rows_by_method(runs: list[Path], window: int) -> list[dict]:
@@ -65,6 +73,7 @@ def rows_by_method(runs: list[Path], window: int) -> list[dict]:
                 "length_last_mean": row["length_last_mean"],
                 "angular_speed_last_mean": row["angular_speed_last_mean"],
                 "wall_seconds": row["wall_seconds"],
+                "resumed": resumed(row["_dir"]),
                 "replica_steps_per_second": row["replica_steps_per_second"],
                 "run": str(row["_dir"]),
             }
@@ -152,8 +161,11 @@ def main(argv: list[str] | None = None) -> int:
             f"| {r['n_agents']} | {r['algo']} | {r['replicas']} | {r['final_score_mean']:.1f} "
             f"({r['final_score_ci_low']:.1f}–{r['final_score_ci_high']:.1f}) | {r['train_return_last_mean']:.1f} | "
             f"{r['length_last_mean']:.1f} | {r['rotation_last_mean']:.2f} | {'-' if spin is None else f'{spin:.4f}'} | "
-            f"{r['wall_seconds'] / 60:.1f} min | {r['replica_steps_per_second']:.0f} |"
+            f"{r['wall_seconds'] / 60:.1f} min{' (resumed)' if r['resumed'] else ''} | "
+            f"{r['replica_steps_per_second']:.0f} |"
         )
+    if any(r["resumed"] for r in rows):
+        print("\n(resumed): the run was resumed from a checkpoint; its wall time and rate are its last session's")
     if not versus:
         return 0
     level = f"{100 * versus[0]['family_confidence']:.2f}".rstrip("0").rstrip(".")
