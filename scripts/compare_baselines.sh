@@ -11,7 +11,8 @@
 #           transfer row (it needs the networks, which live in outputs/ only)
 #   n4      the same at n = 4, without a transfer row
 #   report  baselines.json/.csv, replicas.csv and the curves, from OUT_DIR/runs
-# Times (AMD EPYC Zen 3, 2026-12-14): n8 about 49 min, n4 28 min, report a minute.
+# Times (AMD EPYC Zen 4, 2026-12-22): n8 47 min; n4 39 min after resuming a fifth of the way in (Zen 3,
+# 2026-12-14: 28 min whole); report under a minute.
 set -euo pipefail
 OUT=${1:-docs/baselines}
 shift || true
