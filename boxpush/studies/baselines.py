@@ -5,8 +5,8 @@
 For every finished run (team size n, algorithm): the final greedy score (20 test episodes per replica after
 training) as the mean over replicas with a 95 % percentile-bootstrap interval, the training return of the
 last ``--window`` episodes, their mean length and the box's mean angular speed |ω| (how much the team spins
-the box; absent for runs recorded before it was logged), wall time and replica-steps per second (of the last session, for a run resumed from a checkpoint,
-which the table marks); and per team size, each joint method
+the box; absent for runs recorded before it was logged), wall time and replica-steps per second (of the last
+session only, for a run resumed from a checkpoint, which the table marks); and per team size, each joint method
 against IQL (``inference.difference``: bootstrap interval of the difference, Welch's p, Hedges' g, the
 smallest difference the design detects with 80 % power), and the outcome of the test docs/baselines.md
 states for it: "the joint method fails" holds if the difference's interval at the family's Bonferroni level
