@@ -56,6 +56,12 @@ def training_rows(runs: list[Path], window: int) -> list[dict]:
     return sorted(rows, key=lambda r: (r["n_agents"], -r["rotation"]))
 
 
+def resumed(result: dict) -> bool:
+    """Whether a run's ``result.json`` comes from a session that resumed a checkpoint: its wall time and rate
+    are then that session's only (results from before ``env_steps_this_session`` are taken as never resumed)."""
+    return result.get("env_steps_this_session", result["env_steps"]) < result["env_steps"]
+
+
 def replica_steps(result: dict) -> int:
     """Replica-steps a run computed in its last session. Results from before finished replicas could retire
     (no ``replica_steps_this_session``) stepped in lockstep: every group step was one step of every replica

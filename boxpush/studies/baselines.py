@@ -27,7 +27,7 @@ import numpy as np
 from ..analysis.cli import expand_runs
 from ..analysis.curves import read_records, run_info
 from ..analysis.inference import CONFIDENCE, bootstrap_ci, difference
-from ..analysis.runs import training_rows
+from ..analysis.runs import resumed, training_rows
 from ..training.layout import RESULT_FILE
 from .fig5_claims import FAILS, HOLDS, OPEN
 
@@ -43,12 +43,6 @@ def fails_outcome(interval: tuple[float, float]) -> str:
     if lo > -FAIL_MARGIN:
         return FAILS
     return OPEN
-
-
-def resumed(run: Path) -> bool:
-    """Whether the run was resumed from a checkpoint: its wall time and rate are then its last session's."""
-    result = json.loads((run / RESULT_FILE).read_text())
-    return result.get("env_steps_this_session", result["env_steps"]) < result["env_steps"]
 
 
 def rows_by_method(runs: list[Path], window: int) -> list[dict]:
@@ -73,7 +67,7 @@ def rows_by_method(runs: list[Path], window: int) -> list[dict]:
                 "length_last_mean": row["length_last_mean"],
                 "angular_speed_last_mean": row["angular_speed_last_mean"],
                 "wall_seconds": row["wall_seconds"],
-                "resumed": resumed(row["_dir"]),
+                "resumed": resumed(json.loads((row["_dir"] / RESULT_FILE).read_text())),
                 "replica_steps_per_second": row["replica_steps_per_second"],
                 "run": str(row["_dir"]),
             }
