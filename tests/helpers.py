@@ -1,5 +1,6 @@
 """Shared test helpers (importable because pytest puts tests/ on sys.path: the folder has no __init__.py)."""
 
+import atexit
 import os
 import subprocess
 import sys
@@ -7,6 +8,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from script_server import ScriptServer
 
 from boxpush.config import RunConfig, TrainConfig
 from boxpush.env import BoxPushEnv, EnvConfig, RewardConfig, task_preset
@@ -14,14 +16,20 @@ from boxpush.learners.registry import make_learners
 from boxpush.learners.schema import IQLConfig
 
 ROOT = Path(__file__).resolve().parents[1]  # the repository: where train.py, evaluate.py, plot.py and conf/ are
+SCRIPTS = ScriptServer()
+atexit.register(SCRIPTS.close)
 
 
 def run_script(
     script: str, *args, timeout: float = 300, cwd=ROOT, env: dict | None = None
 ) -> subprocess.CompletedProcess:
     """``python <script> <args>`` as a user runs it from ``cwd`` (``script`` relative to it), output
-    captured. ``HYDRA_FULL_ERROR`` is cleared, so that errors are boxpush's one line, not Hydra's traceback."""
+    captured: a child of the test process's script server (tests/script_server.py), or a fresh interpreter
+    where the environment differs from the server's. ``HYDRA_FULL_ERROR`` is cleared, so that errors are
+    boxpush's one line, not Hydra's traceback."""
     env = {**os.environ, "HYDRA_FULL_ERROR": "0", **(env or {})}
+    if SCRIPTS.serves(env):
+        return SCRIPTS.run([str(script), *map(str, args)], cwd=cwd, env=env, timeout=timeout)
     return subprocess.run(
         [sys.executable, str(script), *map(str, args)],
         cwd=cwd,
