@@ -183,13 +183,7 @@ def test_a_small_search_on_two_workers_runs_its_trials_as_run_folders_and_report
     # a finished study: running it again trains nothing
     again = helpers.run_script(DESIGN, *search_args("small", 3), cwd=tmp_path, timeout=300)
     assert again.returncode == 0 and f"{len(trials)} complete" in again.stdout and "design: trial" not in again.stdout
-    report = subprocess.run(
-        [sys.executable, "-m", "boxpush.design", "report", "outputs/design/small.db"],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    report = helpers.run_script("-m", "boxpush.design", "report", "outputs/design/small.db", cwd=tmp_path)
     assert report.returncode == 0, report.stderr
     out = tmp_path / "outputs/design/small/report"
     rows = (out / "trials.csv").read_text().splitlines()
@@ -199,21 +193,16 @@ def test_a_small_search_on_two_workers_runs_its_trials_as_run_folders_and_report
     summary = json.loads((out / "summary.json").read_text())
     assert summary["best"]["score"] == pytest.approx(study.best_value)
     # confirm: the best new design (never the baseline itself) against the base design, on held-out seeds
-    confirm = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "boxpush.design",
-            "confirm",
-            "outputs/design/small.db",
-            "--replicas",
-            "2",
-            "--jobs",
-            "1",
-        ],
+    confirm = helpers.run_script(
+        "-m",
+        "boxpush.design",
+        "confirm",
+        "outputs/design/small.db",
+        "--replicas",
+        "2",
+        "--jobs",
+        "1",
         cwd=tmp_path,
-        capture_output=True,
-        text=True,
         timeout=600,
     )
     assert confirm.returncode == 0, confirm.stderr[-3000:]

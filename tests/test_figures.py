@@ -1,7 +1,5 @@
 """Figures: every plot command writes a real image that depends on the run; curve data match by hand."""
 
-import subprocess
-import sys
 from pathlib import Path
 
 import helpers
@@ -9,8 +7,6 @@ import numpy as np
 import pytest
 
 from boxpush.analysis.curves import curve_stats, read_records, smooth
-
-ROOT = helpers.ROOT
 
 
 def test_curve_data_match_a_hand_computation(tmp_path):
@@ -40,27 +36,19 @@ def two_runs(tmp_path_factory):
     runs = []
     for seed, rot in ((0, "full"), (1, "no_rotation")):
         run = root / f"run{seed}"
-        proc = subprocess.run(
-            [
-                sys.executable,
-                "train.py",
-                "env.n_agents=2",
-                "train.n_seeds=2",
-                "train.episodes=20",
-                "algo.eps_steps=300",
-                "train.eval_every_steps=0",
-                "train.final_eval_episodes=2",
-                "train.progress=false",
-                f"seed={seed}",
-                f"reward={rot}",
-                f"hydra.run.dir={run}",
-            ],
-            cwd=ROOT,
-            capture_output=True,
-            text=True,
+        helpers.train(
+            "env.n_agents=2",
+            "train.n_seeds=2",
+            "train.episodes=20",
+            "algo.eps_steps=300",
+            "train.eval_every_steps=0",
+            "train.final_eval_episodes=2",
+            "train.progress=false",
+            f"seed={seed}",
+            f"reward={rot}",
+            f"hydra.run.dir={run}",
             timeout=300,
         )
-        assert proc.returncode == 0, proc.stderr[-2000:]
         runs.append(run)
     return runs
 

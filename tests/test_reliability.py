@@ -489,14 +489,7 @@ def test_evaluate_refuses_what_does_not_fit_and_malformed_summaries(tmp_path, fi
     ],
 )
 def test_a_refused_evaluation_is_one_line_and_leaves_no_folder(tmp_path, override, message):
-    proc = subprocess.run(
-        [sys.executable, str(ROOT / "evaluate.py"), override],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env={**os.environ, "HYDRA_FULL_ERROR": "0"},
-    )
+    proc = helpers.run_script(ROOT / "evaluate.py", override, cwd=tmp_path, timeout=120)
     one_line_error(proc, message)
     assert list(tmp_path.iterdir()) == []  # not even an empty outputs/transfer/
 

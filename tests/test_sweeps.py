@@ -4,8 +4,6 @@ import dataclasses
 import inspect
 import json
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import helpers
@@ -164,9 +162,7 @@ def test_four_job_multirun_through_joblib_writes_the_summary(tmp_path):
 
     # the standalone command rebuilds it, and names jobs that did not finish
     (sweep / "n2_s0_full_j2" / "result.json").unlink()
-    out = subprocess.run(
-        [sys.executable, "-m", "boxpush.training.sweep", str(sweep)], cwd=ROOT, capture_output=True, text=True
-    )
+    out = helpers.run_script("-m", "boxpush.training.sweep", sweep)
     assert out.returncode == 0 and "3 of 4 jobs finished" in out.stdout and "unfinished: n2_s0_full_j2" in out.stdout
     rows = json.loads((sweep / "summary.json").read_text())["jobs"]
     assert [r["status"] for r in rows].count("unfinished") == 1

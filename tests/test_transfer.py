@@ -1,8 +1,6 @@
 """The transfer matrix: sampling rules, top-K, bad inputs, noise, and a tiny end-to-end run."""
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import helpers
@@ -196,25 +194,19 @@ def test_cli_refuses_bad_input_without_leaving_results(tmp_path):
 @pytest.mark.slow
 def test_tiny_end_to_end_trains_two_sizes_and_writes_every_output(tmp_path):
     sweep = tmp_path / "sweep"
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "train.py",
-            "-m",
-            "hydra/launcher=local",
-            "env.n_agents=2,3",
-            "train.n_seeds=2",
-            "train.episodes=250",
-            "algo.eps_steps=3000",
-            "train.eval_every_steps=0",
-            "seed=2",
-            "train.final_eval_episodes=10",
-            "train.progress=false",
-            f"hydra.sweep.dir={sweep}",
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
+    proc = helpers.run_script(
+        "train.py",
+        "-m",
+        "hydra/launcher=local",
+        "env.n_agents=2,3",
+        "train.n_seeds=2",
+        "train.episodes=250",
+        "algo.eps_steps=3000",
+        "train.eval_every_steps=0",
+        "seed=2",
+        "train.final_eval_episodes=10",
+        "train.progress=false",
+        f"hydra.sweep.dir={sweep}",
         timeout=600,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
