@@ -16,7 +16,9 @@ from boxpush.learners.registry import make_learners
 from boxpush.learners.schema import IQLConfig
 
 ROOT = Path(__file__).resolve().parents[1]  # the repository: where train.py, evaluate.py, plot.py and conf/ are
-SCRIPTS = ScriptServer()
+# the environment of a script run without ``env=``, as this test process starts: HYDRA_FULL_ERROR cleared, so
+# that errors are boxpush's one line, not Hydra's traceback
+SCRIPTS = ScriptServer({**os.environ, "HYDRA_FULL_ERROR": "0"})
 atexit.register(SCRIPTS.close)
 
 
@@ -25,8 +27,7 @@ def run_script(
 ) -> subprocess.CompletedProcess:
     """``python <script> <args>`` as a user runs it from ``cwd`` (``script`` relative to it), output
     captured: a child of the test process's script server (tests/script_server.py), or a fresh interpreter
-    where the environment differs from the server's. ``HYDRA_FULL_ERROR`` is cleared, so that errors are
-    boxpush's one line, not Hydra's traceback."""
+    where the environment differs from the server's (``env`` adds to or replaces variables of ``os.environ``)."""
     env = {**os.environ, "HYDRA_FULL_ERROR": "0", **(env or {})}
     if SCRIPTS.serves(env):
         return SCRIPTS.run([str(script), *map(str, args)], cwd=cwd, env=env, timeout=timeout)

@@ -489,7 +489,9 @@ def test_evaluate_refuses_what_does_not_fit_and_malformed_summaries(tmp_path, fi
     ],
 )
 def test_a_refused_evaluation_is_one_line_and_leaves_no_folder(tmp_path, override, message):
-    proc = helpers.run_script(ROOT / "evaluate.py", override, cwd=tmp_path, timeout=120)
+    # in a fresh interpreter: evaluate.py's own imports, in its own order (tests/script_server.py)
+    fresh = {"BOXPUSH_TESTS_FORK": "0"}
+    proc = helpers.run_script(ROOT / "evaluate.py", override, cwd=tmp_path, timeout=120, env=fresh)
     one_line_error(proc, message)
     assert list(tmp_path.iterdir()) == []  # not even an empty outputs/transfer/
 

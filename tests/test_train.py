@@ -241,7 +241,9 @@ def test_corrupted_checkpoint_is_named_and_the_previous_one_used(tmp_path):
 def test_same_seed_is_bit_identical_and_another_seed_differs(five_episodes, tmp_path):
     runs = {"a": helpers.run_outcome(five_episodes)}  # the default seed, 0
     for name, seed in (("b", 0), ("c", 1)):
-        train(*TINY, "train.episodes=5", f"seed={seed}", f"hydra.run.dir={tmp_path / name}")
+        # b in a fresh interpreter: a and c are forked from one server, with its hash seed (tests/script_server.py)
+        fresh = {"BOXPUSH_TESTS_FORK": "0"} if name == "b" else None
+        train(*TINY, "train.episodes=5", f"seed={seed}", f"hydra.run.dir={tmp_path / name}", env=fresh)
         runs[name] = helpers.run_outcome(tmp_path / name)
     (pa, ra), (pb, rb), (pc, rc) = runs["a"], runs["b"], runs["c"]
     assert all(torch.equal(pa[k], pb[k]) for k in pa) and ra == rb
