@@ -16,9 +16,15 @@ from boxpush.learners.registry import make_learners
 from boxpush.learners.schema import IQLConfig
 
 ROOT = Path(__file__).resolve().parents[1]  # the repository: where train.py, evaluate.py, plot.py and conf/ are
-# the environment of a script run without ``env=``, as this test process starts: HYDRA_FULL_ERROR cleared, so
-# that errors are boxpush's one line, not Hydra's traceback
-SCRIPTS = ScriptServer({**os.environ, "HYDRA_FULL_ERROR": "0"})
+
+
+def script_env(env: dict | None = None) -> dict:
+    """A script run's environment: this process's with ``env``'s variables added or replaced, and
+    HYDRA_FULL_ERROR cleared, so that errors are boxpush's one line, not Hydra's traceback."""
+    return {**os.environ, "HYDRA_FULL_ERROR": "0", **(env or {})}
+
+
+SCRIPTS = ScriptServer(script_env())  # serves the runs whose environment is this one, as the suite starts
 atexit.register(SCRIPTS.close)
 
 
@@ -28,11 +34,11 @@ def run_script(
     """``python <script> <args>`` as a user runs it from ``cwd`` (``script`` relative to it), output
     captured: a child of the test process's script server (tests/script_server.py), or a fresh interpreter
     where the environment differs from the server's (``env`` adds to or replaces variables of ``os.environ``)."""
-    env = {**os.environ, "HYDRA_FULL_ERROR": "0", **(env or {})}
+    env, argv = script_env(env), [str(script), *map(str, args)]
     if SCRIPTS.serves(env):
-        return SCRIPTS.run([str(script), *map(str, args)], cwd=cwd, env=env, timeout=timeout)
+        return SCRIPTS.run(argv, cwd=cwd, env=env, timeout=timeout)
     return subprocess.run(
-        [sys.executable, str(script), *map(str, args)],
+        [sys.executable, *argv],
         cwd=cwd,
         capture_output=True,
         text=True,
