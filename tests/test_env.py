@@ -483,6 +483,56 @@ def test_a_world_loaded_right_after_a_wall_ended_its_episode_steps_like_the_orig
         assert torch.equal(out["next", "agents", "observation"], out_copy["next", "agents", "observation"])
 
 
+def _rollout(
+    restore_every_step: bool, on_wall: str, team_speed: float | None, steps: int, task: str = "t"
+) -> np.ndarray:
+    """Observations (terminal ones too) and rewards of a 32-world, 4-agent rollout, one row per step; with
+    ``restore_every_step`` the world is rebuilt from its saved state before each step, as a resume does."""
+    g = torch.Generator().manual_seed(0)
+    env = BoxPushEnv(EnvConfig(on_wall=on_wall), batch_size=32, n_agents=4, seed=0, task=task)
+    team = ScriptedTeam(env, max_speed=team_speed) if team_speed else None
+    td, rows = env.reset(), []
+    for _ in range(steps):
+        if restore_every_step:
+            env.load_world_state(env.world_state())
+        random = torch.randint(0, 6, (32, 4), generator=g)
+        noisy = torch.rand(32, 4, generator=g) < 0.1
+        td["agents", "action"] = random if team is None else torch.where(noisy, random, team(td))
+        out, td = env.step_and_maybe_reset(td)
+        if team is not None:
+            team.episode_done(out["next", "done"].reshape(32))
+        rows.append(torch.cat([out["next", "agents", "observation"].flatten(), out["next", "info", "total"].flatten()]))
+    return torch.stack(rows).numpy()
+
+
+@pytest.mark.parametrize(
+    ("task", "on_wall", "team_speed", "old_divergence"),
+    [
+        ("t", "end", 8.0, 103),
+        ("t", "continue", None, 21),
+        ("t_obstacles", "end", 8.0, 28),
+        ("t_moving_target", "end", 5.0, 137),
+    ],
+    ids=["near-the-target", "against-walls", "into-obstacles", "moving-target"],
+)
+def test_a_world_restored_at_every_step_steps_as_the_uninterrupted_one(task, on_wall, team_speed, old_divergence):
+    """A resume rebuilds the boxes from their saved states, so the space forgets what chipmunk remembers
+    of each box (pairs of overlapping bounding boxes with their narrow-phase starting points, cached contacts,
+    the push-out of the last contact). The physics starts every step without that memory, so a world restored
+    before every step gives the same observations and rewards bit for bit. The rollouts reach the states
+    where it mattered: a slow scripted team (10 % random pushes) whose boxes linger near the target or run
+    into the obstacles it does not know, and random pushes that lean boxes on walls with
+    ``on_wall=continue``. Before the physics started each step afresh, they first differed at step
+    ``old_divergence``."""
+    steps = 300
+    uninterrupted = _rollout(False, on_wall, team_speed, steps, task)
+    restored = _rollout(True, on_wall, team_speed, steps, task)
+    differing = np.flatnonzero((uninterrupted != restored).any(axis=1))
+    assert differing.size == 0, (
+        f"restored, it first differs at step {differing[0] + 1} (before the fix: {old_divergence})"
+    )
+
+
 def test_a_run_recorded_with_include_beta_resumes_under_obs_scalars():
     """A run folder written before obs_scalars records include_beta: true is today's default, false is β
     dropped; the resume check compares them as such, not as another release."""

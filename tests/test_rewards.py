@@ -55,14 +55,17 @@ def test_two_agents_pushing_towards_and_away_get_the_difference_rewards_of_the_f
     assert env.physics.position[0].tolist() == pytest.approx([bx, by], abs=1e-9)  # the real box did not move
 
 
-@pytest.mark.parametrize("task", ["t", "t_obstacles", "t_moving_target"])
-def test_each_counterfactual_world_steps_exactly_as_the_team_without_that_agent(task):
-    """For every agent i and 120 random steps (with wall, obstacle and target contacts and restarts), the world
-    in which i held back ends where a team of the other agents, loaded with the same state, ends: poses and
-    contacts bit for bit; and D_i = R − R₋ᵢ to float32 rounding."""
+@pytest.mark.parametrize(
+    ("task", "on_wall"), [("t", "end"), ("t_obstacles", "end"), ("t_moving_target", "end"), ("t", "continue")]
+)
+def test_each_counterfactual_world_steps_exactly_as_the_team_without_that_agent(task, on_wall):
+    """For every agent i and 120 random steps (with wall, obstacle and target contacts and restarts; with
+    ``on_wall=continue``, boxes that stay against a wall), the world in which i held back ends where a team
+    of the other agents, loaded with the same state, ends: poses and contacts bit for bit; and
+    D_i = R − R₋ᵢ to float32 rounding."""
     B, n = 8, 3
-    env = BoxPushEnv(EnvConfig(n_agents=n), "difference", batch_size=B, seed=1, task=task)
-    without = BoxPushEnv(EnvConfig(n_agents=n - 1), "full", batch_size=B, seed=1, task=task)
+    env = BoxPushEnv(EnvConfig(n_agents=n, on_wall=on_wall), "difference", batch_size=B, seed=1, task=task)
+    without = BoxPushEnv(EnvConfig(n_agents=n - 1, on_wall=on_wall), "full", batch_size=B, seed=1, task=task)
     td = env.reset()
     gen = torch.Generator().manual_seed(0)
     contacts = 0

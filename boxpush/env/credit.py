@@ -12,13 +12,9 @@ against a team without that agent: tests/test_rewards.py). Per env step: every c
 real boxes' pre-step state (four chipmunk setters per box), pushed, and stepped; the cost is about n times
 the real world's physics (docs/rewards.md has the measured env-steps/s).
 
-Exactness needs the copied box to carry no hidden contact state: a contact leaves a bias velocity in the
-body, applied in the next step's position update, and a contact pair pymunk remembers (its ``begin`` would
-not fire again). A copy whose box touched anything is therefore given a fresh body before its next use
-(``PhysicsWorlds._new_box``), as the env does for the real box at every restart. The real box carries none
-at the start of a step with ``env.on_wall=end`` (every contact ends the episode); with ``on_wall=continue``
-a box resting against a wall does, which the copies cannot copy (pymunk keeps it opaque): their R₋ᵢ then
-misses that sub-pixel push-out.
+Exactness needs the copied box to carry no hidden contact state (a bias velocity from the last push-out, the
+space's pairs and cached contacts): ``PhysicsWorlds.step`` starts every step without it, for the real box and
+the copies alike, so a copy set to the real box's state steps as the real box would.
 """
 
 from __future__ import annotations
@@ -40,7 +36,6 @@ class Counterfactuals:
         # the other agents of each agent: others[i] = (0, …, i−1, i+1, …, n−1), in order (the sums below add
         # in the order a team without agent i adds its pushes)
         self.others = np.array([[j for j in range(n_agents) if j != i] for i in range(n_agents)], dtype=np.int64)
-        self._touched = [np.zeros(batch, dtype=bool) for _ in range(n_agents)]
 
     def set_target(self, index: np.ndarray, position: np.ndarray, angle: np.ndarray) -> None:
         for copy in self.copies:
@@ -61,8 +56,6 @@ class Counterfactuals:
         wall = np.empty((n, B), dtype=bool)
         target = np.empty((n, B), dtype=bool)
         for i, copy in enumerate(self.copies):  # n spaces; the boxes of each are set in one pass over B worlds
-            for b in np.flatnonzero(self._touched[i]).tolist():
-                copy._new_box(b)  # a fresh body: no bias velocity, no remembered contact
             for ptr, p, a in zip(copy._ptrs, xy, angle):
                 set_a(ptr, a)
                 set_p(ptr, p)
@@ -71,5 +64,4 @@ class Counterfactuals:
             copy.step(dv[:, i], dw[:, i])
             pos[i], ang[i] = copy.position, copy.angle
             wall[i], target[i] = copy.wall_contact, copy.target_contact
-            self._touched[i] = wall[i] | target[i]
         return pos, ang, wall, target

@@ -10,7 +10,8 @@ Positions are reported relative to each world's own origin.
 A step: every world gets the sum of its agents' impulses as one velocity change (identical to applying
 the impulses one by one, because they act at the same instant on a rigid body), then the space advances
 ``step_seconds`` in ``substeps`` equal substeps. Wall and target contacts are recorded by pymunk's
-collision callbacks during the substeps (a touch that bounces away mid-step is still seen).
+collision callbacks during the substeps (a touch that bounces away mid-step is still seen). Every step starts
+without chipmunk's memory of the boxes (``_start_afresh``), as a world restored from a checkpoint does.
 """
 
 from __future__ import annotations
@@ -190,8 +191,28 @@ class PhysicsWorlds:
         back rounds in the last bit, and a state computed before placing must match one read after it."""
         return (position + self.offsets[index]) - self.offsets[index]
 
+    def _start_afresh(self) -> None:
+        """Give the space no memory of the boxes from before this step, as a restored world has none.
+
+        Chipmunk keeps state per shape that pymunk neither exposes nor restores: its spatial index's pairs
+        of overlapping bounding boxes, each with the collision id from which the next narrow-phase test
+        starts, and the cached contacts (arbiters) with their accumulated impulses; and per body, the bias
+        velocity of the last contact's push-out. A checkpoint cannot hold them and a restored world starts
+        without them, so a world near the target (bounding boxes overlapping, no contact) or against a wall
+        could move differently after a resume in the last bits, and a learner then drifts away. Starting
+        every step without them makes an uninterrupted run step as a resumed one does: every box shape
+        leaves the space and comes back (through chipmunk directly, so that pymunk's own bookkeeping stays as it
+        is), and a box that touched anything in the last step also gets a fresh body (``_new_box``)."""
+        for i in np.flatnonzero(self.wall_contact | self.target_contact).tolist():
+            self._new_box(i)
+        space, remove, add = self.space._space, _cp.cpSpaceRemoveShape, _cp.cpSpaceAddShape
+        for box in self.boxes:
+            remove(space, box._shape)
+            add(space, box._shape)
+
     def step(self, dv_local: np.ndarray, dw: np.ndarray) -> None:
         """Apply per-world velocity changes (box frame ``[B, 2]``, rad/s ``[B]``), then advance one step."""
+        self._start_afresh()
         c, s = np.cos(self.angle), np.sin(self.angle)
         vx = (self.velocity[:, 0] + c * dv_local[:, 0] - s * dv_local[:, 1]).tolist()
         vy = (self.velocity[:, 1] + s * dv_local[:, 0] + c * dv_local[:, 1]).tolist()
