@@ -276,13 +276,13 @@ def test_killed_joint_run_resumes_bit_identically(algo, optimizer, tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("algo", ["vdn", "qmix"])
 def test_tiny_joint_training_beats_a_random_team(algo, tmp_path):
-    """Four replicas of a 2-agent team, 120 episodes each (about a minute on one core).
+    """Eight replicas of a 2-agent team, 200 episodes each (about 75 s on one core).
 
-    Measured with this budget, seed 0: VDN 23.6 (replicas 25, 42, 10, 17), QMIX 22.1 (58, 2, 15, 14); with
-    200 episodes 23.1 and 38.5 (Intel, AVX-512); VDN 39.7, QMIX 18.0 (AMD EPYC, AVX2). The bar: three times
-    the random team's score and at least 10; the random 2-agent team, over 1,000 episodes from its own
-    generator, scores 5.9 ± 0.6 (3.9 over the 80 episodes from the global RNG it drew before, whose value
-    depended on the tests run earlier in the process).
+    At this budget the replicas' final scores range from 0 to about 65, so the bar is on the mean of eight:
+    measured (seeds 0 and 1, AMD EPYC Zen 5) VDN 28.9 and 28.7, QMIX 38.7 and 19.9. The bar: twice the random
+    team's score and at least 10; the random 2-agent team, over 1,000 episodes from its own generator, scores
+    5.9. Three times random (17.8) would lie within the seeds' spread of the mean, so a change of CPU or of
+    the physics' last bits could fail it.
     """
     from boxpush.env import EnvConfig
     from boxpush.env.episodes import run_episodes
@@ -291,8 +291,8 @@ def test_tiny_joint_training_beats_a_random_team(algo, tmp_path):
     train(
         f"algo={algo}",
         "env.n_agents=2",
-        "train.n_seeds=4",
-        "train.episodes=120",
+        "train.n_seeds=8",
+        "train.episodes=200",
         "algo.eps_steps=2000",
         "train.eval_every_steps=0",
         "train.final_eval_episodes=20",
@@ -310,4 +310,4 @@ def test_tiny_joint_training_beats_a_random_team(algo, tmp_path):
         f"{algo}: trained greedy score {result['final_score_mean']:.1f} (replicas {result['final_scores']}) "
         f"vs random team {random:.1f}"
     )
-    assert result["final_score_mean"] > max(3 * random, 10)
+    assert result["final_score_mean"] > max(2 * random, 10)
