@@ -94,6 +94,7 @@ class PhysicsWorlds:
         self._ptrs = [b._body for b in self.bodies]  # chipmunk handles for the fast accessors
         self.wall_contact = np.zeros(batch, dtype=bool)
         self.target_contact = np.zeros(batch, dtype=bool)
+        self._touched = np.zeros(batch, dtype=bool)  # boxes a contact left state in, not renewed since
         # A touch ends the episode unless on_wall == "continue": then the first substep of a new contact
         # ("begin") is all we need to see. Resting contacts that carry over into the next step must count
         # again in "continue" mode, which needs the per-substep pre_solve callback (slower: Python per call).
@@ -177,6 +178,7 @@ class PhysicsWorlds:
         self.space.remove(old_box, old_body)
         self.space.add(body, box)
         self.bodies[i], self.boxes[i], self._ptrs[i] = body, box, body._body
+        self._touched[i] = False
 
     def set_target(self, index: np.ndarray, position: np.ndarray, angle: np.ndarray) -> None:
         """Move the targets of worlds ``index`` (only a task whose target moves has them to move)."""
@@ -202,8 +204,9 @@ class PhysicsWorlds:
         could move differently after a resume in the last bits, and a learner then drifts away. Starting
         every step without them makes an uninterrupted run step as a resumed one does: every box shape
         leaves the space and comes back (through chipmunk directly, so that pymunk's own bookkeeping stays as it
-        is), and a box that touched anything in the last step also gets a fresh body (``_new_box``)."""
-        for i in np.flatnonzero(self.wall_contact | self.target_contact).tolist():
+        is), and a box that touched anything in the last step also gets a fresh body (``_new_box``), unless
+        it got one since (an episode that the contact ended placed it anew)."""
+        for i in np.flatnonzero(self._touched).tolist():
             self._new_box(i)
         space, remove, add = self.space._space, _cp.cpSpaceRemoveShape, _cp.cpSpaceAddShape
         for box in self.boxes:
@@ -225,6 +228,7 @@ class PhysicsWorlds:
         self.target_contact[:] = False
         for _ in range(self.cfg.substeps):
             self.space.step(self.dt)
+        np.logical_or(self.wall_contact, self.target_contact, out=self._touched)
         self._read_state()
 
     def get_state(self) -> dict[str, np.ndarray]:
